@@ -1,0 +1,50 @@
+"""The ``gs-marl`` command line.
+
+Each command lives in its own module, which provides ``configure(parser)`` and
+``run(args) -> int``; this file only dispatches. Modules are imported when their command
+runs, so ``gs-marl --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: command -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "train": ("gs_marl.training", "train a baseline (e.g. `gs-marl train dqn --seed 0`)"),
+    "evaluate": ("gs_marl.scoring.commands", "score a policy on a track or a CSV suite"),
+    "submit": ("gs_marl.scoring.commands", "validate a policy, score every track, update the board"),
+    "board": ("gs_marl.scoring.commands", "regenerate the leaderboard README and figures"),
+    "show": ("gs_marl.scoring.commands", "draw one engagement to a PNG"),
+    "plan": ("gs_marl.planning", "optimal capture times from the planner"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(prog="gs-marl", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    wanted = argv[0] if argv and argv[0] in COMMANDS else None
+    for name, (module, help_) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_, description=help_)
+        if name == wanted:
+            configure = getattr(importlib.import_module(module), f"configure_{name}")
+            configure(p)
+    args = parser.parse_args(argv)
+    if args.version:
+        from gs_marl import __version__
+
+        print(__version__)
+        return 0
+    if args.command is None:
+        parser.print_help()
+        return 2
+    module = importlib.import_module(COMMANDS[args.command][0])
+    return int(getattr(module, f"run_{args.command}")(args) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

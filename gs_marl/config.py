@@ -1,0 +1,155 @@
+"""The engagement's configuration: every parameter of the rules, frozen and validated.
+
+The two presets are the columns of the spec's preset table
+(``shared/spec/engagement.md``, "Presets"): ``reference`` (the companion code, where the
+published 80/80 came from) and ``paper`` (the paper's Table 1). A variant is made by
+overriding fields::
+
+    cfg = EngagementConfig.preset("reference", red_speed=0.12, max_steps=200)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+REWARD_SCHEMES = ("paper", "zero_sum")
+
+
+@dataclass(frozen=True)
+class EngagementConfig:
+    """Every parameter of the greedy-shooter engagement (units: metres, radians, steps).
+
+    ``blue_speeds`` is (slow, fast); blue's ten actions are the five turns
+    ``(-2, -1, 0, +1, +2) * blue_turn_step`` at each speed. ``targeting_half_angle`` is half the
+    sector's central angle. ``reward_scheme`` is ``"paper"`` (1 to the winner, 0 otherwise)
+    or ``"zero_sum"`` (+1 / -1, 0 on a draw). ``start_std`` is the spread of blue's training
+    start around red (the paper's N(0, 0.5^2)); ``max_start_separation`` bounds any start,
+    which gives the observation spaces finite declared bounds.
+    """
+
+    blue_speeds: tuple[float, float] = (0.05, 0.1)
+    blue_turn_step: float = math.pi / 24
+    red_speed: float = 0.1
+    red_turn_limit: float = math.pi / 12
+    targeting_range: float = 0.25
+    targeting_half_angle: float = math.pi / 24
+    max_steps: int = 100
+    reward_scheme: str = "paper"
+    start_std: float = 0.5
+    max_start_separation: float = 5.0
+    name: str = field(default="custom", compare=False)
+
+    def __post_init__(self) -> None:
+        speeds = self.blue_speeds
+        if isinstance(speeds, (str, bytes)) or not hasattr(speeds, "__len__") or len(speeds) != 2:
+            raise ValueError(f"blue_speeds must be a pair (slow, fast), got {speeds!r}")
+        speeds = tuple(_real("blue_speeds", s) for s in speeds)
+        for s in speeds:
+            if not s > 0:
+                raise ValueError(f"blue_speeds must be positive, got {self.blue_speeds!r}")
+        object.__setattr__(self, "blue_speeds", speeds)
+        for name in ("blue_turn_step", "red_speed", "red_turn_limit", "targeting_range",
+                     "start_std", "max_start_separation"):
+            value = _real(name, getattr(self, name))
+            if name in ("blue_turn_step", "red_turn_limit", "start_std"):
+                ok = value >= 0
+            else:
+                ok = value > 0
+            if not ok:
+                raise ValueError(f"{name} must be {'non-negative' if name in ('blue_turn_step', 'red_turn_limit', 'start_std') else 'positive'}, got {value!r}")
+            if name in ("blue_turn_step", "red_turn_limit") and value > math.pi:
+                raise ValueError(f"{name} must be at most pi, got {value!r}")
+            object.__setattr__(self, name, value)
+        half = _real("targeting_half_angle", self.targeting_half_angle)
+        if not 0 < half <= math.pi:
+            raise ValueError(f"targeting_half_angle must be in (0, pi], got {half!r}")
+        object.__setattr__(self, "targeting_half_angle", half)
+        steps = self.max_steps
+        if isinstance(steps, bool) or not isinstance(steps, (int,)) and not (
+            hasattr(steps, "__index__")
+        ):
+            raise ValueError(f"max_steps must be a positive integer, got {steps!r}")
+        steps = int(steps)
+        if steps <= 0:
+            raise ValueError(f"max_steps must be a positive integer, got {steps!r}")
+        object.__setattr__(self, "max_steps", steps)
+        if self.reward_scheme not in REWARD_SCHEMES:
+            raise ValueError(
+                f"reward_scheme must be one of {REWARD_SCHEMES}, got {self.reward_scheme!r}"
+            )
+
+    # ------------------------------------------------------------------ presets
+    @classmethod
+    def preset(cls, name: str | EngagementConfig = "reference", **overrides: Any) -> EngagementConfig:
+        """The named preset with any field overridden by keyword."""
+        if isinstance(name, EngagementConfig):
+            base = name
+        else:
+            if name not in PRESETS:
+                raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {name!r}")
+            base = PRESETS[name]
+        if not overrides:
+            return base
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ValueError(f"unknown configuration field {unknown[0]!r} (fields: {sorted(known)})")
+        if "name" not in overrides:
+            overrides["name"] = f"{base.name}+" + ",".join(sorted(overrides))
+        return dataclasses.replace(base, **overrides)
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def blue_turns(self) -> tuple[float, ...]:
+        """The five turns of blue's actions, in action order (a % 5)."""
+        return tuple(k * self.blue_turn_step for k in (-2, -1, 0, 1, 2))
+
+    @property
+    def position_bound(self) -> float:
+        """Largest |coordinate| any relative position can reach: the observations' bound."""
+        return self.max_start_separation + self.max_steps * (max(self.blue_speeds) + self.red_speed)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["blue_speeds"] = list(self.blue_speeds)
+        return d
+
+    def config_hash(self) -> str:
+        """Hash of the rules' parameters (the name is not part of it)."""
+        d = self.to_dict()
+        d.pop("name")
+        blob = json.dumps(d, sort_keys=True, default=repr).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return x
+
+
+PRESETS: dict[str, EngagementConfig] = {
+    "reference": EngagementConfig(name="reference"),
+    "paper": EngagementConfig(
+        blue_turn_step=math.pi / 12,
+        red_turn_limit=math.pi / 6,
+        targeting_half_angle=math.pi / 12,
+        name="paper",
+    ),
+}
+
+
+def make_config(preset: str | EngagementConfig = "reference", **overrides: Any) -> EngagementConfig:
+    """What every env factory calls: ``preset=`` plus any field as a keyword override."""
+    return EngagementConfig.preset(preset, **overrides)

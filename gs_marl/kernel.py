@@ -1,0 +1,359 @@
+"""The batched engagement kernel: the one implementation of the rules.
+
+Every env, policy evaluation and tool in gs_marl advances engagements through this module.
+It follows ``shared/spec/engagement.md`` ("One time step") exactly:
+
+1. each aircraft applies its turn, ``h' = (h + turn) mod 2*pi``, then moves one step along
+   the new heading, ``x' = x + v*cos(h')``, ``y' = y + v*sin(h')``; both move at once from the
+   same pre-step poses;
+2. time advances by one step and the firing test is made on the new poses: A can fire on B
+   iff ``dist(A, B) < range`` and ``|wrap(h_A - atan2(yB - yA, xB - xA))| < half_angle``;
+3. the outcome, in this order: red can fire -> red wins (ties go to red); else blue can fire
+   -> blue wins; else ``t >= max_steps`` -> draw; else play on.
+
+A world state is the float64 6-vector ``(xb, yb, hb, xr, yr, hr)``; a batch is ``state[N, 6]``
+with ``t[N]`` (steps played) and ``outcome[N]`` (:class:`Outcome` codes). Games whose outcome
+is already decided are frozen: the kernel leaves them unchanged.
+
+The loops are compiled with numba. Each rule is one inlined element function below; the
+batched entry points are loops over it, compiled twice (serial for small N, where thread
+start-up would dominate, and parallel over the cores for large N), from the same source.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+from enum import IntEnum
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from gs_marl.config import EngagementConfig
+
+TWO_PI = 2.0 * math.pi
+#: A relative bearing within this many radians of +pi counts as the exact reversal -pi.
+#: In the world frame the spec's ``wrap`` gives -pi for a target dead astern (cases 41-80,
+#: so the shooter turns clockwise); computed from an observation in another frame, rounding
+#: can land on either side of pi. This tie-break makes the pursuit rule give the world-frame
+#: turn from any frame.
+REVERSAL_TOLERANCE = 1e-9
+#: Below this many games a batch runs on one thread.
+PARALLEL_THRESHOLD = 256
+
+STATE_FIELDS = ("xb", "yb", "hb", "xr", "yr", "hr")
+
+
+class Outcome(IntEnum):
+    """Outcome codes reported in ``infos[agent]["outcome"]`` and by the kernel."""
+
+    NONE = 0
+    BLUE_WIN = 1
+    RED_WIN = 2
+    DRAW = 3
+
+
+_NONE, _BLUE, _RED, _DRAW = 0, 1, 2, 3
+_jit = numba.njit(cache=True, inline="always")
+
+
+# --------------------------------------------------------------------- element rules
+@_jit
+def _wrap(a):
+    """The spec's ``wrap(a) = atan2(sin a, cos a)``, computed without trigonometry.
+
+    Maps onto [-pi, pi); equal to the atan2 form within 1e-15 rad, except that an exact +pi
+    maps to -pi (the reversal tie-break of :data:`REVERSAL_TOLERANCE`).
+    """
+    return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)
+
+
+@_jit
+def _can_fire(xa, ya, ha, xt, yt, targeting_range, half_angle):
+    dx = xt - xa
+    dy = yt - ya
+    if not math.sqrt(dx * dx + dy * dy) < targeting_range:
+        return False
+    return abs(_wrap(ha - math.atan2(dy, dx))) < half_angle
+
+
+@_jit
+def _outcome(red_fires, blue_fires, t, max_steps):
+    if red_fires:
+        return _RED
+    if blue_fires:
+        return _BLUE
+    if t >= max_steps:
+        return _DRAW
+    return _NONE
+
+
+@_jit
+def _pose_in_frame(x, y, h, fx, fy, fh):
+    """Pose (x, y, h) expressed in the frame of (fx, fy, fh): the paper-form observation."""
+    dx = x - fx
+    dy = y - fy
+    c = math.cos(fh)
+    s = math.sin(fh)
+    return c * dx + s * dy, c * dy - s * dx, (h - fh) % TWO_PI
+
+
+@_jit
+def _pursuit_turn(ox, oy, oh, limit):
+    """Pure pursuit from one's own pose (ox, oy, oh) in the opponent's frame.
+
+    The opponent's bearing in one's own frame is ``wrap(atan2(-oy, -ox) - oh)``, the spec's
+    ``wrap(atan2(yB - yA, xB - xA) - h_A)`` in another frame; the turn is clipped to +-limit.
+    """
+    rel = _wrap(math.atan2(-oy, -ox) - oh)
+    if rel > math.pi - REVERSAL_TOLERANCE:
+        rel = -math.pi
+    if rel > limit:
+        return limit
+    if rel < -limit:
+        return -limit
+    return rel
+
+
+@_jit
+def _blue_controls(action, turn_step, slow, fast):
+    turn = (action % 5 - 2) * turn_step
+    speed = slow if action < 5 else fast
+    return turn, speed
+
+
+@_jit
+def _advance(state, t, outcome, i, blue_turn, blue_speed, red_turn, red_speed,
+             targeting_range, half_angle, max_steps, blue_fires, red_fires, blue_obs, red_obs):
+    """One step of game i, in place. Both move from the same pre-step poses.
+
+    Writes both sides' observations of the new poses, reusing the headings' sines and cosines.
+    """
+    hb = (state[i, 2] + blue_turn) % TWO_PI
+    cb = math.cos(hb)
+    sb = math.sin(hb)
+    xb = state[i, 0] + blue_speed * cb
+    yb = state[i, 1] + blue_speed * sb
+    hr = (state[i, 5] + red_turn) % TWO_PI
+    cr = math.cos(hr)
+    sr = math.sin(hr)
+    xr = state[i, 3] + red_speed * cr
+    yr = state[i, 4] + red_speed * sr
+    dx = xb - xr
+    dy = yb - yr
+    blue_obs[i, 0] = cr * dx + sr * dy
+    blue_obs[i, 1] = cr * dy - sr * dx
+    blue_obs[i, 2] = (hb - hr) % TWO_PI
+    red_obs[i, 0] = -(cb * dx + sb * dy)
+    red_obs[i, 1] = sb * dx - cb * dy
+    red_obs[i, 2] = (hr - hb) % TWO_PI
+    state[i, 0] = xb
+    state[i, 1] = yb
+    state[i, 2] = hb
+    state[i, 3] = xr
+    state[i, 4] = yr
+    state[i, 5] = hr
+    t[i] += 1
+    rf = _can_fire(xr, yr, hr, xb, yb, targeting_range, half_angle)
+    bf = _can_fire(xb, yb, hb, xr, yr, targeting_range, half_angle)
+    red_fires[i] = rf
+    blue_fires[i] = bf
+    outcome[i] = _outcome(rf, bf, t[i], max_steps)
+
+
+@_jit
+def _observe_one(state, i, blue_obs, red_obs):
+    bx, by, bh = _pose_in_frame(state[i, 0], state[i, 1], state[i, 2],
+                                state[i, 3], state[i, 4], state[i, 5])
+    rx, ry, rh = _pose_in_frame(state[i, 3], state[i, 4], state[i, 5],
+                                state[i, 0], state[i, 1], state[i, 2])
+    blue_obs[i, 0] = bx
+    blue_obs[i, 1] = by
+    blue_obs[i, 2] = bh
+    red_obs[i, 0] = rx
+    red_obs[i, 1] = ry
+    red_obs[i, 2] = rh
+
+
+# --------------------------------------------------------------------- batched loops
+def _step_turns_loop(state, t, outcome, blue_turn, blue_speed, red_turn, red_speed,
+                     targeting_range, half_angle, max_steps, blue_fires, red_fires,
+                     blue_obs, red_obs):
+    for i in numba.prange(state.shape[0]):
+        if outcome[i] == _NONE:
+            _advance(state, t, outcome, i, blue_turn[i], blue_speed[i], red_turn[i], red_speed,
+                     targeting_range, half_angle, max_steps, blue_fires, red_fires,
+                     blue_obs, red_obs)
+
+
+def _step_actions_loop(state, t, outcome, actions, red_turn, greedy_red, turn_step, slow, fast,
+                       red_speed, red_turn_limit, targeting_range, half_angle, max_steps,
+                       blue_fires, red_fires, blue_obs, red_obs):
+    """Blue's discrete actions; red's turns given, or red's pure pursuit if greedy_red.
+
+    ``red_obs`` must hold red's observation of the current poses (greedy red reads it).
+    """
+    for i in numba.prange(state.shape[0]):
+        if outcome[i] == _NONE:
+            bt, bv = _blue_controls(actions[i], turn_step, slow, fast)
+            if greedy_red:
+                rt = _pursuit_turn(red_obs[i, 0], red_obs[i, 1], red_obs[i, 2], red_turn_limit)
+            else:
+                rt = red_turn[i]
+            _advance(state, t, outcome, i, bt, bv, rt, red_speed,
+                     targeting_range, half_angle, max_steps, blue_fires, red_fires,
+                     blue_obs, red_obs)
+
+
+def _observe_loop(state, blue_obs, red_obs):
+    for i in numba.prange(state.shape[0]):
+        _observe_one(state, i, blue_obs, red_obs)
+
+
+def _can_fire_loop(state, targeting_range, half_angle, blue_fires, red_fires):
+    for i in numba.prange(state.shape[0]):
+        red_fires[i] = _can_fire(state[i, 3], state[i, 4], state[i, 5], state[i, 0], state[i, 1],
+                                 targeting_range, half_angle)
+        blue_fires[i] = _can_fire(state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4],
+                                  targeting_range, half_angle)
+
+
+def _pursuit_loop(obs, limit, out):
+    for i in numba.prange(obs.shape[0]):
+        out[i] = _pursuit_turn(obs[i, 0], obs[i, 1], obs[i, 2], limit)
+
+
+def _blue_controls_loop(actions, turn_step, slow, fast, turn, speed):
+    for i in numba.prange(actions.shape[0]):
+        turn[i], speed[i] = _blue_controls(actions[i], turn_step, slow, fast)
+
+
+def _compile(fn):
+    # The parallel twin is the same code under another name: numba's on-disk cache is keyed
+    # by the function's qualified name, and the two compilations must not share an entry.
+    twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel")
+    twin.__qualname__ = twin.__name__
+    return numba.njit(cache=True)(fn), numba.njit(cache=True, parallel=True)(twin)
+
+
+_LOOPS = {fn.__name__: _compile(fn) for fn in (
+    _step_turns_loop, _step_actions_loop, _observe_loop, _can_fire_loop, _pursuit_loop,
+    _blue_controls_loop)}
+
+
+def _loop(name: str, n: int):
+    serial, parallel = _LOOPS[name]
+    return parallel if n >= PARALLEL_THRESHOLD else serial
+
+
+# --------------------------------------------------------------------- public API
+class StepResult(NamedTuple):
+    state: np.ndarray  #: (N, 6) float64 poses after the step
+    t: np.ndarray  #: (N,) int64 steps played
+    outcome: np.ndarray  #: (N,) int8 Outcome codes
+    blue_fires: np.ndarray  #: (N,) bool: blue can fire on the new poses
+    red_fires: np.ndarray  #: (N,) bool: red can fire on the new poses
+
+
+def as_states(state) -> np.ndarray:
+    """A (N, 6) float64 C-contiguous copy of ``state`` (one 6-vector is accepted too)."""
+    arr = np.array(state, dtype=np.float64, copy=True, order="C")
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 6:
+        raise ValueError(f"state must have shape (N, 6) or (6,), got {np.shape(state)}")
+    return arr
+
+
+def step(state, t, blue_turn, blue_speed, red_turn, config: EngagementConfig,
+         outcome=None) -> StepResult:
+    """Advance N engagements one step from explicit turns and blue's speeds.
+
+    Pure: the inputs are not modified. Games whose ``outcome`` is not NONE stay as they are.
+    Turns and speeds are taken as given (the envs validate actions before calling this).
+    """
+    s = as_states(state)
+    n = s.shape[0]
+    tt = np.array(np.broadcast_to(t, (n,)), dtype=np.int64)
+    oc = np.zeros(n, np.int8) if outcome is None else np.array(np.broadcast_to(outcome, (n,)), dtype=np.int8)
+    bf = np.zeros(n, np.bool_)
+    rf = np.zeros(n, np.bool_)
+    blue_obs, red_obs = observe(s)
+    _loop("_step_turns_loop", n)(
+        s, tt, oc, _vec(blue_turn, n), _vec(blue_speed, n), _vec(red_turn, n),
+        config.red_speed, config.targeting_range, config.targeting_half_angle,
+        config.max_steps, bf, rf, blue_obs, red_obs)
+    return StepResult(s, tt, oc, bf, rf)
+
+
+def step_actions_inplace(state, t, outcome, actions, config: EngagementConfig, red_turn=None,
+                         blue_obs=None, red_obs=None):
+    """The fast path: advance a batch in place from blue's action indices.
+
+    ``red_turn=None`` lets red play the greedy shooter (pure pursuit from its observation);
+    otherwise red's turns are given. ``blue_obs``/``red_obs``, if given, must hold the
+    observations of the current poses (as the previous call left them); they are updated in
+    place to those of the new poses. Returns ``(blue_fires, red_fires, blue_obs, red_obs)``.
+    Arrays must be C-contiguous, ``state`` float64, ``t`` int64, ``outcome`` int8 and
+    ``actions`` int64.
+    """
+    n = state.shape[0]
+    bf = np.zeros(n, np.bool_)
+    rf = np.zeros(n, np.bool_)
+    if blue_obs is None or red_obs is None:
+        blue_obs, red_obs = observe(state)
+    greedy = red_turn is None
+    rt = np.zeros(n, np.float64) if greedy else _vec(red_turn, n)
+    slow, fast = config.blue_speeds
+    _loop("_step_actions_loop", n)(
+        state, t, outcome, actions, rt, greedy, config.blue_turn_step, slow, fast,
+        config.red_speed, config.red_turn_limit, config.targeting_range,
+        config.targeting_half_angle, config.max_steps, bf, rf, blue_obs, red_obs)
+    return bf, rf, blue_obs, red_obs
+
+
+def observe(state) -> tuple[np.ndarray, np.ndarray]:
+    """Both sides' paper-form observations of (N, 6) states: ``(blue_obs, red_obs)``.
+
+    Blue's is blue's pose in red's frame ``(x_rel, y_rel, (hb - hr) mod 2*pi)``; red's is the
+    mirror, red's pose in blue's frame.
+    """
+    s = as_states(state)
+    n = s.shape[0]
+    blue_obs = np.empty((n, 3), np.float64)
+    red_obs = np.empty((n, 3), np.float64)
+    _loop("_observe_loop", n)(s, blue_obs, red_obs)
+    return blue_obs, red_obs
+
+
+def can_fire(state, config: EngagementConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(blue_fires, red_fires)``: who can fire on whom in (N, 6) states."""
+    s = as_states(state)
+    n = s.shape[0]
+    bf = np.zeros(n, np.bool_)
+    rf = np.zeros(n, np.bool_)
+    _loop("_can_fire_loop", n)(s, config.targeting_range, config.targeting_half_angle, bf, rf)
+    return bf, rf
+
+
+def pursuit_turn(obs, limit: float) -> np.ndarray:
+    """The greedy shooter's turn from a side's own paper-form observation ``obs[N, 3]``."""
+    o = np.ascontiguousarray(obs, dtype=np.float64).reshape(-1, 3)
+    out = np.empty(o.shape[0], np.float64)
+    _loop("_pursuit_loop", o.shape[0])(o, float(limit), out)
+    return out
+
+
+def blue_controls(actions, config: EngagementConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Blue's ``(turn, speed)`` for action indices in 0..9 (spec, "Blue's actions")."""
+    a = np.ascontiguousarray(actions, dtype=np.int64).reshape(-1)
+    turn = np.empty(a.shape[0], np.float64)
+    speed = np.empty(a.shape[0], np.float64)
+    slow, fast = config.blue_speeds
+    _loop("_blue_controls_loop", a.shape[0])(a, config.blue_turn_step, slow, fast, turn, speed)
+    return turn, speed
+
+
+def _vec(x, n: int) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (n,)))

@@ -1,0 +1,20 @@
+"""Policies: the batched protocol, scripted laws and loading."""
+
+from gs_marl.policies.base import (
+    PerObservationPolicy,
+    Policy,
+    as_policy,
+    policy_side,
+    reset_policy,
+)
+from gs_marl.policies.scripted import GreedyShooter, RandomPolicy
+
+__all__ = [
+    "GreedyShooter",
+    "PerObservationPolicy",
+    "Policy",
+    "RandomPolicy",
+    "as_policy",
+    "policy_side",
+    "reset_policy",
+]

@@ -1,0 +1,100 @@
+"""Batched play: N games from N starts, both sides driven by policies, through the kernel.
+
+This is how evaluation, training-time tests and the leaderboard play a suite: every case
+is one game of one batch, so the 80 canonical cases are one pass of at most ``max_steps``
+kernel calls.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gs_marl import kernel
+from gs_marl.config import EngagementConfig
+from gs_marl.policies.base import as_policy, reset_policy
+from gs_marl.policies.scripted import GreedyShooter
+
+
+@dataclass
+class Rollout:
+    outcome: np.ndarray  #: (N,) int8 Outcome codes
+    steps: np.ndarray  #: (N,) int64 steps played
+    final_state: np.ndarray  #: (N, 6)
+    states: np.ndarray | None = None  #: (T + 1, N, 6) world states, start first, if recorded
+    blue_actions: np.ndarray | None = None  #: (T, N) blue's actions, if recorded
+    red_actions: np.ndarray | None = None  #: (T, N) red's turns, if recorded
+
+
+def check_blue_actions(actions, n: int) -> np.ndarray:
+    """Blue's actions as int64 (n,), or a ValueError naming what is wrong."""
+    a = np.asarray(actions)
+    if a.shape != (n,):
+        a = a.reshape(-1) if a.size == n else a
+        if a.shape != (n,):
+            raise ValueError(f"blue actions must have shape ({n},), got {np.shape(actions)}")
+    if a.dtype.kind not in "iu":
+        if a.dtype.kind == "f" and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
+            a = a.astype(np.int64)
+        else:
+            raise ValueError(f"blue actions must be integers in 0..9, got dtype {a.dtype}"
+                             f" (first value {a.reshape(-1)[0]!r})")
+    bad = np.flatnonzero((a < 0) | (a > 9))
+    if bad.size:
+        raise ValueError(f"blue action out of range 0..9: {a[bad[0]]!r} (game {bad[0]})")
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def check_red_turns(turns, n: int, limit: float) -> np.ndarray:
+    """Red's turns as float64 (n,) within [-limit, +limit], or a ValueError."""
+    r = np.asarray(turns)
+    if r.size == n:
+        r = r.reshape(n)
+    if r.shape != (n,):
+        raise ValueError(f"red turns must have shape ({n},), got {np.shape(turns)}")
+    if r.dtype.kind not in "fiu":
+        raise ValueError(f"red turns must be real numbers, got dtype {r.dtype}")
+    r = r.astype(np.float64)
+    bad = np.flatnonzero(~np.isfinite(r) | (np.abs(r) > limit))
+    if bad.size:
+        raise ValueError(f"red turn out of range [-{limit:.6g}, {limit:.6g}]: {r[bad[0]]!r} "
+                         f"(game {bad[0]})")
+    return np.ascontiguousarray(r)
+
+
+def play(starts, blue, config: EngagementConfig, red=None, record: bool = False) -> Rollout:
+    """Play every start to its end. ``red=None`` is the greedy shooter of ``config``.
+
+    Both policies are ``reset()`` first and then asked for all N games every step.
+    Bad actions raise ``ValueError`` (see :func:`check_blue_actions`).
+    """
+    state = kernel.as_states(starts)
+    n = state.shape[0]
+    blue = as_policy(blue, "blue")
+    red = GreedyShooter("red", config=config) if red is None else as_policy(red, "red")
+    reset_policy(blue)
+    reset_policy(red)
+    t = np.zeros(n, np.int64)
+    outcome = np.zeros(n, np.int8)
+    bf, rf = kernel.can_fire(state, config)
+    if np.any(bf | rf):
+        i = int(np.flatnonzero(bf | rf)[0])
+        raise ValueError(f"start {i} is a firing state: {state[i].tolist()}")
+    blue_obs, red_obs = kernel.observe(state)
+    states = [state.copy()] if record else None
+    blue_log, red_log = ([], []) if record else (None, None)
+    while np.any(outcome == 0):
+        a = check_blue_actions(blue.act(blue_obs.copy()), n)
+        r = check_red_turns(red.act(red_obs.copy()), n, config.red_turn_limit)
+        kernel.step_actions_inplace(state, t, outcome, a, config, red_turn=r,
+                                    blue_obs=blue_obs, red_obs=red_obs)
+        if record:
+            states.append(state.copy())
+            blue_log.append(a)
+            red_log.append(r)
+    return Rollout(
+        outcome=outcome, steps=t, final_state=state,
+        states=np.stack(states) if record else None,
+        blue_actions=np.stack(blue_log) if record else None,
+        red_actions=np.stack(red_log) if record else None)
