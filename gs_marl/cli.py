@@ -18,13 +18,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "submit": ("gs_marl.scoring.commands", "validate a policy, score every track, update the board"),
     "board": ("gs_marl.scoring.commands", "regenerate the leaderboard README and figures"),
     "show": ("gs_marl.scoring.commands", "draw one engagement to a PNG"),
-    "plan": ("gs_marl.planning", "optimal capture times from the planner"),
 }
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = argparse.ArgumentParser(prog="gs-marl", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="gs-marl", description="gs-marl: the greedy-shooter benchmark suite")
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     wanted = argv[0] if argv and argv[0] in COMMANDS else None

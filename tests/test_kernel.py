@@ -1,0 +1,95 @@
+"""The batched kernel's own contract: purity, frozen games, serial == parallel, observations.
+
+Rules themselves are tested in test_rules.py against shared/spec/engagement.md.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from gs_marl import kernel, suites
+from gs_marl.config import make_config
+
+
+def _batch(n, seed=0):
+    cfg = make_config("reference")
+    return cfg, suites.training_starts(np.random.default_rng(seed), n, cfg)
+
+
+def test_step_is_pure_and_matches_inplace_path():
+    cfg, s0 = _batch(64)
+    before = s0.copy()
+    rng = np.random.default_rng(1)
+    actions = rng.integers(0, 10, 64)
+    turn, speed = kernel.blue_controls(actions, cfg)
+    _, red_obs = kernel.observe(s0)
+    red_turn = kernel.pursuit_turn(red_obs, cfg.red_turn_limit)
+    pure = kernel.step(s0, 0, turn, speed, red_turn, cfg)
+    np.testing.assert_array_equal(s0, before)
+    s = s0.copy()
+    t = np.zeros(64, np.int64)
+    oc = np.zeros(64, np.int8)
+    bf, rf, _, _ = kernel.step_actions_inplace(s, t, oc, actions, cfg)  # red greedy, fused
+    np.testing.assert_array_equal(s, pure.state)
+    np.testing.assert_array_equal(oc, pure.outcome)
+    np.testing.assert_array_equal(bf, pure.blue_fires)
+    np.testing.assert_array_equal(rf, pure.red_fires)
+
+
+def test_decided_games_are_frozen():
+    cfg, s0 = _batch(8)
+    oc = np.array([0, 1, 2, 3, 0, 1, 2, 3], np.int8)
+    res = kernel.step(s0, 5, 0.0, 0.1, 0.0, cfg, outcome=oc)
+    frozen = oc != 0
+    np.testing.assert_array_equal(res.state[frozen], s0[frozen])
+    np.testing.assert_array_equal(res.t[frozen], 5)
+    np.testing.assert_array_equal(res.t[~frozen], 6)
+    assert not np.array_equal(res.state[~frozen], s0[~frozen])
+
+
+def test_serial_and_parallel_loops_agree_bit_for_bit(monkeypatch):
+    cfg, s0 = _batch(1000, seed=3)
+    actions = np.random.default_rng(4).integers(0, 10, 1000)
+    results = []
+    for threshold in (10**9, 1):  # all serial, then all parallel
+        monkeypatch.setattr(kernel, "PARALLEL_THRESHOLD", threshold)
+        s, t, oc = s0.copy(), np.zeros(1000, np.int64), np.zeros(1000, np.int8)
+        bo, ro = kernel.observe(s)
+        for _ in range(30):
+            kernel.step_actions_inplace(s, t, oc, actions, cfg, blue_obs=bo, red_obs=ro)
+        results.append((s, t, oc, bo, ro))
+    for a, b in zip(*results):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_inplace_observations_equal_observe():
+    cfg, s = _batch(50, seed=5)
+    t, oc = np.zeros(50, np.int64), np.zeros(50, np.int8)
+    _, _, bo, ro = kernel.step_actions_inplace(s, t, oc, np.full(50, 7), cfg)
+    bo2, ro2 = kernel.observe(s)
+    np.testing.assert_allclose(bo, bo2, atol=1e-15)
+    np.testing.assert_allclose(ro, ro2, atol=1e-15)
+
+
+def test_wrap_matches_spec_atan2_form():
+    # spec, "One time step": wrap(a) = atan2(sin a, cos a); the kernel's arithmetic form agrees
+    a = np.random.default_rng(0).uniform(-3 * math.pi, 3 * math.pi, 10_000)
+    ours = np.array([kernel._wrap.py_func(x) for x in a])
+    np.testing.assert_allclose(ours, np.arctan2(np.sin(a), np.cos(a)), atol=2e-15)
+    assert kernel._wrap.py_func(-math.pi) == -math.pi
+
+
+def test_pursuit_reversal_tie_turns_clockwise_from_any_frame():
+    # spec, "Known facts": dead astern (cases 41-80), red's first turn is -R, whatever the
+    # frame the bearing is computed in
+    cfg = make_config("reference")
+    for k in range(8):
+        state = np.array([[0.7, 0.0, k * math.pi / 4, 0.0, 0.0, math.pi]])
+        _, red_obs = kernel.observe(state)
+        assert kernel.pursuit_turn(red_obs, cfg.red_turn_limit)[0] == -cfg.red_turn_limit
+
+
+def test_as_states_rejects_bad_shapes():
+    with pytest.raises(ValueError, match="shape"):
+        kernel.as_states(np.zeros((3, 5)))
