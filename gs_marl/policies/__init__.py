@@ -7,9 +7,23 @@ from gs_marl.policies.base import (
     policy_side,
     reset_policy,
 )
+from gs_marl.policies.pursuit import (
+    BrakeAndTurn,
+    LagPursuit,
+    LeadPursuit,
+    LeadPursuitRed,
+    ProportionalNavigation,
+    PurePursuit,
+)
 from gs_marl.policies.scripted import GreedyShooter, RandomPolicy
 
 __all__ = [
+    "BrakeAndTurn",
+    "LagPursuit",
+    "LeadPursuit",
+    "LeadPursuitRed",
+    "ProportionalNavigation",
+    "PurePursuit",
     "GreedyShooter",
     "PerObservationPolicy",
     "Policy",
