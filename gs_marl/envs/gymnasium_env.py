@@ -1,0 +1,193 @@
+"""The engagement as a single-agent Gymnasium env: blue against a scripted red.
+
+Registered as ``gs_marl/GreedyShooter-v0`` when :mod:`gs_marl` is imported::
+
+    import gymnasium as gym
+    import gs_marl  # noqa: F401  (registers the id; or use "gs_marl:gs_marl/GreedyShooter-v0")
+    env = gym.make("gs_marl/GreedyShooter-v0", preset="paper")
+    envs = gym.make_vec("gs_marl/GreedyShooter-v0", num_envs=1024,
+                        vectorization_mode="vector_entry_point")
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from gs_marl import suites
+from gs_marl.config import EngagementConfig
+from gs_marl.envs.parallel import (
+    NUM_BLUE_ACTIONS,
+    Game,
+    blue_action,
+    observation_space,
+    resolve_config,
+    reward_table,
+    start_states,
+    state_space,
+)
+from gs_marl.kernel import Outcome
+from gs_marl.policies.base import as_policy, reset_policy
+from gs_marl.policies.scripted import GreedyShooter
+from gs_marl.rollout import check_red_turns
+
+
+class GreedyShooterEnv(gym.Env):
+    """Blue (the learner) against a scripted red in the 2-D greedy-shooter engagement.
+
+    ## Description
+
+    The paper's training env (Anderson & Senapathy, 2019; rules in
+    ``shared/spec/engagement.md``). The agent flies blue; red is the greedy shooter (pure
+    pursuit, turning toward blue by at most ``red_turn_limit`` a step) unless another red
+    policy is given. Both move at once from the same pre-step poses; whoever then has the
+    other closer than ``targeting_range`` and within ``targeting_half_angle`` of its heading
+    can fire. It is a view of :class:`gs_marl.envs.parallel.GreedyShooterParallelEnv` with red
+    played for you: same spaces, starts, outcomes and arguments.
+
+    ## Action Space
+
+    ``Discrete(10)``: action ``a`` turns by ``(a % 5 - 2) * blue_turn_step`` at speed
+    ``blue_speeds[a // 5]`` (0-4 slow, 5-9 fast; 2 "slow, straight", 7 "fast, straight").
+
+    ## Observation Space
+
+    Blue's pose in red's frame (the paper form), float64 ``(3,)``:
+
+    | Num | Observation                              | Min             | Max            |
+    |-----|------------------------------------------|-----------------|----------------|
+    | 0   | blue's x in red's frame (m)              | -position_bound | position_bound |
+    | 1   | blue's y in red's frame (m)              | -position_bound | position_bound |
+    | 2   | blue's heading minus red's, mod 2*pi     | 0               | 2*pi           |
+
+    ``position_bound = max_start_separation + max_steps * (max(blue_speeds) + red_speed)``.
+    The world 6-vector ``(xb, yb, hb, xr, yr, hr)`` is ``env.unwrapped.state()``.
+
+    ## Rewards
+
+    Terminal only: 1 when blue wins, else 0 (``reward_scheme="paper"``); with
+    ``reward_scheme="zero_sum"``, +1 / -1 / 0 for a win / loss / draw.
+
+    ## Starting State
+
+    The paper's training distribution from the env's seeded generator (red at the origin,
+    uniform heading; blue at N(0, start_std^2) in x and y, uniform heading; firing starts
+    redrawn), or exactly ``options={"blue": (x, y, h), "red": (x, y, h)}`` (a firing or
+    malformed start raises ``ValueError``).
+
+    ## Episode End
+
+    1. Termination: red can fire (red wins; also when both can).
+    2. Termination: blue can fire (blue wins).
+    3. Truncation: ``max_steps`` (100) steps without a win (a draw).
+
+    ``info`` is ``{"outcome": int(gs_marl.Outcome), "step": steps played}``.
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym, gs_marl
+    >>> env = gym.make("gs_marl/GreedyShooter-v0", preset="paper", red_speed=0.12)
+
+    ```
+
+    | Parameter     | Type                        | Default       | Description                                         |
+    |---------------|-----------------------------|---------------|-----------------------------------------------------|
+    | `preset`      | str or `EngagementConfig`   | `"reference"` | `"reference"` (companion code) or `"paper"` (Table 1) |
+    | `render_mode` | str or None                 | None          | `"rgb_array"` or `"human"`                          |
+    | `red_policy`  | red policy or None          | None          | any red policy of the `gs_marl.policies` protocol; None is `GreedyShooter("red")` computed inside the kernel |
+    | `**overrides` | any `EngagementConfig` field | -            | e.g. `max_steps=200`, `reward_scheme="zero_sum"`    |
+
+    ## Vectorized environment
+
+    ``gym.make_vec("gs_marl/GreedyShooter-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+    gives :class:`gs_marl.envs.vector.GreedyShooterVectorEnv`, N games in one kernel call.
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(self, preset: str | EngagementConfig = "reference", render_mode: str | None = None,
+                 red_policy: Any = None, max_cycles: int | None = None, **overrides: Any) -> None:
+        self.config = resolve_config(preset, max_cycles, overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
+                             f"None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.action_space = spaces.Discrete(NUM_BLUE_ACTIONS)
+        self.observation_space = observation_space(self.config)
+        self.state_space = state_space(self.config)
+        # red_policy=None is the greedy shooter, computed inside the kernel's fused step
+        # (the same pursuit rule GreedyShooter.act calls, bit for bit).
+        self._fused_red = red_policy is None
+        self.red_policy = (GreedyShooter("red", config=self.config) if red_policy is None
+                           else as_policy(red_policy, "red"))
+        self._game = Game(self.config)
+        self._blue_rewards = {o: r[0] for o, r in reward_table(self.config).items()}
+        self._trail: list[np.ndarray] = []
+        self._viewer = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        start = start_states(options, self.config)  # raises before anything changes
+        super().reset(seed=seed)
+        if start is None:
+            start = suites.training_starts(self.np_random, 1, self.config)
+        self._game.start(start)
+        reset_policy(self.red_policy)
+        if self.render_mode is not None:
+            self._trail = [self._game.state[0].copy()]
+            if self.render_mode == "human":
+                self.render()
+        return self._game.blue_obs[0].copy(), {"outcome": 0, "step": 0}
+
+    def step(self, action):
+        game = self._game
+        if not game.started:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        if game.done:
+            raise RuntimeError("step() called after the episode ended: call reset() first")
+        a = blue_action(action, "action")
+        if self._fused_red:
+            outcome = game.advance(a, None)
+        else:
+            turn = check_red_turns(self.red_policy.act(game.red_obs.copy()), 1,
+                                   self.config.red_turn_limit)
+            outcome = game.advance(a, float(turn[0]))
+        if self.render_mode is not None:
+            self._trail.append(game.state[0].copy())
+            if self.render_mode == "human":
+                self.render()
+        return (game.blue_obs[0].copy(), self._blue_rewards[outcome],
+                outcome == Outcome.BLUE_WIN or outcome == Outcome.RED_WIN,
+                outcome == Outcome.DRAW, {"outcome": outcome, "step": int(game.t[0])})
+
+    def state(self) -> np.ndarray:
+        """The world 6-vector ``(xb, yb, hb, xr, yr, hr)``."""
+        return self._game.state[0].copy()
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode: pass "
+                            "render_mode='rgb_array' or 'human' to gym.make")
+            return None
+        from gs_marl import render
+
+        trail = np.array(self._trail) if self._trail else self._game.state.copy()
+        kwargs = dict(step=int(self._game.t[0]), outcome=int(self._game.outcome[0]))
+        if self.render_mode == "rgb_array":
+            return render.rgb_frame(trail, self.config, **kwargs)
+        if self._viewer is None:
+            self._viewer = render.Viewer(fps=self.metadata["render_fps"])
+        self._viewer.show(trail, self.config, **kwargs)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None

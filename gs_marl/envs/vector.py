@@ -1,0 +1,171 @@
+"""A native Gymnasium vector env: N games of blue against a scripted red, one kernel call a step."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from gs_marl import kernel, suites
+from gs_marl.config import EngagementConfig
+from gs_marl.envs.parallel import (
+    NUM_BLUE_ACTIONS,
+    observation_space,
+    resolve_config,
+    start_states,
+)
+from gs_marl.kernel import Outcome
+from gs_marl.policies.base import as_policy, reset_policy
+from gs_marl.rollout import check_red_turns
+
+
+class GreedyShooterVectorEnv(VectorEnv):
+    """``num_envs`` games of :class:`gs_marl.envs.gymnasium_env.GreedyShooterEnv`, stepped together.
+
+    Same spaces, rewards, starts and episode ends as the single env, per game; every step is
+    one call of :func:`gs_marl.kernel.step_actions_inplace` over all N games (with the
+    built-in greedy red computed inside that call).
+
+    ## Autoreset
+
+    ``AutoresetMode.NEXT_STEP`` (as Gymnasium's ``CartPoleVectorEnv``): the step that ends a
+    game returns its final observation, reward and termination/truncation; on the next
+    ``step`` that game starts afresh from the training distribution (the action given for
+    it is ignored), returning its first observation with reward 0, ``terminated`` and
+    ``truncated`` False and ``info["step"]`` 0.
+
+    ## Info
+
+    ``{"outcome": int8 (N,), "step": int64 (N,)}`` (plus Gymnasium's ``"_outcome"`` /
+    ``"_step"`` masks, all True): outcome codes of :class:`gs_marl.Outcome` and steps played.
+
+    ## Arguments
+
+    | Parameter     | Type                         | Default       | Description                                      |
+    |---------------|------------------------------|---------------|--------------------------------------------------|
+    | `num_envs`    | int                          | 1             | games stepped together                           |
+    | `preset`      | str or `EngagementConfig`    | `"reference"` | as for the single env                            |
+    | `red_policy`  | red policy or None           | None          | a batched red policy (`act(obs[N, 3]) -> turns[N]`); None is the greedy shooter inside the kernel |
+    | `**overrides` | any `EngagementConfig` field | -             | e.g. `max_steps=200`                             |
+
+    ``reset(seed=..., options={"blue": poses, "red": poses})`` with poses (3,) or (N, 3) sets
+    exact starts for all N games (validated as in the single env); later autoresets draw
+    from the training distribution of the env's generator.
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, preset: str | EngagementConfig = "reference",
+                 red_policy: Any = None, render_mode: str | None = None,
+                 max_cycles: int | None = None, **overrides: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError("GreedyShooterVectorEnv does not render; render a single "
+                             f"GreedyShooterEnv instead (got render_mode={render_mode!r})")
+        self.config = resolve_config(preset, max_cycles, overrides)
+        self.num_envs = n = int(num_envs)
+        self.render_mode = None
+        self.single_action_space = spaces.Discrete(NUM_BLUE_ACTIONS)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.single_observation_space = observation_space(self.config)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.red_policy = None if red_policy is None else as_policy(red_policy, "red")
+        self.state = np.zeros((n, 6), np.float64)
+        self.t = np.zeros(n, np.int64)
+        self.outcome = np.zeros(n, np.int8)
+        self.blue_obs = np.zeros((n, 3), np.float64)
+        self.red_obs = np.zeros((n, 3), np.float64)
+        self._prev_done = np.zeros(n, np.bool_)
+        self._started = False
+        zero_sum = self.config.reward_scheme == "zero_sum"
+        # reward of blue by outcome code (NONE, BLUE_WIN, RED_WIN, DRAW)
+        self._reward_by_outcome = np.array([0.0, 1.0, -1.0 if zero_sum else 0.0, 0.0])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        start = start_states(options, self.config, self.num_envs)  # raises before any change
+        super().reset(seed=seed)
+        if start is None:
+            start = suites.training_starts(self.np_random, self.num_envs, self.config)
+        self.state[:] = start
+        self.t[:] = 0
+        self.outcome[:] = Outcome.NONE
+        self._prev_done[:] = False
+        self._observe_all()
+        reset_policy(self.red_policy)
+        self._started = True
+        return self.blue_obs.copy(), self._info()
+
+    def _observe_all(self) -> None:
+        blue_obs, red_obs = kernel.observe(self.state)
+        self.blue_obs[:] = blue_obs
+        self.red_obs[:] = red_obs
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        n = self.num_envs
+        a = _check_actions(actions, n)
+        turns = None
+        if self.red_policy is not None:
+            turns = check_red_turns(self.red_policy.act(self.red_obs.copy()), n,
+                                    self.config.red_turn_limit)
+        # Games that ended last step are frozen in the kernel (outcome != NONE): step the
+        # rest, then restart those (NEXT_STEP autoreset).
+        kernel.step_actions_inplace(self.state, self.t, self.outcome, a, self.config,
+                                    turns, self.blue_obs, self.red_obs)
+        done_before = self._prev_done
+        if done_before.any():
+            idx = np.flatnonzero(done_before)
+            starts = suites.training_starts(self.np_random, idx.size, self.config)
+            self.state[idx] = starts
+            self.t[idx] = 0
+            self.outcome[idx] = Outcome.NONE
+            blue_obs, red_obs = kernel.observe(starts)
+            self.blue_obs[idx] = blue_obs
+            self.red_obs[idx] = red_obs
+        outcome = self.outcome
+        rewards = self._reward_by_outcome[outcome]
+        truncated = outcome == Outcome.DRAW
+        terminated = (outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN)
+        self._prev_done = terminated | truncated
+        return self.blue_obs.copy(), rewards, terminated, truncated, self._info()
+
+    def _info(self) -> dict[str, np.ndarray]:
+        mask = np.ones(self.num_envs, np.bool_)
+        return {"outcome": self.outcome.copy(), "_outcome": mask,
+                "step": self.t.copy(), "_step": mask}
+
+    def world_state(self) -> np.ndarray:
+        """The (N, 6) world states ``(xb, yb, hb, xr, yr, hr)``."""
+        return self.state.copy()
+
+
+def _check_actions(actions, n: int) -> np.ndarray:
+    """Blue's N actions as C-contiguous int64, or a clear error."""
+    a = actions
+    if type(a) is not np.ndarray:
+        try:
+            a = np.asarray(a)
+        except Exception:  # noqa: BLE001
+            raise TypeError(f"actions must be an array of {n} integers in 0..9, got {actions!r}") from None
+    if a.shape != (n,):
+        if a.size == n:
+            a = a.reshape(n)
+        else:
+            raise ValueError(f"actions must have shape ({n},), got shape {a.shape}")
+    if a.dtype.kind not in "iu":
+        raise TypeError(f"actions must be integers in 0..9, got dtype {a.dtype}")
+    if a.dtype != np.int64 or not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a, dtype=np.int64)
+    if n and (a.min() < 0 or a.max() >= NUM_BLUE_ACTIONS):
+        bad = int(np.flatnonzero((a < 0) | (a >= NUM_BLUE_ACTIONS))[0])
+        raise ValueError(f"action out of range 0..9 in game {bad}: {a[bad]!r}")
+    return a
