@@ -36,3 +36,8 @@ def _register() -> None:
 
 _register()
 __all__ += ["GYMNASIUM_ID", "PETTINGZOO_ID", "env", "parallel_env", "raw_env"]
+
+# --- submissions (leaderboard session) ---
+from gs_marl.scoring.loading import load_policy  # noqa: E402
+
+__all__ += ["load_policy"]

@@ -1,0 +1,304 @@
+"""The scoring commands: ``gs-marl evaluate``, ``submit``, ``board`` and ``show``.
+
+``evaluate SPEC [--track T | --suite FILE.csv] [--json]``  score one track, print a summary
+``submit SPEC [SPEC ...] [--quiet]``   validate, score every track, update the board
+``board [--print]``                    regenerate leaderboard/README.md and figures from the CSV
+``show SPEC --case N [--track T] --out FILE.png``   draw one engagement
+
+Every policy runs in the sandbox (:mod:`gs_marl.scoring.sandbox`); ``--no-sandbox`` plays it
+in this process instead (same checks, no memory cap: for debugging).
+
+``submit`` with several SPECs (``gs-marl submit baselines/*``) treats each on its own: a
+failed one is reported and changes nothing, the others land, and the exit status is 1 if any
+failed. Entries a shell glob brings in that are plainly not submissions (a file other than
+``.py``, a directory whose name starts with ``_`` or ``.``) are skipped with a note; any other
+directory without a ``submission.toml`` is an error, since it is most likely a submission
+missing its manifest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from gs_marl.scoring import sandbox
+from gs_marl.scoring.tracks import HEADLINE, TRACKS, csv_track, get_track
+
+DEFAULT_BOARD = "leaderboard"
+
+
+# --------------------------------------------------------------------------- shared options
+def _add_limits(p: argparse.ArgumentParser) -> None:
+    d = sandbox.Limits()
+    g = p.add_argument_group("sandbox limits")
+    g.add_argument("--call-limit", type=float, default=d.call_s, metavar="S",
+                   help=f"seconds per act() call on the whole batch (default {d.call_s:g})")
+    g.add_argument("--episode-limit", type=float, default=d.episode_s, metavar="S",
+                   help=f"seconds in act() per play of a suite (default {d.episode_s:g})")
+    g.add_argument("--memory-limit", type=float, default=d.memory_mb, metavar="MIB",
+                   help=f"MiB of address space the policy may add (default {d.memory_mb:g})")
+    g.add_argument("--no-sandbox", action="store_true",
+                   help="play in this process (same checks, no memory cap; for debugging)")
+
+
+def _limits(args) -> sandbox.Limits:
+    return sandbox.Limits(call_s=args.call_limit, episode_s=args.episode_limit,
+                          memory_mb=args.memory_limit)
+
+
+def _score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False) -> sandbox.SandboxResult:
+    """Run the sandbox (or the in-process path) with a progress bar over the plays."""
+    limits = _limits(args)
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=2 * len(tracks), desc=_short(spec), unit="play", leave=False,
+                   file=sys.stderr, disable=None)
+
+    def progress(msg):
+        if bar is None:
+            return
+        if msg[0] == "phase":
+            bar.set_postfix_str("loading" if msg[1] == "load" else msg[1])
+        elif msg[0] == "done":
+            bar.update(2)
+
+    try:
+        if getattr(args, "no_sandbox", False):
+            result = sandbox.check_and_score(spec, tracks, limits, lambda *m: progress(m), want_rows)
+        else:
+            result = sandbox.run(spec, tracks, limits, want_rows, progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    return result
+
+
+def _short(spec: str) -> str:
+    return spec if len(spec) <= 32 else "..." + spec[-29:]
+
+
+# --------------------------------------------------------------------------- evaluate
+def configure_evaluate(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", metavar="SPEC",
+                   help="package.module:attr, FILE.py[:attr], or a submission directory")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--track", default=HEADLINE, choices=list(TRACKS),
+                       help=f"track to score (default {HEADLINE})")
+    which.add_argument("--suite", metavar="FILE.csv", help="score a custom suite from a CSV file")
+    p.add_argument("--preset", default="reference", help="preset for --suite (default reference)")
+    p.add_argument("--red", default="greedy", choices=["greedy", "lead-pursuit"],
+                   help="red opponent for --suite (default greedy)")
+    p.add_argument("--json", action="store_true",
+                   help="print JSON (summary and per-case outcomes and steps) instead of a table")
+    _add_limits(p)
+
+
+def run_evaluate(args) -> int:
+    from gs_marl.scoring import evaluate
+
+    try:
+        track = csv_track(args.suite, args.preset, args.red) if args.suite else get_track(args.track)
+        track.load_suite()
+    except (OSError, ValueError) as exc:
+        print(f"gs-marl evaluate: {exc}", file=sys.stderr)
+        return 2
+    result = _score(args.spec, [track], args, quiet=args.json)
+    if not result.verdict.ok:
+        if args.json:
+            print(json.dumps({"spec": args.spec, "track": track.name,
+                              "verdict": _verdict_dict(result.verdict)}, indent=2))
+        else:
+            print(f"{args.spec}: {result.verdict}", file=sys.stderr)
+        return 1
+    rows = result.rows
+    summary = evaluate.summarize(rows).iloc[0]
+    if args.json:
+        payload = {
+            "spec": args.spec, "submission": result.submission["name"], "track": track.name,
+            "verdict": _verdict_dict(result.verdict),
+            "summary": {k: _plain(summary[k]) for k in (
+                "n", "wins", "losses", "draws", "win_rate", "win_rate_low", "win_rate_high",
+                "mean_steps_to_win", "max_steps_to_win")},
+            "stamps": {k: str(rows[k].iloc[0]) for k in (
+                "package_version", "suite_hash", "config_hash", "submission_hash")},
+            "cases": [{"case": int(c), "outcome": o, "steps": int(s), "trajectory_hash": h}
+                      for c, o, s, h in zip(rows["case"], rows["outcome"], rows["steps"],
+                                            rows["trajectory_hash"])],
+        }
+        print(json.dumps(payload, indent=2))
+        return 0
+    print(f"{result.submission['name']} on {track.name} ({track.description})")
+    print(f"  wins {summary['wins']}/{summary['n']}, losses {summary['losses']}, "
+          f"draws {summary['draws']}")
+    print(f"  win rate {summary['win_rate']:.1%} (95% CI {summary['win_rate_low']:.1%} to "
+          f"{summary['win_rate_high']:.1%})")
+    print(f"  steps to win: mean {_fmt(summary['mean_steps_to_win'], 1)}, "
+          f"max {_fmt(summary['max_steps_to_win'], 0)}")
+    print(f"  stamps: version {rows['package_version'].iloc[0]}, suite {rows['suite_hash'].iloc[0]}, "
+          f"config {rows['config_hash'].iloc[0]}, submission {rows['submission_hash'].iloc[0]}")
+    print(f"  {result.verdict}  ({result.seconds:.1f} s)")
+    return 0
+
+
+def _verdict_dict(v: sandbox.Verdict) -> dict:
+    return {"status": v.status, "message": v.message, "track": v.track, "case": v.case,
+            "step": v.step}
+
+
+def _plain(value):
+    if hasattr(value, "item"):
+        value = value.item()
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+def _fmt(value, digits: int) -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+# --------------------------------------------------------------------------- submit
+def configure_submit(p: argparse.ArgumentParser) -> None:
+    p.add_argument("specs", nargs="+", metavar="SPEC",
+                   help="submission directories (or any SPEC form); several allowed")
+    p.add_argument("--quiet", action="store_true", help="one line per submission, no progress bars")
+    p.add_argument("--board-dir", default=DEFAULT_BOARD, help=f"board directory (default {DEFAULT_BOARD})")
+    p.add_argument("--tracks", nargs="+", choices=list(TRACKS), default=list(TRACKS),
+                   metavar="TRACK", help=f"tracks to score (default all: {', '.join(TRACKS)})")
+    p.add_argument("--no-figures", action="store_true", help="skip regenerating the figures")
+    _add_limits(p)
+
+
+def classify_spec(spec: str) -> str | None:
+    """None if ``spec`` should be submitted, else the reason to skip it (glob litter)."""
+    from gs_marl.scoring.loading import find_manifest
+
+    path = Path(spec)
+    if path.is_dir():
+        if find_manifest(path) is None and path.name.startswith(("_", ".")):
+            return "not a submission directory"
+        return None
+    if path.is_file() and path.suffix != ".py":
+        return "not a submission (a file other than .py)"
+    return None
+
+
+def run_submit(args) -> int:
+    from gs_marl.scoring import board
+
+    tracks = [get_track(t) for t in args.tracks]
+    board_dir = Path(args.board_dir)
+    accepted, failed = [], []
+    for spec in args.specs:
+        reason = classify_spec(spec)
+        if reason:
+            print(f"skip {spec}: {reason}", file=sys.stderr)
+            continue
+        start = time.perf_counter()
+        result = _score(spec, tracks, args, quiet=args.quiet)
+        if not result.verdict.ok:
+            failed.append(spec)
+            print(f"FAIL {spec}: {result.verdict}", file=sys.stderr)
+            continue
+        rows = result.rows.copy()
+        rows["spec"] = _relative_spec(spec, board_dir)
+        accepted.append(rows)
+        print(_line(spec, result, rows, time.perf_counter() - start))
+    if accepted:
+        board.update(board_dir, accepted, figures=not args.no_figures)
+        print(f"board updated: {board_dir / board.RESULTS} ({len(accepted)} submission(s))")
+    if failed:
+        print(f"{len(failed)} submission(s) failed: {', '.join(failed)}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _relative_spec(spec: str, board_dir: Path) -> str:
+    """A path spec relative to the board's parent (the repository root), for README links."""
+    from gs_marl.scoring.loading import _split
+
+    path, attr = Path(spec), None
+    if not path.exists():
+        head, attr = _split(spec)
+        path = Path(head)
+        if not path.exists():
+            return spec  # package.module:attr
+    suffix = f":{attr}" if attr else ""
+    try:
+        return path.resolve().relative_to(board_dir.resolve().parent).as_posix() + suffix
+    except ValueError:
+        return str(path.resolve()) + suffix
+
+
+def _line(spec: str, result, rows, seconds: float) -> str:
+    parts = []
+    for name, g in rows.groupby("track", sort=False):
+        parts.append(f"{name} {int(g['outcome'].eq('blue_win').sum())}/{len(g)}")
+    return f"ok   {result.submission['name']} ({spec}): {', '.join(parts)}  [{seconds:.1f} s]"
+
+
+# --------------------------------------------------------------------------- board
+def configure_board(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--board-dir", default=DEFAULT_BOARD, help=f"board directory (default {DEFAULT_BOARD})")
+    p.add_argument("--print", dest="print_", action="store_true", help="print the tables")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+
+
+def run_board(args) -> int:
+    from gs_marl.scoring import board
+
+    board_dir = Path(args.board_dir)
+    with board.lock(board_dir):
+        results = board.read_results(board_dir)
+        path = board.generate(board_dir, results, figures=not args.no_figures)
+    if args.print_:
+        print(board.terminal_tables(board.board_table(results, board.read_optimal(board_dir))))
+    else:
+        print(f"wrote {path}")
+    return 0
+
+
+# --------------------------------------------------------------------------- show
+def configure_show(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", metavar="SPEC")
+    p.add_argument("--case", type=int, required=True, metavar="N", help="case number")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--track", default=HEADLINE, choices=list(TRACKS))
+    which.add_argument("--suite", metavar="FILE.csv")
+    p.add_argument("--preset", default="reference", help="preset for --suite")
+    p.add_argument("--red", default="greedy", choices=["greedy", "lead-pursuit"])
+    p.add_argument("--out", required=True, metavar="FILE.png")
+    _add_limits(p)
+
+
+def run_show(args) -> int:
+    """Score the track in the sandbox, then re-play the case from its recorded actions."""
+    from gs_marl.scoring import evaluate, figures
+
+    try:
+        track = csv_track(args.suite, args.preset, args.red) if args.suite else get_track(args.track)
+        suite = track.load_suite()
+    except (OSError, ValueError) as exc:
+        print(f"gs-marl show: {exc}", file=sys.stderr)
+        return 2
+    if args.case not in set(suite["case"]):
+        print(f"gs-marl show: track {track.name} has no case {args.case} "
+              f"(cases {suite['case'].min()}..{suite['case'].max()})", file=sys.stderr)
+        return 2
+    result = _score(args.spec, [track], args)
+    if not result.verdict.ok:
+        print(f"{args.spec}: {result.verdict}", file=sys.stderr)
+        return 1
+    row = result.rows[result.rows["case"] == args.case].iloc[0]
+    rollout = evaluate.replay_row(row, track, suite)
+    title = f"{result.submission['name']}, {track.name} case {args.case}"
+    out = figures.single_engagement(rollout.states[:, 0], int(rollout.outcome[0]),
+                                    int(rollout.steps[0]), track.config(), title, Path(args.out))
+    print(f"wrote {out}: {row['outcome']} in {row['steps']} steps")
+    return 0

@@ -1,0 +1,176 @@
+"""Batched scoring: a track's suite played as one batch, results as tidy rows.
+
+One row per episode (case) with the columns :data:`ROW_COLUMNS`; every summary is derived
+from the rows with ``groupby`` (:func:`summarize`). Each row is stamped with the package
+version, the suite's hash, the configuration's hash and the submission's content hash, and
+carries blue's actions, so the episode can be replayed from the row alone
+(:func:`replay_row`) and checked against its ``trajectory_hash``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from gs_marl import __version__, kernel, suites
+from gs_marl.kernel import Outcome
+from gs_marl.rollout import Rollout, play
+from gs_marl.scoring.tracks import Track
+
+OUTCOME_NAMES = {int(Outcome.BLUE_WIN): "blue_win", int(Outcome.RED_WIN): "red_win",
+                 int(Outcome.DRAW): "draw"}
+FINAL_COLUMNS = tuple(f"final_{f}" for f in kernel.STATE_FIELDS)
+ROW_COLUMNS = (
+    "submission", "track", "case", "outcome", "steps", *FINAL_COLUMNS, "blue_actions",
+    "trajectory_hash", "side", "red", "preset", "spec", "link", "package_version",
+    "suite_hash", "config_hash", "submission_hash",
+)
+#: Two-sided 95% normal quantile for the Wilson interval.
+Z95 = 1.959963984540054
+
+
+def play_track(policy: Any, track: Track, suite: pd.DataFrame | None = None) -> tuple[pd.DataFrame, Rollout]:
+    """Play every case of the track's suite in one batch (recorded)."""
+    suite = track.load_suite() if suite is None else suite
+    rollout = play(suites.to_states(suite), policy, track.config(), red=track.red_policy(),
+                   record=True)
+    return suite, rollout
+
+
+def trajectory_hashes(rollout: Rollout) -> list[str]:
+    """Per game: hash of its states (start to end) and blue's and red's actions."""
+    out = []
+    for i in range(rollout.outcome.shape[0]):
+        n = int(rollout.steps[i])
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(rollout.states[: n + 1, i]).tobytes())
+        h.update(np.ascontiguousarray(rollout.blue_actions[:n, i], dtype=np.int64).tobytes())
+        h.update(np.ascontiguousarray(rollout.red_actions[:n, i], dtype=np.float64).tobytes())
+        out.append(h.hexdigest()[:16])
+    return out
+
+
+def rows(suite: pd.DataFrame, rollout: Rollout, track: Track, submission: dict[str, Any],
+         hashes: list[str] | None = None) -> pd.DataFrame:
+    """Tidy per-case rows. ``submission`` is :meth:`Submission.metadata`."""
+    hashes = trajectory_hashes(rollout) if hashes is None else hashes
+    n = len(suite)
+    frame = pd.DataFrame({
+        "submission": submission["name"],
+        "track": track.name,
+        "case": suite["case"].to_numpy(np.int64),
+        "outcome": [OUTCOME_NAMES[int(o)] for o in rollout.outcome],
+        "steps": rollout.steps.astype(np.int64),
+    })
+    for j, col in enumerate(FINAL_COLUMNS):
+        frame[col] = rollout.final_state[:, j]
+    frame["blue_actions"] = [encode_actions(rollout.blue_actions[: int(rollout.steps[i]), i])
+                             for i in range(n)]
+    frame["trajectory_hash"] = hashes
+    frame["side"] = submission.get("side", "blue")
+    frame["red"] = track.red
+    frame["preset"] = track.preset
+    frame["spec"] = submission.get("spec", "")
+    frame["link"] = submission.get("link", "")
+    frame["package_version"] = __version__
+    frame["suite_hash"] = suites.suite_hash(suite)
+    frame["config_hash"] = track.config().config_hash()
+    frame["submission_hash"] = submission.get("content_hash", "")
+    return frame.loc[:, list(ROW_COLUMNS)]
+
+
+def encode_actions(actions) -> str:
+    """Blue's actions (each 0..9) as a string of digits, one per step: ``"7772..."``."""
+    return "".join(map(str, np.asarray(actions, dtype=np.int64).tolist()))
+
+
+def decode_actions(text) -> np.ndarray:
+    text = "" if _is_missing(text) else str(text)
+    return np.array([int(c) for c in text if not c.isspace()], dtype=np.int64)
+
+
+def evaluate(policy: Any, track: Track, submission: dict[str, Any] | None = None) -> pd.DataFrame:
+    """Score a policy on a track in this process (no sandbox): the tidy rows."""
+    meta = {"name": "policy", "spec": "", "side": "blue", "content_hash": "", "link": ""}
+    meta.update(submission or {})
+    suite, rollout = play_track(policy, track)
+    return rows(suite, rollout, track, meta)
+
+
+def wilson_interval(wins, n, z: float = Z95) -> tuple[np.ndarray, np.ndarray]:
+    """The Wilson score interval for a binomial proportion (vectorised)."""
+    wins = np.asarray(wins, dtype=np.float64)
+    n = np.asarray(n, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = wins / n
+        denom = 1 + z * z / n
+        centre = (p + z * z / (2 * n)) / denom
+        half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return np.clip(centre - half, 0, 1), np.clip(centre + half, 0, 1)
+
+
+def summarize(results: pd.DataFrame) -> pd.DataFrame:
+    """One row per (submission, track): wins/losses/draws of n, steps to win, win rate + CI."""
+    r = results.assign(
+        win=results["outcome"].eq("blue_win"), loss=results["outcome"].eq("red_win"),
+        draw=results["outcome"].eq("draw"),
+        win_steps=results["steps"].where(results["outcome"].eq("blue_win")))
+    g = r.groupby(["track", "submission"], sort=False)
+    out = g.agg(n=("case", "size"), wins=("win", "sum"), losses=("loss", "sum"),
+                draws=("draw", "sum"), mean_steps_to_win=("win_steps", "mean"),
+                max_steps_to_win=("win_steps", "max")).reset_index()
+    for col in ("n", "wins", "losses", "draws"):
+        out[col] = out[col].astype(np.int64)
+    out["win_rate"] = out["wins"] / out["n"]
+    low, high = wilson_interval(out["wins"], out["n"])
+    out["win_rate_low"] = low
+    out["win_rate_high"] = high
+    return out
+
+
+def rank(summary: pd.DataFrame) -> pd.DataFrame:
+    """Within each track: most wins first, then fewest mean steps to win, then name."""
+    key = summary.assign(_steps=summary["mean_steps_to_win"].fillna(math.inf))
+    key = key.sort_values(["track", "wins", "_steps", "submission"],
+                          ascending=[True, False, True, True], kind="mergesort")
+    key["rank"] = key.groupby("track").cumcount() + 1
+    return key.drop(columns="_steps").reset_index(drop=True)
+
+
+def replay_row(row: pd.Series | dict, track: Track, suite: pd.DataFrame | None = None) -> Rollout:
+    """Re-play one result row from its recorded actions against the track's red (recorded).
+
+    Red is scripted on every track, so blue's actions determine the whole episode.
+    """
+    suite = track.load_suite() if suite is None else suite
+    start = suites.to_states(suite[suite["case"] == int(row["case"])])
+    if start.shape[0] != 1:
+        raise ValueError(f"track {track.name!r} has no case {row['case']}")
+    actions = decode_actions(row["blue_actions"])
+    return play(start, _Replay(actions), track.config(), red=track.red_policy(), record=True)
+
+
+class _Replay:
+    """Blue replaying a fixed action sequence (one game)."""
+
+    side = "blue"
+
+    def __init__(self, actions: np.ndarray) -> None:
+        self.actions = actions
+        self.t = 0
+
+    def reset(self) -> None:
+        self.t = 0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        a = self.actions[self.t] if self.t < self.actions.shape[0] else 2
+        self.t += 1
+        return np.full(np.asarray(obs).reshape(-1, 3).shape[0], a, np.int64)
+
+
+def _is_missing(value) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))

@@ -1,0 +1,290 @@
+"""Turning a submission spec into a policy, with the metadata that stamps its results.
+
+A spec is one of::
+
+    package.module:attr        an importable object (or package.module: its policy/make_policy)
+    path/to/file.py            a file defining ``policy`` (an object) or ``make_policy()``
+    path/to/file.py:attr       a file and the name of the object or factory in it
+    path/to/dir                a submission directory with a ``submission.toml`` manifest
+
+ATTR is a policy object (anything with ``act``), a class or zero-argument factory that
+returns one, or a plain per-observation callable ``fn(obs[3]) -> action``, which
+:func:`gs_marl.policies.as_policy` wraps. The content hash covers the submission's files
+(the whole directory, or the one file or module), so a board row names exactly what produced it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import inspect
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gs_marl.policies.base import as_policy, check_side
+
+try:  # Python 3.11+
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - 3.10
+    import tomli as tomllib
+
+MANIFEST = "submission.toml"
+#: Names looked up in a file or module given without ``:attr``, in this order.
+DEFAULT_ATTRS = ("policy", "make_policy")
+#: Never part of a content hash: caches and editor/VCS litter.
+_IGNORED_PARTS = {"__pycache__", ".git", ".ipynb_checkpoints", ".pytest_cache"}
+_IGNORED_SUFFIXES = {".pyc", ".pyo"}
+_MANIFEST_KEYS = {"name", "authors", "side", "entry_point", "description", "link", "preset"}
+
+
+class SubmissionError(ValueError):
+    """The spec does not name a loadable submission (bad path, manifest or entry point)."""
+
+
+@dataclass
+class Submission:
+    """A loaded submission: the policy plus what the board records about it."""
+
+    policy: Any
+    name: str
+    spec: str
+    side: str = "blue"
+    content_hash: str = ""
+    kind: str = "module"  #: "directory", "file" or "module"
+    root: Path | None = None  #: the submission directory, or the file's directory
+    authors: list[str] = field(default_factory=list)
+    description: str = ""
+    link: str = ""
+    preset: str = ""
+
+    def metadata(self) -> dict[str, Any]:
+        return {"name": self.name, "spec": self.spec, "side": self.side, "kind": self.kind,
+                "content_hash": self.content_hash, "authors": list(self.authors),
+                "description": self.description, "link": self.link, "preset": self.preset}
+
+
+# --------------------------------------------------------------------------- public API
+def load_policy(spec: str | Path, side: str | None = None) -> Any:
+    """The policy a spec names, in the batched protocol (see the module docstring)."""
+    return load_submission(spec, side=side).policy
+
+
+def load_submission(spec: str | Path, side: str | None = None) -> Submission:
+    """Load a spec into a :class:`Submission` (policy, name, side, content hash, manifest)."""
+    text = str(spec)
+    path = Path(text)
+    if path.is_dir():
+        return _load_directory(path, text, side)
+    file_part, attr = _split(text)
+    if file_part.endswith(".py"):
+        file_path = Path(file_part)
+        if not file_path.is_file():
+            raise SubmissionError(f"{text}: no such file {file_path}")
+        obj = _attr_of(_import_file(file_path), attr, text)
+        sub = Submission(policy=None, name=file_path.stem, spec=text, kind="file",
+                         root=file_path.parent.resolve(), content_hash=hash_files([file_path]))
+    elif path.exists():
+        raise SubmissionError(f"{text}: not a submission (a directory with {MANIFEST}, a .py "
+                              "file, or package.module:attr)")
+    else:
+        if not _looks_like_module(file_part):
+            raise SubmissionError(f"{text}: no such file or directory, and not a "
+                                  "package.module:attr spec")
+        try:
+            module = importlib.import_module(file_part)
+        except ImportError as exc:
+            raise SubmissionError(f"{text}: cannot import {file_part!r}: {exc}") from exc
+        obj = _attr_of(module, attr, text)
+        source = getattr(module, "__file__", None)
+        digest = hash_files([Path(source)]) if source else _hash_bytes(file_part.encode())
+        sub = Submission(policy=None, name=text, spec=text, kind="module", content_hash=digest)
+    sub.policy = _instantiate(obj, text, side)
+    sub.side = check_side(getattr(sub.policy, "side", side or "blue"))
+    return sub
+
+
+def find_manifest(path: str | Path) -> Path | None:
+    """The directory's ``submission.toml``, or None."""
+    candidate = Path(path) / MANIFEST
+    return candidate if candidate.is_file() else None
+
+
+def read_manifest(directory: str | Path) -> dict[str, Any]:
+    """The validated manifest of a submission directory."""
+    directory = Path(directory)
+    manifest = directory / MANIFEST
+    if not manifest.is_file():
+        raise SubmissionError(f"{directory}: not a submission directory (no {MANIFEST})")
+    try:
+        data = tomllib.loads(manifest.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SubmissionError(f"{manifest}: not valid TOML ({exc})") from exc
+    for key in ("name", "entry_point"):
+        if not isinstance(data.get(key), str) or not data[key].strip():
+            raise SubmissionError(f"{manifest}: {key!r} is required (a non-empty string)")
+    unknown = sorted(set(data) - _MANIFEST_KEYS)
+    if unknown:
+        raise SubmissionError(f"{manifest}: unknown key {unknown[0]!r} "
+                              f"(known: {', '.join(sorted(_MANIFEST_KEYS))})")
+    side = data.get("side", "blue")
+    try:
+        check_side(side)
+    except ValueError as exc:
+        raise SubmissionError(f"{manifest}: {exc}") from None
+    authors = data.get("authors", [])
+    if isinstance(authors, str):
+        authors = [authors]
+    if not isinstance(authors, list) or not all(isinstance(a, str) for a in authors):
+        raise SubmissionError(f"{manifest}: 'authors' must be a list of strings")
+    for key in ("description", "link", "preset"):
+        if not isinstance(data.get(key, ""), str):
+            raise SubmissionError(f"{manifest}: {key!r} must be a string")
+    name = data["name"].strip()
+    if any(c in name for c in ",\n\r\"|"):
+        raise SubmissionError(f"{manifest}: name {name!r} may not contain , | quotes or newlines")
+    return {"name": name, "entry_point": data["entry_point"].strip(), "side": side,
+            "authors": authors, "description": data.get("description", ""),
+            "link": data.get("link", ""), "preset": data.get("preset", "")}
+
+
+def hash_directory(directory: str | Path) -> str:
+    """Content hash of every file under a directory (relative paths and bytes, sorted)."""
+    directory = Path(directory)
+    files = [p for p in directory.rglob("*") if p.is_file() and not _ignored(p.relative_to(directory))]
+    return hash_files(files, base=directory)
+
+
+def hash_files(files, base: Path | None = None) -> str:
+    h = hashlib.sha256()
+    for p in sorted(Path(f) for f in files):
+        label = p.relative_to(base).as_posix() if base is not None else p.name
+        data = p.read_bytes()
+        h.update(f"{label}\0{len(data)}\0".encode())
+        h.update(data)
+    return h.hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------- internals
+def _load_directory(directory: Path, spec: str, side: str | None) -> Submission:
+    meta = read_manifest(directory)
+    if side is not None and meta["side"] != side:
+        raise SubmissionError(f"{spec}: manifest says side {meta['side']!r}, {side!r} was asked for")
+    entry = meta["entry_point"]
+    file_part, attr = _split(entry)
+    if file_part.endswith(".py"):
+        target = directory / file_part
+        if not target.is_file():
+            raise SubmissionError(f"{directory / MANIFEST}: entry_point file {file_part!r} not found")
+        obj = _attr_of(_import_file(target, extra_path=directory), attr, spec)
+    else:
+        if not _looks_like_module(file_part):
+            raise SubmissionError(f"{directory / MANIFEST}: entry_point {entry!r} is neither "
+                                  "FILE.py:ATTR nor package.module:attr")
+        sys.path.insert(0, str(directory.resolve()))
+        try:
+            module = importlib.import_module(file_part)
+        except ImportError as exc:
+            raise SubmissionError(f"{spec}: cannot import {file_part!r}: {exc}") from exc
+        finally:
+            _remove_path(directory)
+        obj = _attr_of(module, attr, spec)
+    policy = _instantiate(obj, spec, meta["side"])
+    return Submission(policy=policy, name=meta["name"], spec=spec, side=meta["side"],
+                      content_hash=hash_directory(directory), kind="directory",
+                      root=directory.resolve(), authors=meta["authors"],
+                      description=meta["description"], link=meta["link"], preset=meta["preset"])
+
+
+def _split(text: str) -> tuple[str, str | None]:
+    # A Windows drive letter ("C:\\...") is not an attribute separator.
+    head, sep, tail = text.rpartition(":")
+    if not sep or not tail or "/" in tail or "\\" in tail or (len(head) == 1 and head.isalpha()):
+        return text, None
+    return head, tail
+
+
+def _looks_like_module(name: str) -> bool:
+    return bool(name) and all(part.isidentifier() for part in name.split("."))
+
+
+def _import_file(path: Path, extra_path: Path | None = None):
+    """Import a .py file under a unique module name, its directory importable meanwhile."""
+    path = path.resolve()
+    digest = hashlib.sha256(str(path).encode()).hexdigest()[:12]
+    name = f"_gs_marl_submission_{path.stem}_{digest}"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise SubmissionError(f"{path}: cannot be imported")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    directory = (extra_path or path.parent).resolve()
+    sys.path.insert(0, str(directory))
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    finally:
+        _remove_path(directory)
+    return module
+
+
+def _remove_path(directory: Path) -> None:
+    text = str(Path(directory).resolve())
+    if text in sys.path:
+        sys.path.remove(text)
+
+
+def _attr_of(module, attr: str | None, spec: str) -> Any:
+    if attr is not None:
+        obj = module
+        for part in attr.split("."):
+            if not hasattr(obj, part):
+                raise SubmissionError(f"{spec}: {getattr(module, '__name__', module)!r} has no "
+                                      f"attribute {attr!r}")
+            obj = getattr(obj, part)
+        return obj
+    for name in DEFAULT_ATTRS:
+        if hasattr(module, name):
+            return getattr(module, name)
+    raise SubmissionError(f"{spec}: defines neither {' nor '.join(DEFAULT_ATTRS)} "
+                          "(or name the object: SPEC:attr)")
+
+
+def _instantiate(obj: Any, spec: str, side: str | None) -> Any:
+    """A policy object from an object, a class, a factory or a per-observation callable."""
+    if isinstance(obj, type) or (not callable(getattr(obj, "act", None)) and callable(obj)
+                                 and _is_factory(obj)):
+        try:
+            obj = obj()
+        except Exception as exc:
+            raise SubmissionError(f"{spec}: calling the factory {obj!r} failed: "
+                                  f"{type(exc).__name__}: {exc}") from exc
+    try:
+        return as_policy(obj, side)
+    except (TypeError, ValueError) as exc:
+        raise SubmissionError(f"{spec}: {exc}") from None
+
+
+def _is_factory(fn: Any) -> bool:
+    """True for a callable needing no argument (a factory), False for ``fn(obs)``."""
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    required = [p for p in params if p.default is p.empty
+                and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return not required
+
+
+def _ignored(relative: Path) -> bool:
+    return any(part in _IGNORED_PARTS for part in relative.parts) or relative.suffix in _IGNORED_SUFFIXES
+
+
+def _hash_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()[:16]

@@ -1,0 +1,101 @@
+"""The leaderboard's tracks: a suite of starts, a configuration and the red opponent.
+
+| track | preset | suite | red |
+|---|---|---|---|
+| ``canonical`` (the headline) | reference | the 80 canonical cases | greedy shooter |
+| ``paper`` | paper | the 80 canonical cases | greedy shooter |
+| ``fair-1000`` | reference | ``suites.fair(1000, FAIR_SEED)`` | greedy shooter |
+| ``lead-pursuit`` | reference | the 80 canonical cases | lead-pursuit red |
+
+``lead-pursuit`` changes only the opponent: a policy that learned the game rather than the
+greedy shooter's habits should keep most of its canonical wins. A custom suite (CSV, see
+:func:`gs_marl.suites.load_csv`) becomes a track with :func:`csv_track`.
+
+A track is plain data (names and a path) so that it can be sent to the sandbox process and
+rebuilt there; :meth:`Track.build` makes the suite, the configuration and red.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from gs_marl import suites
+from gs_marl.config import EngagementConfig, make_config
+
+FAIR_SEED = 2019
+FAIR_SIZE = 1000
+#: Red opponents by name: "greedy" is the spec's greedy shooter (``rollout.play``'s default).
+OPPONENTS = ("greedy", "lead-pursuit")
+
+
+@dataclass(frozen=True)
+class Track:
+    name: str
+    preset: str
+    suite: str  #: "canonical", "fair:N:SEED" or "csv:PATH"
+    red: str = "greedy"
+    description: str = ""
+
+    def config(self) -> EngagementConfig:
+        return make_config(self.preset)
+
+    def load_suite(self) -> pd.DataFrame:
+        kind, _, rest = self.suite.partition(":")
+        if kind == "canonical":
+            return suites.canonical()
+        if kind == "fair":
+            n, seed = (int(v) for v in rest.split(":"))
+            return suites.fair(n, seed, config=self.config())
+        if kind == "csv":
+            return suites.load_csv(rest, config=self.config())
+        raise ValueError(f"track {self.name!r}: unknown suite {self.suite!r}")
+
+    def red_policy(self) -> Any:
+        """Red for this track; None is the greedy shooter (``rollout.play``'s default)."""
+        if self.red == "greedy":
+            return None
+        if self.red == "lead-pursuit":
+            from gs_marl.policies.pursuit import LeadPursuitRed
+
+            return LeadPursuitRed(config=self.config())
+        raise ValueError(f"track {self.name!r}: unknown red opponent {self.red!r} "
+                         f"(known: {', '.join(OPPONENTS)})")
+
+    @property
+    def is_canonical_suite(self) -> bool:
+        """True when case numbers are the spec's canonical case numbers."""
+        return self.suite == "canonical"
+
+
+TRACKS: dict[str, Track] = {t.name: t for t in (
+    Track("canonical", "reference", "canonical", description=(
+        "reference preset, the 80 canonical cases, greedy-shooter red (the headline)")),
+    Track("paper", "paper", "canonical", description=(
+        "paper preset (Table 1), the 80 canonical cases, greedy-shooter red")),
+    Track("fair-1000", "reference", f"fair:{FAIR_SIZE}:{FAIR_SEED}", description=(
+        f"reference preset, suites.fair({FAIR_SIZE}, seed={FAIR_SEED}), greedy-shooter red")),
+    Track("lead-pursuit", "reference", "canonical", red="lead-pursuit", description=(
+        "reference preset, the 80 canonical cases, lead-pursuit red (LeadPursuitRed)")),
+)}
+HEADLINE = "canonical"
+
+
+def get_track(name: str) -> Track:
+    try:
+        return TRACKS[name]
+    except KeyError:
+        raise ValueError(f"unknown track {name!r} (tracks: {', '.join(TRACKS)})") from None
+
+
+def csv_track(path: str | Path, preset: str = "reference", red: str = "greedy") -> Track:
+    """A track from a suite CSV: named ``csv:<file stem>``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"suite file not found: {path}")
+    make_config(preset)  # validates the preset name early
+    return Track(f"csv:{path.stem}", preset, f"csv:{path.resolve()}", red=red,
+                 description=f"{preset} preset, suite {path}, {red} red")
