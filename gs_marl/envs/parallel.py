@@ -120,7 +120,7 @@ def red_turn(value: Any, limit: float, who: str = RED) -> float:
         r = float(arr.reshape(()))
     if not -limit <= r <= limit:  # also false for NaN
         raise ValueError(f"{who}: turn must be a finite number in [-{limit!r}, {limit!r}] "
-                         f"(the red_turn_limit), got {value!r}")
+                         f"(the red_turn_limit), got {r!r}")
     return r
 
 
@@ -152,7 +152,7 @@ def start_states(options: Any, config: EngagementConfig, n: int = 1) -> np.ndarr
             raise ValueError(f"options[{side!r}] must be (x, y, heading) numbers, got {raw!r}") from None
         if pose.shape == (3,):
             pose = np.broadcast_to(pose, (n, 3))
-        elif n == 1 or pose.shape != (n, 3):
+        elif pose.shape != (n, 3):
             want = "(3,)" if n == 1 else f"(3,) or ({n}, 3)"
             raise ValueError(f"options[{side!r}] must have shape {want} (x, y, heading), "
                              f"got shape {pose.shape}: {raw!r}")
