@@ -63,19 +63,28 @@ def draw(ax, trail, config: EngagementConfig, step: int | None = None, outcome: 
     ax.set_title(text, fontsize=9)
 
 
+class FrameRenderer:
+    """Draws frames on one reused Agg figure (cheaper than a new figure per frame)."""
+
+    def __init__(self, size: int = 400) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        dpi = 100
+        self.fig = Figure(figsize=(size / dpi, size / dpi), dpi=dpi)
+        self.canvas = FigureCanvasAgg(self.fig)
+        self.ax = self.fig.add_axes((0.1, 0.08, 0.86, 0.84))
+
+    def frame(self, trail, config: EngagementConfig, **kwargs) -> np.ndarray:
+        draw(self.ax, trail, config, **kwargs)
+        self.canvas.draw()
+        return np.array(np.asarray(self.canvas.buffer_rgba())[:, :, :3])
+
+
 def rgb_frame(trail, config: EngagementConfig, step: int | None = None, outcome: int = 0,
               size: int = 400, title: str | None = None) -> np.ndarray:
     """A ``(size, size, 3)`` uint8 frame of the engagement (no window)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    dpi = 100
-    fig = Figure(figsize=(size / dpi, size / dpi), dpi=dpi)
-    canvas = FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.1, 0.08, 0.86, 0.84))
-    draw(ax, trail, config, step=step, outcome=outcome, title=title)
-    canvas.draw()
-    return np.ascontiguousarray(np.asarray(canvas.buffer_rgba())[:, :, :3])
+    return FrameRenderer(size).frame(trail, config, step=step, outcome=outcome, title=title)
 
 
 def save_png(path, trail, config: EngagementConfig, **kwargs) -> None:
@@ -102,7 +111,8 @@ class Viewer:
         draw(self.ax, trail, config, **kwargs)
         self.fig.canvas.draw_idle()
         self.fig.canvas.flush_events()
-        plt.pause(1.0 / self.fps)
+        if plt.get_backend().lower() != "agg":  # headless (Agg): nothing to wait for
+            plt.pause(1.0 / self.fps)
 
     def close(self) -> None:
         if self.fig is not None:

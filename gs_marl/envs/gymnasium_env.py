@@ -132,6 +132,7 @@ class GreedyShooterEnv(gym.Env):
         self._blue_rewards = {o: r[0] for o, r in reward_table(self.config).items()}
         self._trail: list[np.ndarray] = []
         self._viewer = None
+        self._frames = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         start = start_states(options, self.config)  # raises before anything changes
@@ -181,7 +182,9 @@ class GreedyShooterEnv(gym.Env):
         trail = np.array(self._trail) if self._trail else self._game.state.copy()
         kwargs = dict(step=int(self._game.t[0]), outcome=int(self._game.outcome[0]))
         if self.render_mode == "rgb_array":
-            return render.rgb_frame(trail, self.config, **kwargs)
+            if self._frames is None:
+                self._frames = render.FrameRenderer()
+            return self._frames.frame(trail, self.config, **kwargs)
         if self._viewer is None:
             self._viewer = render.Viewer(fps=self.metadata["render_fps"])
         self._viewer.show(trail, self.config, **kwargs)

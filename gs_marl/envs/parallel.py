@@ -343,6 +343,7 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
         self._np_random_seed: int | None = None
         self._trail: list[np.ndarray] = []
         self._viewer = None
+        self._frames = None
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -452,7 +453,9 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
 
         trail = np.array(self._trail) if self._trail else self._game.state.copy()
         if mode == "rgb_array":
-            return render.rgb_frame(trail, self.config, step=self.steps, outcome=self.outcome)
+            if self._frames is None:
+                self._frames = render.FrameRenderer()
+            return self._frames.frame(trail, self.config, step=self.steps, outcome=int(self.outcome))
         if self._viewer is None:
             self._viewer = render.Viewer(fps=self.metadata["render_fps"])
         self._viewer.show(trail, self.config, step=self.steps, outcome=self.outcome)

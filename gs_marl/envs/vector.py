@@ -35,7 +35,9 @@ class GreedyShooterVectorEnv(VectorEnv):
     game returns its final observation, reward and termination/truncation; on the next
     ``step`` that game starts afresh from the training distribution (the action given for
     it is ignored), returning its first observation with reward 0, ``terminated`` and
-    ``truncated`` False and ``info["step"]`` 0.
+    ``truncated`` False and ``info["step"]`` 0. Restarts are drawn from ``np_random`` in
+    batches (at least ``max(num_envs, 1024)`` at a time) and handed out in order, so a seeded
+    env replays exactly.
 
     ## Info
 
@@ -85,6 +87,7 @@ class GreedyShooterVectorEnv(VectorEnv):
         self.red_obs = np.zeros((n, 3), np.float64)
         self._prev_done = np.zeros(n, np.bool_)
         self._started = False
+        self._clear_pool()
         zero_sum = self.config.reward_scheme == "zero_sum"
         # reward of blue by outcome code (NONE, BLUE_WIN, RED_WIN, DRAW)
         self._reward_by_outcome = np.array([0.0, 1.0, -1.0 if zero_sum else 0.0, 0.0])
@@ -98,10 +101,16 @@ class GreedyShooterVectorEnv(VectorEnv):
         self.t[:] = 0
         self.outcome[:] = Outcome.NONE
         self._prev_done[:] = False
+        self._clear_pool()
         self._observe_all()
         reset_policy(self.red_policy)
         self._started = True
         return self.blue_obs.copy(), self._info()
+
+    def _clear_pool(self) -> None:
+        self._pool = np.empty((0, 6))
+        self._pool_blue_obs = self._pool_red_obs = np.empty((0, 3))
+        self._pool_pos = 0
 
     def _observe_all(self) -> None:
         blue_obs, red_obs = kernel.observe(self.state)
@@ -124,11 +133,10 @@ class GreedyShooterVectorEnv(VectorEnv):
         done_before = self._prev_done
         if done_before.any():
             idx = np.flatnonzero(done_before)
-            starts = suites.training_starts(self.np_random, idx.size, self.config)
+            starts, blue_obs, red_obs = self._draw_starts(idx.size)
             self.state[idx] = starts
             self.t[idx] = 0
             self.outcome[idx] = Outcome.NONE
-            blue_obs, red_obs = kernel.observe(starts)
             self.blue_obs[idx] = blue_obs
             self.red_obs[idx] = red_obs
         outcome = self.outcome
@@ -137,6 +145,28 @@ class GreedyShooterVectorEnv(VectorEnv):
         terminated = (outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN)
         self._prev_done = terminated | truncated
         return self.blue_obs.copy(), rewards, terminated, truncated, self._info()
+
+    def _draw_starts(self, k: int):
+        """k starts from the training distribution, with their observations.
+
+        Drawn from ``np_random`` in batches of at least ``max(num_envs, 1024)`` and handed out
+        in order, so a handful of finished games per step does not cost a kernel call each.
+        """
+        parts = []
+        while k > 0:
+            if self._pool_pos >= self._pool.shape[0]:
+                m = max(self.num_envs, 1024)
+                self._pool = suites.training_starts(self.np_random, m, self.config)
+                self._pool_blue_obs, self._pool_red_obs = kernel.observe(self._pool)
+                self._pool_pos = 0
+            lo = self._pool_pos
+            hi = min(lo + k, self._pool.shape[0])
+            parts.append((self._pool[lo:hi], self._pool_blue_obs[lo:hi], self._pool_red_obs[lo:hi]))
+            self._pool_pos = hi
+            k -= hi - lo
+        if len(parts) == 1:
+            return parts[0]
+        return tuple(np.concatenate(col) for col in zip(*parts))
 
     def _info(self) -> dict[str, np.ndarray]:
         mask = np.ones(self.num_envs, np.bool_)
