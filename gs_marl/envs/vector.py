@@ -25,9 +25,40 @@ from gs_marl.rollout import check_red_turns
 class GreedyShooterVectorEnv(VectorEnv):
     """``num_envs`` games of :class:`gs_marl.envs.gymnasium_env.GreedyShooterEnv`, stepped together.
 
-    Same spaces, rewards, starts and episode ends as the single env, per game; every step is
-    one call of :func:`gs_marl.kernel.step_actions_inplace` over all N games (with the
-    built-in greedy red computed inside that call).
+    ## Description
+
+    N independent engagements of blue against the greedy shooter (or ``red_policy``); every
+    step is one call of :func:`gs_marl.kernel.step_actions_inplace` over all N games, with the
+    built-in greedy red computed inside that call. Per game it is exactly the single env
+    (the tests compare them step for step).
+
+    ## Action Space
+
+    ``MultiDiscrete([10] * N)`` (batched ``Discrete(10)``): blue's action per game, as in the
+    single env (``a % 5`` picks the turn, ``a // 5`` the speed).
+
+    ## Observation Space
+
+    ``(N, 3)`` float64, row i blue's pose in red's frame in game i:
+
+    | Num | Observation                           | Min             | Max            |
+    |-----|---------------------------------------|-----------------|----------------|
+    | 0   | blue's x in red's frame (m)           | -position_bound | position_bound |
+    | 1   | blue's y in red's frame (m)           | -position_bound | position_bound |
+    | 2   | blue's heading minus red's, mod 2*pi  | 0               | 2*pi           |
+
+    ## Rewards
+
+    Per game, terminal only: 1 for a blue win (``paper``), or +1 / -1 / 0 (``zero_sum``).
+
+    ## Starting State
+
+    Each game from the paper's training distribution drawn from the env's generator, or the
+    exact poses of ``reset(options=...)`` (below).
+
+    ## Episode End
+
+    Per game: termination on a win (red's when both can fire), truncation at ``max_steps``.
 
     ## Autoreset
 
