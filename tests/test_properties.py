@@ -4,7 +4,7 @@ world, and the vector env is N single envs, step for step."""
 import math
 
 import numpy as np
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 import gs_marl
@@ -48,7 +48,7 @@ def _assert_obs_close(a, b):
 @given(preset=st.sampled_from(["reference", "paper"]), red_heading=angles,
        distance=st.floats(0.3, 2.0), bearing=angles, blue_heading=angles,
        theta=angles, tx=st.floats(-5, 5), ty=st.floats(-5, 5),
-       actions=st.lists(st.integers(0, 9), min_size=1, max_size=100))
+       actions=st.lists(st.integers(0, 9), min_size=1, max_size=30))
 def test_rigid_motion_changes_no_observation_and_no_outcome(
         preset, red_heading, distance, bearing, blue_heading, theta, tx, ty, actions):
     cfg = gs_marl.make_config(preset)
@@ -68,19 +68,23 @@ def test_rigid_motion_changes_no_observation_and_no_outcome(
         obs_b = None
     assert (obs_a is None) == (obs_b is None)
     if obs_a is None:
+        event("firing start")
         return
     _assert_obs_close(obs_a, obs_b)
-    for action in actions:
+    for k in range(cfg.max_steps):  # whole episodes: the drawn actions, repeated
+        action = actions[k % len(actions)]
         obs_a, ra, ta, ua, info_a = a.step(action)
         obs_b, rb, tb, ub, info_b = b.step(action)
         if info_a["outcome"] != info_b["outcome"]:
             # only a measure-zero boundary case may differ
             assert not _robust(a.state(), cfg) or not _robust(b.state(), cfg)
+            event("boundary case")
             return
         _assert_obs_close(obs_a, obs_b)
         assert (ra, ta, ua, info_a) == (rb, tb, ub, info_b)
         if ta or ua:
             break
+    event(f"outcome {info_a['outcome']}")
 
 
 def _compare_vector_with_singles(n, start_seed, action_seed, preset, explicit_red, steps=100):
