@@ -1,6 +1,7 @@
 """Validation and scoring in a separate process, under limits: a bad policy gets a verdict.
 
-The runner starts one child process per submission (multiprocessing, ``spawn``) that loads
+The runner starts one child process per submission (multiprocessing, ``forkserver`` or
+``spawn``: a fresh interpreter, never a fork of the runner) that loads
 the policy and plays each requested track twice through :func:`gs_marl.rollout.play`, every
 ``act`` call going through a guard. The verdicts:
 
@@ -25,9 +26,11 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing as mp
 import signal
+import sys
 import time
 import traceback
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -46,6 +49,7 @@ class Limits:
     episode_s: float = 60.0  #: all ``act`` calls of one play of a suite
     memory_mb: float = 4096  #: address space the child may add once started
     load_s: float = 120.0  #: importing and building the policy
+    grace_s: float = GRACE_S  #: the parent's allowance beyond a phase's limit before it kills
 
 
 @dataclass
@@ -272,7 +276,10 @@ def _where(exc: BaseException | None) -> str:
     tb = traceback.extract_tb(exc.__traceback__)
     if not tb:
         return ""
-    frame = tb[-1]
+    # Prefer the submission's own code over library frames (torch, numpy, gs_marl.scoring).
+    library = (sys.prefix, sys.base_prefix, str(Path(__file__).parent))
+    own = [f for f in tb if not f.filename.startswith(library)]
+    frame = (own or tb)[-1]
     return f" [{frame.filename}:{frame.lineno}]"
 
 
@@ -315,16 +322,40 @@ def _cap_memory(memory_mb: float) -> None:
 
 
 # --------------------------------------------------------------------------- the parent
+def _context():
+    """A fresh-interpreter start method: ``forkserver`` where there is one (a clean server
+    process that has imported gs_marl once forks each child, so a child starts in well
+    under a second), else ``spawn``. Never plain ``fork``: the child must not inherit the
+    runner's state."""
+    if "forkserver" in mp.get_all_start_methods():
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["gs_marl.scoring.sandbox", "gs_marl.scoring.evaluate"])
+        return ctx
+    return mp.get_context("spawn")
+
+
+def _absolute(spec: str) -> str:
+    """Path specs made absolute: the child's working directory is not guaranteed."""
+    from gs_marl.scoring.loading import _split
+
+    if Path(spec).exists():
+        return str(Path(spec).resolve())
+    head, attr = _split(spec)
+    if attr and Path(head).exists():
+        return f"{Path(head).resolve()}:{attr}"
+    return spec
+
+
 def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool = True,
         progress: Callable[[tuple], None] | None = None) -> SandboxResult:
     """Validate (and score) ``spec`` on ``tracks`` in a child process; never raises for the
     policy's faults. ``progress`` receives the child's ``("phase", name, limit)`` and
     ``("done", track, n)`` messages."""
     start = time.monotonic()
-    ctx = mp.get_context("spawn")
+    ctx = _context()
     receiver, sender = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child_main, name=f"gs-marl-sandbox[{spec}]", daemon=True,
-                       args=(sender, str(spec), [dataclasses.asdict(t) for t in tracks],
+                       args=(sender, _absolute(str(spec)), [dataclasses.asdict(t) for t in tracks],
                              dataclasses.asdict(limits), want_rows))
     proc.start()
     sender.close()
@@ -352,7 +383,7 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
                 continue
             if msg[0] == "phase":
                 phase = msg[1]
-                deadline = time.monotonic() + float(msg[2]) + GRACE_S
+                deadline = time.monotonic() + float(msg[2]) + limits.grace_s
             elif msg[0] == "result":
                 result = msg[1]
             if progress is not None and msg[0] != "result":
@@ -364,6 +395,10 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
             proc.kill()
             proc.join(5.0)
         receiver.close()
+    if result.submission is not None:
+        result.submission["spec"] = str(spec)
+        if result.rows is not None:
+            result.rows["spec"] = str(spec)
     result.seconds = time.monotonic() - start
     return result
 
