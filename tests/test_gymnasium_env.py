@@ -78,3 +78,20 @@ def test_docstring_sections():
                     "## Starting State", "## Episode End", "## Arguments", "## Version History"):
         assert section in doc
     assert "| Num |" in doc
+
+
+def test_human_render_returns_none_and_closes(tmp_path):
+    env = GreedyShooterEnv(render_mode="human")
+    env.reset(seed=0)
+    env.step(7)
+    assert env.render() is None
+    env.close()
+    from gs_marl import render
+
+    rgb = GreedyShooterEnv(render_mode="rgb_array")
+    rgb.reset(seed=0)
+    rgb.step(7)
+    frame = rgb.render()
+    assert frame.shape == (400, 400, 3) and frame.dtype == np.uint8
+    render.save_png(tmp_path / "game.png", np.array([rgb.state()]), rgb.config)
+    assert (tmp_path / "game.png").stat().st_size > 0
