@@ -32,29 +32,42 @@ def _axes_limits(trail: np.ndarray, config: EngagementConfig) -> tuple[float, fl
 
 def draw(ax, trail, config: EngagementConfig, step: int | None = None, outcome: int = 0,
          title: str | None = None) -> None:
-    """Draw an engagement on a matplotlib Axes (cleared first)."""
+    """Draw an engagement on a matplotlib Axes.
+
+    The first call on an Axes creates the artists; later calls move them (much cheaper than
+    clearing and redrawing the axes), so one Axes can show a whole game frame by frame.
+    """
     from matplotlib.patches import Polygon, Wedge
 
     trail = np.asarray(trail, dtype=np.float64).reshape(-1, 6)
-    ax.clear()
+    artists = getattr(ax, "_gs_marl_artists", None)
+    if artists is None:
+        ax.set_aspect("equal")
+        ax.grid(True, color="#dddddd", linewidth=0.5)
+        artists = []
+        for color, label in ((BLUE_COLOR, "blue_0"), (RED_COLOR, "red_0")):
+            (line,) = ax.plot([], [], color=color, linewidth=1.0, alpha=0.6)
+            wedge = ax.add_patch(Wedge((0, 0), 1.0, 0, 1, color=color, alpha=0.18))
+            body = ax.add_patch(Polygon(np.zeros((3, 2)), closed=True, color=color, label=label))
+            artists.append((line, wedge, body))
+        ax.legend(loc="upper right", fontsize=7)
+        ax._gs_marl_artists = artists
     x0, x1, y0, y1 = _axes_limits(trail, config)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
-    ax.set_aspect("equal")
-    ax.grid(True, color="#dddddd", linewidth=0.5)
     size = 0.035 * (x1 - x0)
     half_deg = math.degrees(config.targeting_half_angle)
-    for offset, color, label in ((0, BLUE_COLOR, "blue_0"), (3, RED_COLOR, "red_0")):
-        ax.plot(trail[:, offset], trail[:, offset + 1], color=color, linewidth=1.0, alpha=0.6)
+    for offset, (line, wedge, body) in zip((0, 3), artists):
+        line.set_data(trail[:, offset], trail[:, offset + 1])
         x, y, h = trail[-1, offset:offset + 3]
-        ax.add_patch(Wedge((x, y), config.targeting_range, math.degrees(h) - half_deg,
-                           math.degrees(h) + half_deg, color=color, alpha=0.18))
+        wedge.set_center((x, y))
+        wedge.set_radius(config.targeting_range)
+        wedge.set_theta1(math.degrees(h) - half_deg)
+        wedge.set_theta2(math.degrees(h) + half_deg)
         c, s = math.cos(h), math.sin(h)
-        nose = (x + 1.2 * size * c, y + 1.2 * size * s)
-        left = (x - size * c - 0.6 * size * s, y - size * s + 0.6 * size * c)
-        right = (x - size * c + 0.6 * size * s, y - size * s - 0.6 * size * c)
-        ax.add_patch(Polygon([nose, left, right], closed=True, color=color, label=label))
-    ax.legend(loc="upper right", fontsize=7)
+        body.set_xy([(x + 1.2 * size * c, y + 1.2 * size * s),
+                     (x - size * c - 0.6 * size * s, y - size * s + 0.6 * size * c),
+                     (x - size * c + 0.6 * size * s, y - size * s - 0.6 * size * c)])
     text = title or ""
     if step is not None:
         text = f"{text}  step {step}".strip()
