@@ -1,0 +1,95 @@
+"""Compliance checks for users: will my policy be accepted, does my configuration's env pass?
+
+``check_policy(spec)`` runs exactly the validation ``gs-marl submit`` runs (the sandbox: load,
+play each track twice, check every action and the time and memory limits) and returns the
+:class:`~gs_marl.scoring.sandbox.Verdict`; ``assert_policy_valid(spec)`` raises on anything
+but VALID. ``check_env(config)`` runs the env API battery (PettingZoo's ``parallel_api_test``
+and ``api_test``, Gymnasium's ``check_env``, and a native vector env round) on any
+configuration.
+
+The pytest plugin (registered through the ``pytest11`` entry point as ``gs_marl``) adds
+``pytest --gs-policy SPEC`` and the fixtures ``gs_policy_spec`` (the SPEC; the test is
+skipped without the option) and ``gs_policy`` (the loaded policy), so a submission's own
+tests can say::
+
+    from gs_marl.testing import assert_policy_valid
+
+    def test_accepted(gs_policy_spec):
+        assert_policy_valid(gs_policy_spec, tracks=["canonical"])
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+from gs_marl.config import EngagementConfig, make_config
+
+
+def check_policy(spec: str, tracks: Sequence[str] | None = None, limits=None,
+                 sandboxed: bool = True):
+    """The submit validation of ``spec``: a Verdict (``.ok``, ``.status``, ``.message``,
+    ``.track``, ``.case``, ``.step``). ``tracks`` defaults to every board track, as submit."""
+    from gs_marl.scoring import sandbox
+    from gs_marl.scoring.tracks import TRACKS, get_track
+
+    chosen = [get_track(t) for t in (tracks if tracks is not None else list(TRACKS))]
+    limits = limits or sandbox.Limits()
+    if sandboxed:
+        return sandbox.run(str(spec), chosen, limits, want_rows=False).verdict
+    return sandbox.check_and_score(str(spec), chosen, limits, want_rows=False).verdict
+
+
+def assert_policy_valid(spec: str, tracks: Sequence[str] | None = None, limits=None) -> None:
+    """Raise AssertionError with the verdict unless ``spec`` would be accepted."""
+    verdict = check_policy(spec, tracks, limits)
+    if not verdict.ok:
+        raise AssertionError(f"{spec} would be rejected: {verdict}")
+
+
+def _config(config: Any, overrides: dict) -> EngagementConfig:
+    if isinstance(config, dict):
+        return make_config("reference", **{**config, **overrides})
+    return make_config(config, **overrides)
+
+
+def check_env(config: str | EngagementConfig | dict = "reference", num_cycles: int = 200,
+              **overrides: Any) -> list[str]:
+    """Run the env API battery on a configuration; return the names of the checks passed.
+
+    ``config`` is a preset name, an :class:`EngagementConfig` or a dict of fields (over the
+    reference preset); ``overrides`` are more fields. Raises the failing check's error.
+    """
+    import gymnasium as gym
+    import numpy as np
+    from gymnasium.utils.env_checker import check_env as gym_check_env
+    from pettingzoo.test import api_test, parallel_api_test
+
+    import gs_marl
+
+    cfg = _config(config, overrides)
+    passed = []
+    parallel_api_test(gs_marl.parallel_env(preset=cfg), num_cycles=num_cycles)
+    passed.append("pettingzoo.parallel_api_test")
+    api_test(gs_marl.env(preset=cfg), num_cycles=num_cycles)
+    passed.append("pettingzoo.api_test")
+    env = gym.make(gs_marl.GYMNASIUM_ID, preset=cfg)
+    try:
+        gym_check_env(env.unwrapped, skip_render_check=True)
+    finally:
+        env.close()
+    passed.append("gymnasium.check_env")
+    venv = gym.make_vec(gs_marl.GYMNASIUM_ID, num_envs=8, vectorization_mode="vector_entry_point",
+                        preset=cfg)
+    try:
+        obs, _ = venv.reset(seed=0)
+        assert venv.observation_space.contains(obs), "vector env: reset observation out of space"
+        venv.action_space.seed(0)
+        for _ in range(min(num_cycles, cfg.max_steps + 2)):
+            obs, rew, term, trunc, _ = venv.step(venv.action_space.sample())
+            assert obs.shape == (8, 3) and rew.shape == (8,), "vector env: wrong batch shapes"
+            assert np.all(np.isfinite(obs)), "vector env: non-finite observation"
+            assert venv.observation_space.contains(obs), "vector env: observation out of space"
+    finally:
+        venv.close()
+    passed.append("vector env round")
+    return passed

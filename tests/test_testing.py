@@ -1,0 +1,46 @@
+"""gs_marl.testing and the pytest plugin: the checks users run on their own work."""
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from gs_marl import make_config
+from gs_marl.testing import assert_policy_valid, check_env, check_policy
+
+pytest_plugins = ["pytester"]
+
+
+def test_check_policy_is_the_submit_validation(tmp_path):
+    assert check_policy("baselines/pure_pursuit", tracks=["canonical"]).ok
+    bad = tmp_path / "bad.py"
+    bad.write_text("import numpy as np\n"
+                   "def policy(obs):\n    return np.nan\n")
+    verdict = check_policy(str(bad), tracks=["canonical"], sandboxed=False)
+    assert verdict.status == "INVALID" and verdict.case == 1
+    with pytest.raises(AssertionError, match="would be rejected: INVALID"):
+        assert_policy_valid(str(bad), tracks=["canonical"])
+
+
+def test_check_env_on_a_custom_configuration():
+    cfg = make_config("paper", red_speed=0.12, max_steps=30, reward_scheme="zero_sum")
+    passed = check_env(cfg, num_cycles=60)
+    assert passed == ["pettingzoo.parallel_api_test", "pettingzoo.api_test",
+                      "gymnasium.check_env", "vector env round"]
+    assert check_env({"targeting_range": 0.3}, num_cycles=20, max_steps=10)
+
+
+def test_pytest_plugin_option_and_fixtures(pytester):
+    pytester.makepyfile(test_mine=textwrap.dedent("""
+        def test_loaded(gs_policy, gs_policy_spec):
+            assert gs_policy_spec.endswith("pure_pursuit")
+            assert gs_policy.act([[0.5, 0.0, 0.0]]).shape == (1,)
+
+        def test_valid(gs_policy_valid):
+            assert gs_policy_valid.ok
+    """))
+    spec = str(Path(__file__).resolve().parents[1] / "baselines" / "pure_pursuit")
+    result = pytester.runpytest("--gs-policy", spec, "-p", "no:cacheprovider")
+    result.assert_outcomes(passed=2)
+    skipped = pytester.runpytest("-p", "no:cacheprovider")
+    skipped.assert_outcomes(skipped=2)
