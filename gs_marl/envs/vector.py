@@ -170,11 +170,11 @@ class GreedyShooterVectorEnv(VectorEnv):
             self.outcome[idx] = Outcome.NONE
             self.blue_obs[idx] = blue_obs
             self.red_obs[idx] = red_obs
-        outcome = self.outcome
+        outcome = self.outcome  # restarted games are back to NONE: set means "ended now"
         rewards = self._reward_by_outcome[outcome]
         truncated = outcome == Outcome.DRAW
         terminated = (outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN)
-        self._prev_done = terminated | truncated
+        self._prev_done = outcome != Outcome.NONE
         return self.blue_obs.copy(), rewards, terminated, truncated, self._info()
 
     def _draw_starts(self, k: int):
