@@ -1,0 +1,450 @@
+"""DQN for blue against the greedy shooter, in one file (CleanRL's ``dqn.py`` is the model).
+
+Reading order: the hyperparameters (:class:`Args`, one line of help each; the defaults are
+the best recipe measured, :func:`paper_args` is the paper's setup), the features and the
+Q-network, the replay buffer with n-step returns, the epsilon schedule, the loss and the
+soft target update, evaluation, and :func:`train`, the loop, top to bottom.
+
+What this trainer uses that the paper's did not:
+
+* the vectorised kernel: ``num_games`` engagements advance together through
+  ``gs_marl.kernel.step_actions_inplace`` (red plays the greedy shooter inside the kernel),
+  and finished games are restarted from ``gs_marl.suites.training_starts`` here;
+* batched evaluation: a whole suite is one ``gs_marl.rollout.play`` call;
+* model selection on a *validation* suite, ``suites.fair(validation_size, validation_seed)``;
+  the canonical 80 cases are the test, scored at every evaluation for the log and never
+  used to choose a checkpoint (the paper's protocol, testing every 25k steps on the 80
+  cases and stopping at the first 80/80, selects on the test; ``stop_at_test`` reproduces it).
+
+Rewards are the paper's: 1 when blue wins, 0 otherwise, at the end only. A draw (the time
+limit) is a truncation: the observation holds no clock, so its value is bootstrapped.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import random
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from gs_marl import kernel, rollout, suites
+from gs_marl.config import EngagementConfig, make_config
+
+
+# ===================================================================== hyperparameters
+@dataclass
+class Args:
+    seed: int = 0
+    """seed of numpy, torch and the training starts"""
+    preset: str = "reference"
+    """engagement preset to train on (gs_marl.config.PRESETS)"""
+    total_steps: int = 2_000_000
+    """stop after this many env transitions (all games together)"""
+    budget_seconds: float = 0.0
+    """stop after this many wall-clock seconds (0: no time limit)"""
+    num_games: int = 64
+    """engagements stepped together by the vectorised kernel"""
+    features: str = "polar"
+    """network input: 'raw' (x, y, th), 'cartesian' (x, y, cos th, sin th), 'polar' (+ range, both aim errors)"""
+    hidden: tuple[int, ...] = (256, 256, 256)
+    """hidden layer widths of the Q-network (ReLU)"""
+    dueling: bool = False
+    """dueling head: Q = V + A - mean(A)"""
+    learning_rate: float = 5e-4
+    """Adam learning rate at the start"""
+    lr_final_fraction: float = 0.1
+    """learning rate decays linearly to this fraction of the start ..."""
+    lr_decay_steps: int = 600_000
+    """... over this many env transitions, then stays there"""
+    weight_decay: float = 0.0
+    """L2 weight decay of Adam (the paper: 1e-5)"""
+    gamma: float = 0.9
+    """discount factor; with a terminal-only reward, Q(s, a) ~ gamma ** (steps to win - 1)"""
+    n_step: int = 3
+    """n-step returns"""
+    double_q: bool = True
+    """double DQN target: the online net picks the next action, the target net values it"""
+    loss: str = "huber"
+    """TD loss: 'huber' (smooth L1) or 'mse'"""
+    advantage_alpha: float = 0.0
+    """advantage learning (Bellemare et al. 2016): subtract alpha * (max_b Q'(s, b) - Q'(s, a)) from the target, widening the action gap"""
+    buffer_size: int = 200_000
+    """replay capacity in transitions"""
+    batch_size: int = 256
+    """minibatch size of one update"""
+    train_frequency: int = 8
+    """one gradient update per this many env transitions"""
+    learning_starts: int = 5_000
+    """transitions collected before the first update"""
+    tau: float = 0.01
+    """soft target update rate per gradient update (1.0 with target_sync_every > 1: hard copy)"""
+    target_sync_every: int = 1
+    """gradient updates between target updates"""
+    start_epsilon: float = 1.0
+    """epsilon-greedy exploration at the start"""
+    end_epsilon: float = 0.02
+    """... decays linearly to this"""
+    exploration_steps: int = 30_000
+    """... over this many env transitions"""
+    eval_ema: float = 0.0
+    """if > 0, evaluate and ship a Polyak average of the online weights with this rate per update"""
+    eval_every: int = 8_192
+    """env transitions between evaluations"""
+    validation_size: int = 500
+    """cases of the validation suite suites.fair(validation_size, validation_seed) (selection)"""
+    validation_seed: int = 20_240
+    """seed of the validation suite; never the seed of a suite reported as a test"""
+    stop_at_test: bool = False
+    """the paper's protocol: stop at the first evaluation scoring 80/80 on the canonical suite"""
+    torch_threads: int = 1
+    """torch.set_num_threads"""
+
+
+def paper_args(**overrides) -> Args:
+    """The paper's DQN (spec, "Known facts"): 3 -> 64 x4 ReLU -> 10 on the raw observation,
+    Adam 1e-4 with L2 1e-5, gamma 0.99, batch 32, hard target sync every 1000 updates,
+    epsilon 1 -> 0.02 over 100k steps, replay from 10k, one game, one update per step,
+    1-step targets, no double DQN, a suite test every 25k steps, stop at 80/80.
+    Replay capacity: 1e5 (the paper's Table 2; the companion code has 1e4). The loss is not
+    stated in the facts; Huber is DQN's usual one."""
+    base = dict(
+        num_games=1, features="raw", hidden=(64, 64, 64, 64), dueling=False,
+        learning_rate=1e-4, lr_final_fraction=1.0, weight_decay=1e-5, gamma=0.99, n_step=1,
+        double_q=False, loss="huber", buffer_size=100_000, batch_size=32, train_frequency=1,
+        learning_starts=10_000, tau=1.0, target_sync_every=1000, start_epsilon=1.0,
+        end_epsilon=0.02, exploration_steps=100_000, eval_ema=0.0, eval_every=25_000,
+        stop_at_test=True)
+    base.update(overrides)
+    return Args(**base)
+
+
+# ===================================================================== network
+FEATURE_SIZES = {"raw": 3, "cartesian": 4, "polar": 9}
+
+
+def features(obs: torch.Tensor, kind: str) -> torch.Tensor:
+    """Transforms of the paper-form observation (x, y, th) only: no clock, no extra state.
+
+    'polar' adds what the firing test reads: the range, red's aim error at blue (the bearing
+    of blue in red's frame) and blue's aim error at red, each as cos and sin.
+    """
+    x, y, th = obs[:, 0], obs[:, 1], obs[:, 2]
+    if kind == "raw":
+        return obs
+    cart = [x, y, torch.cos(th), torch.sin(th)]
+    if kind == "cartesian":
+        return torch.stack(cart, 1)
+    if kind != "polar":
+        raise ValueError(f"features must be one of {sorted(FEATURE_SIZES)}, got {kind!r}")
+    r = torch.sqrt(x * x + y * y)
+    red_aim = torch.atan2(y, x)
+    blue_aim = th - torch.atan2(-y, -x)
+    polar = [r, torch.cos(red_aim), torch.sin(red_aim), torch.cos(blue_aim), torch.sin(blue_aim)]
+    return torch.stack(cart + polar, 1)
+
+
+class QNetwork(nn.Module):
+    """Observation (N, 3) -> Q-values (N, 10) through an MLP on :func:`features`."""
+
+    def __init__(self, kind: str = "polar", hidden=(256, 256, 256), dueling: bool = False,
+                 n_actions: int = 10):
+        super().__init__()
+        self.kind, self.hidden, self.dueling = kind, tuple(hidden), dueling
+        layers, width = [], FEATURE_SIZES[kind]
+        for h in hidden:
+            layers += [nn.Linear(width, h), nn.ReLU()]
+            width = h
+        self.body = nn.Sequential(*layers)
+        self.head = nn.Linear(width, n_actions)
+        self.value = nn.Linear(width, 1) if dueling else None
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        z = self.body(features(obs, self.kind))
+        q = self.head(z)
+        if self.value is not None:
+            q = self.value(z) + q - q.mean(1, keepdim=True)
+        return q
+
+    def spec(self) -> dict:
+        return {"kind": self.kind, "hidden": list(self.hidden), "dueling": self.dueling}
+
+
+class GreedyPolicy:
+    """The common policy protocol over a Q-network: ``act(obs[N, 3]) -> argmax_a Q`` (int64)."""
+
+    side = "blue"
+
+    def __init__(self, q_network: QNetwork):
+        self.q_network = q_network.eval()
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        o = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(-1, 3))
+        return self.q_network(o).argmax(1).numpy().astype(np.int64)
+
+    def reset(self) -> None:
+        pass
+
+
+def save_checkpoint(path, q_network: QNetwork, **extra) -> None:
+    torch.save({"spec": q_network.spec(), "state_dict": q_network.state_dict(), **extra}, path)
+
+
+def load_q_network(path) -> QNetwork:
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    net = QNetwork(**ckpt["spec"])
+    net.load_state_dict(ckpt["state_dict"])
+    return net.eval()
+
+
+# ===================================================================== replay buffer
+class ReplayBuffer:
+    """Uniform replay of n-step transitions ``(obs, action, return, next_obs, discount)``.
+
+    ``discount`` is ``gamma ** k`` for a return over k steps that bootstraps from
+    ``next_obs``, and 0 where the game ended in a win or a loss within those k steps.
+    """
+
+    def __init__(self, capacity: int, obs_dim: int = 3):
+        self.capacity = capacity
+        self.obs = np.zeros((capacity, obs_dim), np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
+        self.actions = np.zeros(capacity, np.int64)
+        self.returns = np.zeros(capacity, np.float32)
+        self.discounts = np.zeros(capacity, np.float32)
+        self.pos = 0
+        self.size = 0
+
+    def add(self, obs, actions, returns, next_obs, discounts) -> None:
+        k = len(actions)
+        idx = (self.pos + np.arange(k)) % self.capacity
+        self.obs[idx], self.actions[idx], self.returns[idx] = obs, actions, returns
+        self.next_obs[idx], self.discounts[idx] = next_obs, discounts
+        self.pos = (self.pos + k) % self.capacity
+        self.size = min(self.size + k, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator):
+        idx = rng.integers(0, self.size, batch_size)
+        return (torch.from_numpy(self.obs[idx]), torch.from_numpy(self.actions[idx]),
+                torch.from_numpy(self.returns[idx]), torch.from_numpy(self.next_obs[idx]),
+                torch.from_numpy(self.discounts[idx]))
+
+
+class NStepCollector:
+    """Turns the games' one-step transitions into n-step ones, game by game.
+
+    Holds each game's last ``n`` (obs, action, reward). A running game with n of them emits
+    its oldest as an n-step transition bootstrapping from the new observation; a finished game
+    emits all it holds, each with the rest of its rewards, and starts empty.
+    """
+
+    def __init__(self, num_games: int, n: int, gamma: float):
+        self.n, self.gamma = n, gamma
+        self.obs = np.zeros((num_games, n, 3), np.float32)
+        self.actions = np.zeros((num_games, n), np.int64)
+        self.rewards = np.zeros((num_games, n), np.float32)
+        self.length = np.zeros(num_games, np.int64)
+        self.weights = gamma ** np.arange(n, dtype=np.float32)
+
+    def push(self, obs, actions, rewards, next_obs, terminated, truncated):
+        """Append one step of every game; return the n-step transitions now complete."""
+        for a in (self.obs, self.actions, self.rewards):
+            a[:, :-1] = a[:, 1:]
+        self.obs[:, -1], self.actions[:, -1], self.rewards[:, -1] = obs, actions, rewards
+        self.length = np.minimum(self.length + 1, self.n)
+        done = terminated | truncated
+        full = (self.length == self.n) & ~done
+        out = [(self.obs[full, 0], self.actions[full, 0], self.rewards[full] @ self.weights,
+                next_obs[full], np.full(full.sum(), self.gamma ** self.n, np.float32))]
+        for g in np.flatnonzero(done):
+            for i in range(self.n - self.length[g], self.n):
+                k = self.n - i
+                ret = self.rewards[g, i:] @ self.weights[:k]
+                disc = 0.0 if terminated[g] else self.gamma ** k
+                out.append((self.obs[g, i][None], self.actions[g, i][None], np.array([ret]),
+                            next_obs[g][None], np.array([disc], np.float32)))
+            self.length[g] = 0
+        return tuple(np.concatenate(parts) for parts in zip(*out))
+
+
+# ===================================================================== schedules, loss, target
+def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
+    """``start`` at t = 0, linearly to ``end`` at t = duration, then ``end``."""
+    if duration <= 0:
+        return end
+    return start + (end - start) * min(t / duration, 1.0)
+
+
+def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str = "huber",
+            advantage_alpha: float = 0.0):
+    """TD loss of a batch of n-step transitions; the target is ``R + discount * Q'(s', a')``
+    with ``a'`` from the online net (double DQN) or the target net, less
+    ``advantage_alpha * (max_b Q'(s, b) - Q'(s, a))`` (advantage learning) if that is > 0."""
+    obs, actions, returns, next_obs, discounts = batch
+    with torch.no_grad():
+        next_q_target = target_network(next_obs)
+        if double_q:
+            next_a = q_network(next_obs).argmax(1, keepdim=True)
+        else:
+            next_a = next_q_target.argmax(1, keepdim=True)
+        target = returns + discounts * next_q_target.gather(1, next_a).squeeze(1)
+        if advantage_alpha > 0:
+            q_target_here = target_network(obs)
+            gap = q_target_here.max(1).values - q_target_here.gather(1, actions[:, None]).squeeze(1)
+            target = target - advantage_alpha * gap
+    q = q_network(obs).gather(1, actions[:, None]).squeeze(1)
+    if loss == "huber":
+        return F.smooth_l1_loss(q, target)
+    if loss == "mse":
+        return F.mse_loss(q, target)
+    raise ValueError(f"loss must be 'huber' or 'mse', got {loss!r}")
+
+
+@torch.no_grad()
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """Polyak averaging: ``target <- tau * source + (1 - tau) * target`` (tau = 1: a copy)."""
+    for t, s in zip(target.parameters(), source.parameters()):
+        t.mul_(1.0 - tau).add_(s, alpha=tau)
+
+
+# ===================================================================== evaluation
+def evaluate(q_network: QNetwork, starts: np.ndarray, config: EngagementConfig) -> dict:
+    """Greedy play of a suite (one batched rollout): wins, win rate, mean steps of the wins."""
+    out = rollout.play(starts, GreedyPolicy(q_network), config)
+    win = out.outcome == kernel.Outcome.BLUE_WIN
+    return {"wins": int(win.sum()), "cases": int(win.size), "win_rate": float(win.mean()),
+            "mean_steps": float(out.steps[win].mean()) if win.any() else float("nan")}
+
+
+def selection_key(result: dict) -> tuple:
+    """Better validation result first by win rate, then by fewer steps to win."""
+    steps = result["mean_steps"]
+    return (result["win_rate"], -(steps if math.isfinite(steps) else 1e9))
+
+
+# ===================================================================== training loop
+def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = None,
+          checkpoint_path=None) -> dict:
+    """Train from ``args``; return ``{"log": [eval rows], "best": row, "best_network": net}``.
+
+    ``on_progress(steps, eval_row_or_None)`` is called after every batch of transitions.
+    The best network is the one with the best validation result (:func:`selection_key`);
+    ``checkpoint_path``, if given, is rewritten each time it improves.
+    """
+    torch.set_num_threads(args.torch_threads)
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    cfg = make_config(args.preset)
+    test_starts = suites.to_states(suites.canonical())
+    validation_starts = suites.to_states(
+        suites.fair(args.validation_size, args.validation_seed, config=cfg))
+
+    q_network = QNetwork(args.features, args.hidden, args.dueling)
+    target_network = copy.deepcopy(q_network)
+    eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
+    optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
+                                 weight_decay=args.weight_decay)
+    buffer = ReplayBuffer(args.buffer_size)
+    collector = NStepCollector(args.num_games, args.n_step, args.gamma)
+
+    # The games: world states, step counters and outcomes, advanced in place by the kernel.
+    n = args.num_games
+    state = np.ascontiguousarray(suites.training_starts(rng, n, cfg))
+    t = np.zeros(n, np.int64)
+    outcome = np.zeros(n, np.int8)
+    blue_obs, red_obs = kernel.observe(state)
+
+    log, best, best_network = [], None, copy.deepcopy(eval_network)
+    steps = updates = episodes = wins = 0
+    recent = []  # outcomes of recent training episodes (1 = blue win)
+    update_debt = 0.0
+    last_loss = float("nan")
+    start = time.perf_counter()
+    next_eval = args.eval_every
+    while steps < args.total_steps:
+        # --- act: epsilon-greedy over all games with one forward pass
+        epsilon = linear_schedule(args.start_epsilon, args.end_epsilon, args.exploration_steps, steps)
+        with torch.no_grad():
+            actions = q_network(torch.from_numpy(blue_obs.astype(np.float32))).argmax(1).numpy()
+        explore = rng.random(n) < epsilon
+        actions = np.where(explore, rng.integers(0, 10, n), actions).astype(np.int64)
+        obs = blue_obs.copy()
+
+        # --- step every game through the kernel (red: greedy shooter)
+        kernel.step_actions_inplace(state, t, outcome, actions, cfg, blue_obs=blue_obs, red_obs=red_obs)
+        terminated = (outcome == kernel.Outcome.BLUE_WIN) | (outcome == kernel.Outcome.RED_WIN)
+        truncated = outcome == kernel.Outcome.DRAW
+        rewards = (outcome == kernel.Outcome.BLUE_WIN).astype(np.float32)
+        buffer.add(*collector.push(obs, actions, rewards, blue_obs, terminated, truncated))
+        steps += n
+
+        # --- autoreset finished games from the paper's training distribution
+        done = np.flatnonzero(terminated | truncated)
+        if done.size:
+            episodes += done.size
+            wins += int(rewards[done].sum())
+            recent = (recent + rewards[done].tolist())[-500:]
+            state[done] = suites.training_starts(rng, done.size, cfg)
+            t[done] = 0
+            outcome[done] = 0
+            blue_obs, red_obs = kernel.observe(state)
+
+        # --- learn: one update per train_frequency transitions
+        if steps >= args.learning_starts:
+            update_debt += n / args.train_frequency
+            lr = args.learning_rate * linear_schedule(1.0, args.lr_final_fraction, args.lr_decay_steps, steps)
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+            while update_debt >= 1.0:
+                update_debt -= 1.0
+                loss = td_loss(q_network, target_network, buffer.sample(args.batch_size, rng),
+                               args.double_q, args.loss, args.advantage_alpha)
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                updates += 1
+                if updates % args.target_sync_every == 0:
+                    soft_update(target_network, q_network, args.tau)
+                if args.eval_ema > 0:
+                    soft_update(eval_network, q_network, args.eval_ema)
+                last_loss = loss.item()
+
+        # --- evaluate: validation (selection) and the canonical suite (test, logged only)
+        row = None
+        elapsed = time.perf_counter() - start
+        out_of_time = args.budget_seconds > 0 and elapsed >= args.budget_seconds
+        if steps >= next_eval or steps >= args.total_steps or out_of_time:
+            next_eval += args.eval_every
+            val = evaluate(eval_network, validation_starts, cfg)
+            test = evaluate(eval_network, test_starts, cfg)
+            row = {"steps": steps, "seconds": time.perf_counter() - start, "updates": updates,
+                   "episodes": episodes, "epsilon": epsilon, "loss": last_loss,
+                   "train_win_rate": float(np.mean(recent)) if recent else float("nan"),
+                   "val_win_rate": val["win_rate"], "val_mean_steps": val["mean_steps"],
+                   "test_wins": test["wins"], "test_win_rate": test["win_rate"],
+                   "test_mean_steps": test["mean_steps"]}
+            val_key = selection_key(val)
+            row["selected"] = best is None or val_key > best["_key"]
+            if row["selected"]:
+                best = dict(row, _key=val_key)
+                best_network = copy.deepcopy(eval_network)
+                if checkpoint_path is not None:
+                    save_checkpoint(checkpoint_path, best_network, args=dataclasses.asdict(args),
+                                    eval=row)
+            log.append(row)
+        if on_progress is not None:
+            on_progress(steps, row)
+        if out_of_time or (args.stop_at_test and row is not None and row["test_win_rate"] == 1.0):
+            break
+    best = {k: v for k, v in (best or {}).items() if k != "_key"}
+    return {"log": log, "best": best, "best_network": best_network, "final_network": eval_network}

@@ -1,0 +1,146 @@
+"""``gs-marl train NAME``: run the trainer of a baseline found by path.
+
+A baseline is a submission directory ``baselines/NAME/`` (see docs/TEAM.md); it can be
+trained by this command if it holds a ``train.py`` with::
+
+    def configure(parser: argparse.ArgumentParser) -> None: ...   # add its options
+    def main(args: argparse.Namespace) -> int: ...                # train, write to args.out
+
+The package never imports ``baselines`` as a package (an installed gs_marl has no such
+folder): the file is located on disk and loaded with importlib, from ``--baselines-dir``,
+else the environment variable ``GS_MARL_BASELINES``, else ``./baselines``.
+
+Every trainer is expected to take the common options (:func:`add_common_arguments`) and to
+leave in ``--out``: ``log.csv`` (one row per evaluation, written by :func:`save_log`), a
+checkpoint, and ``win_rate.png`` (:func:`plot_win_rates`, like the paper's Figure 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import sys
+from pathlib import Path
+from types import ModuleType
+
+ENV_VAR = "GS_MARL_BASELINES"
+
+
+def configure_train(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("name", help="baseline to train: the folder baselines/NAME holding train.py")
+    parser.add_argument("--baselines-dir", default=None,
+                        help=f"where the baselines live (default: ${ENV_VAR}, else ./baselines)")
+    parser.add_argument("trainer_args", nargs=argparse.REMAINDER,
+                        help="options of the trainer (`gs-marl train NAME --help` lists them)")
+
+
+def run_train(args: argparse.Namespace) -> int:
+    try:
+        trainer = load_trainer(args.name, args.baselines_dir)
+    except FileNotFoundError as exc:
+        print(f"gs-marl train: {exc}", file=sys.stderr)
+        return 2
+    parser = argparse.ArgumentParser(prog=f"gs-marl train {args.name}",
+                                     description=(trainer.__doc__ or "").strip().splitlines()[0]
+                                     if trainer.__doc__ else None)
+    trainer.configure(parser)
+    return int(trainer.main(parser.parse_args(args.trainer_args)) or 0)
+
+
+def baselines_dir(explicit: str | os.PathLike | None = None) -> Path:
+    """``explicit``, else ``$GS_MARL_BASELINES``, else ``./baselines`` (relative to the cwd)."""
+    if explicit:
+        return Path(explicit)
+    if os.environ.get(ENV_VAR):
+        return Path(os.environ[ENV_VAR])
+    return Path.cwd() / "baselines"
+
+
+def load_trainer(name: str, directory: str | os.PathLike | None = None) -> ModuleType:
+    """The module ``<baselines>/NAME/train.py``, loaded by path; FileNotFoundError if absent."""
+    root = baselines_dir(directory)
+    path = root / name / "train.py"
+    if not path.is_file():
+        found = sorted(p.parent.name for p in root.glob("*/train.py")) if root.is_dir() else []
+        hint = f"trainers there: {', '.join(found)}" if found else (
+            "no trainer there" if root.is_dir() else "that folder does not exist")
+        raise FileNotFoundError(
+            f"no trainer {name!r}: {path} not found ({hint}); give --baselines-dir or set "
+            f"{ENV_VAR}, or run from the repository root")
+    module_name = f"_gs_marl_trainer_{name}"
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module
+    spec.loader.exec_module(module)
+    for attr in ("configure", "main"):
+        if not callable(getattr(module, attr, None)):
+            raise FileNotFoundError(f"{path} has no {attr}() (a trainer needs configure(parser) and main(args))")
+    return module
+
+
+# --------------------------------------------------------------------- shared by trainers
+def add_common_arguments(parser: argparse.ArgumentParser, default_out: str = "runs/train") -> None:
+    """The options every trainer takes."""
+    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--preset", default="reference", help="engagement preset (reference or paper)")
+    parser.add_argument("--out", default=default_out, help="output folder (log.csv, checkpoint, win_rate.png)")
+    parser.add_argument("--budget-seconds", type=float, default=None,
+                        help="stop after this many wall-clock seconds")
+    parser.add_argument("--steps", type=int, default=None, help="stop after this many env transitions")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def progress_bar(total: int, disable: bool = False, desc: str = "train"):
+    """A tqdm bar counting env transitions."""
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, disable=disable, desc=desc, unit="step", unit_scale=True,
+                dynamic_ncols=True, mininterval=0.5)
+
+
+def save_log(rows, path: str | os.PathLike):
+    """Write evaluation rows (dicts) to CSV with pandas; return the DataFrame."""
+    import pandas as pd
+
+    frame = pd.DataFrame(list(rows))
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(path, index=False)
+    return frame
+
+
+def plot_win_rates(frame, path: str | os.PathLike, title: str = "") -> Path:
+    """Training and test win rate against env steps (the paper's Figure 1), as a PNG.
+
+    Reads the columns ``steps``, ``train_win_rate`` and ``test_win_rate`` (and, if present,
+    ``val_win_rate`` and ``test_mean_steps``, drawn on a second axis).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(frame["steps"], frame["train_win_rate"], label="training win rate (recent episodes)")
+    if "val_win_rate" in frame:
+        ax.plot(frame["steps"], frame["val_win_rate"], label="validation win rate", alpha=0.7)
+    ax.plot(frame["steps"], frame["test_win_rate"], label="test win rate (canonical 80)", lw=2)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("win rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    if "test_mean_steps" in frame:
+        ax2 = ax.twinx()
+        ax2.plot(frame["steps"], frame["test_mean_steps"], color="grey", ls=":",
+                 label="test mean steps to win")
+        ax2.set_ylabel("mean steps to win (test)")
+        lines = ax.get_lines() + ax2.get_lines()
+    else:
+        lines = ax.get_lines()
+    ax.legend(lines, [line.get_label() for line in lines], loc="lower right", fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
