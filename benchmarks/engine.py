@@ -206,6 +206,7 @@ def main(argv=None) -> int:
     config = gs_marl.make_config(args.preset)
     check_yardstick(config)
     s = args.seconds
+    load_before = os.getloadavg()[0]
     rows = [("yardstick: plain Python, one game (rules in `math`)", yardstick(config, s))]
     rows += [
         ("ParallelEnv, one game (red turns given)", parallel_env_rate(config, s)),
@@ -217,15 +218,20 @@ def main(argv=None) -> int:
         rows.append((f"vector env, N={n}", vector_rate(config, n, s)))
     rows.append(("kernel step_actions_inplace alone, N=65536", kernel_rate(config, 65536, s)))
     base = rows[0][1]
+    goals = {1: 40_000, 7: 10_000_000}  # row index -> goal (issue 2, "Benchmark")
     print(f"gs_marl engine benchmark: preset {args.preset}, {s:g} s per row, "
           f"{os.cpu_count()} CPUs visible, numba threads {_numba_threads()}, "
-          f"python {platform.python_version()}")
+          f"python {platform.python_version()}, load average {load_before:.1f} before / "
+          f"{os.getloadavg()[0]:.1f} after")
     print("yardstick checked against the kernel: same states (1e-9) and outcomes on 20 games")
     print()
-    print(f"| {'what':<52} | {'env-steps/s':>14} | {'x yardstick':>11} |")
-    print(f"|{'-' * 54}|{'-' * 16}|{'-' * 13}|")
-    for name, rate in rows:
-        print(f"| {name:<52} | {rate:>14,.0f} | {rate / base:>11.2f} |")
+    print(f"| {'what':<52} | {'env-steps/s':>14} | {'x yardstick':>11} | {'goal':>19} |")
+    print(f"|{'-' * 54}|{'-' * 16}|{'-' * 13}|{'-' * 21}|")
+    for i, (name, rate) in enumerate(rows):
+        goal = f">= {goals[i]:,}" if i in goals else ""
+        if goal:
+            goal += " ok" if rate >= goals[i] else " MISS"
+        print(f"| {name:<52} | {rate:>14,.0f} | {rate / base:>11.2f} | {goal:>19} |")
     return 0
 
 
