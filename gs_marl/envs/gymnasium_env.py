@@ -34,6 +34,8 @@ from gs_marl.policies.base import as_policy, reset_policy
 from gs_marl.policies.scripted import GreedyShooter
 from gs_marl.rollout import check_red_turns
 
+_BLUE_WIN, _RED_WIN, _DRAW = int(Outcome.BLUE_WIN), int(Outcome.RED_WIN), int(Outcome.DRAW)
+
 
 class GreedyShooterEnv(gym.Env):
     """Blue (the learner) against a scripted red in the 2-D greedy-shooter engagement.
@@ -164,9 +166,9 @@ class GreedyShooterEnv(gym.Env):
             self._trail.append(game.state[0].copy())
             if self.render_mode == "human":
                 self.render()
-        return (game.blue_obs[0].copy(), self._blue_rewards[outcome],
-                outcome == Outcome.BLUE_WIN or outcome == Outcome.RED_WIN,
-                outcome == Outcome.DRAW, {"outcome": outcome, "step": int(game.t[0])})
+        return (game.blue_row.copy(), self._blue_rewards[outcome],
+                outcome == _BLUE_WIN or outcome == _RED_WIN, outcome == _DRAW,
+                {"outcome": outcome, "step": game.t.item()})
 
     def state(self) -> np.ndarray:
         """The world 6-vector ``(xb, yb, hb, xr, yr, hr)``."""

@@ -193,7 +193,7 @@ class Game:
     """One engagement's arrays, advanced in place by the kernel (shared by the envs)."""
 
     __slots__ = ("config", "state", "t", "outcome", "actions", "red_turns", "blue_obs",
-                 "red_obs", "started")
+                 "red_obs", "blue_row", "red_row", "started")
 
     def __init__(self, config: EngagementConfig) -> None:
         self.config = config
@@ -204,6 +204,8 @@ class Game:
         self.red_turns = np.zeros(1, np.float64)
         self.blue_obs = np.zeros((1, 3), np.float64)
         self.red_obs = np.zeros((1, 3), np.float64)
+        self.blue_row = self.blue_obs[0]  # views: the per-step copies skip the indexing
+        self.red_row = self.red_obs[0]
         self.started = False
 
     def start(self, state: np.ndarray) -> None:
@@ -225,7 +227,7 @@ class Game:
             self.red_turns[0] = turn
             kernel.step_actions_inplace(self.state, self.t, self.outcome, self.actions,
                                         self.config, self.red_turns, self.blue_obs, self.red_obs)
-        return int(self.outcome[0])
+        return self.outcome.item()
 
     @property
     def done(self) -> bool:
@@ -339,6 +341,7 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
         self.state_space = state_space(self.config)
         self._game = Game(self.config)
         self._rewards = reward_table(self.config)
+        self._red_limit = self.config.red_turn_limit
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
         self._trail: list[np.ndarray] = []
@@ -399,14 +402,14 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
             extra = sorted(str(k) for k in actions if k not in AGENTS)
             raise ValueError(f"actions has entries for unknown agents {extra} "
                              f"(agents are {list(AGENTS)})")
-        return blue_action(a, BLUE), red_turn(r, self.config.red_turn_limit, RED)
+        return blue_action(a, BLUE), red_turn(r, self._red_limit, RED)
 
     def step(self, actions: dict):
         a, r = self.check_actions(actions)
         game = self._game
         outcome = game.advance(a, r)
-        step = int(game.t[0])
-        obs = {BLUE: game.blue_obs[0].copy(), RED: game.red_obs[0].copy()}
+        step = game.t.item()
+        obs = {BLUE: game.blue_row.copy(), RED: game.red_row.copy()}
         infos = {BLUE: {"outcome": outcome, "step": step}, RED: {"outcome": outcome, "step": step}}
         if outcome == 0:
             rewards = {BLUE: 0.0, RED: 0.0}
