@@ -12,7 +12,9 @@ from pettingzoo.test import (
     api_test,
     max_cycles_test,
     parallel_api_test,
+    parallel_seed_test,
     render_test,
+    seed_test,
     state_test,
 )
 
@@ -125,6 +127,11 @@ def test_whole_episode_determinism():
         assert len(a) == len(b) > 1
         for x, y in zip(a, b):
             assert pickle.dumps(x) == pickle.dumps(y)
+
+
+def test_stock_seed_tests():
+    parallel_seed_test(gs_marl.parallel_env, num_cycles=100)
+    seed_test(gs_marl.env, num_cycles=100)
 
 
 def test_reset_without_seed_does_not_reseed():
