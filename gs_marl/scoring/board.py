@@ -37,7 +37,7 @@ README = "README.md"
 OPTIMAL = "optimal_capture.csv"
 FIGURES = "figures"
 LOCK = ".results.lock"
-FLOAT_FORMAT = "%.12g"
+FLOAT_FORMAT = "%.10g"  #: final states for reading; the hashes carry exactness
 _INT_COLUMNS = ("case", "steps")
 _FLOAT_COLUMNS = evaluate.FINAL_COLUMNS
 

@@ -8,6 +8,7 @@ actions recorded in ``results.csv``: no submission code runs when the board is d
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 from pathlib import Path
@@ -44,6 +45,9 @@ def slug(text: str) -> str:
 def outcome_heatmap(results: pd.DataFrame, track: str, order: list[str], path: Path) -> Path:
     """Submissions (rows, board order) x cases (columns), coloured by outcome."""
     rows = results[results["track"] == track]
+    key = _key("heatmap", track, order, rows[["submission", "case", "outcome"]])
+    if _up_to_date(path, key):
+        return path
     cases = np.sort(rows["case"].unique())
     grid = np.full((len(order), len(cases)), np.nan)
     index = {c: j for j, c in enumerate(cases)}
@@ -67,7 +71,7 @@ def outcome_heatmap(results: pd.DataFrame, track: str, order: list[str], path: P
                        Patch(color=DRAW, label="draw")], loc="lower right",
               bbox_to_anchor=(1.0, 1.0), ncol=3, frameon=False, fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return _save(fig, path, key)
 
 
 def draw_engagement(ax, states: np.ndarray, outcome: int, steps: int, config: EngagementConfig,
@@ -105,6 +109,9 @@ def trajectory_grid(results: pd.DataFrame, submission: str, track_name: str, pat
     rows = rows[rows["case"].isin(cases)].sort_values("case")
     if rows.empty:
         return None
+    key = _key("trajectories", submission, track_name, rows[["case", "blue_actions", "trajectory_hash"]])
+    if _up_to_date(path, key):
+        return path
     suite = track.load_suite()
     config = track.config()
     cols = 4
@@ -120,7 +127,7 @@ def trajectory_grid(results: pd.DataFrame, submission: str, track_name: str, pat
     fig.legend(handles, labels, loc="lower center", ncol=2, frameon=False, fontsize=8)
     fig.suptitle(f"{submission} on {track_name}: the paper's figure cases", fontsize=11)
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
-    return _save(fig, path)
+    return _save(fig, path, key)
 
 
 def single_engagement(states: np.ndarray, outcome: int, steps: int, config: EngagementConfig,
@@ -153,14 +160,45 @@ def board_figures(results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame):
     return out
 
 
-def _save(fig, path: Path) -> Path:
-    from gs_marl.scoring.board import atomic_write
+#: Bump to redraw every figure when the drawing code changes.
+STYLE_VERSION = "1"
+_KEY_FIELD = "gs-marl-key"
 
+
+def _key(*parts) -> str:
+    """Hash of everything a figure is drawn from, stored in the PNG to skip redrawing it."""
+    h = hashlib.sha256(STYLE_VERSION.encode())
+    for part in parts:
+        if isinstance(part, pd.DataFrame):
+            h.update(part.to_csv(index=False).encode())
+        else:
+            h.update(repr(part).encode())
+    return h.hexdigest()[:16]
+
+
+def _up_to_date(path: Path, key: str) -> bool:
+    if not path.is_file():
+        return False
+    try:
+        from PIL import Image
+
+        with Image.open(path) as im:
+            return im.text.get(_KEY_FIELD) == key
+    except Exception:
+        return False
+
+
+def _save(fig, path: Path, key: str | None = None) -> Path:
     import io
 
+    from gs_marl.scoring.board import atomic_write
+
     buf = io.BytesIO()
-    # A fixed timestamp-free PNG: metadata off so identical boards give identical bytes.
-    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
+    # No timestamp: identical inputs give identical bytes. The key lets a later board skip it.
+    metadata = {"Software": None}
+    if key:
+        metadata[_KEY_FIELD] = key
+    fig.savefig(buf, format="png", dpi=DPI, metadata=metadata)
     plt.close(fig)
     atomic_write(path, buf.getvalue())
     return path

@@ -354,8 +354,9 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
     start = time.monotonic()
     ctx = _context()
     receiver, sender = ctx.Pipe(duplex=False)
+    absolute = _absolute(str(spec))
     proc = ctx.Process(target=_child_main, name=f"gs-marl-sandbox[{spec}]", daemon=True,
-                       args=(sender, _absolute(str(spec)), [dataclasses.asdict(t) for t in tracks],
+                       args=(sender, absolute, [dataclasses.asdict(t) for t in tracks],
                              dataclasses.asdict(limits), want_rows))
     proc.start()
     sender.close()
@@ -395,6 +396,8 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
             proc.kill()
             proc.join(5.0)
         receiver.close()
+    if absolute != str(spec):
+        result.verdict.message = result.verdict.message.replace(absolute, str(spec))
     if result.submission is not None:
         result.submission["spec"] = str(spec)
         if result.rows is not None:
