@@ -1,0 +1,84 @@
+"""Train the PPO baseline (``gs-marl train ppo``): progress bar, CSV log, checkpoint, plot.
+
+Writes to ``--out``: ``log.csv`` (one row per evaluation: training, validation and test
+figures), ``best.pt`` (the checkpoint chosen on the validation suite), ``final.pt``,
+``win_rate.png`` (training and test win rate against steps, like the paper's Figure 1) and
+``args.json``. ``--set FIELD=VALUE`` overrides any field of ``ppo.Args``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import ppo  # noqa: E402  (a file beside this one, not a package)
+
+from gs_marl import training  # noqa: E402
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    training.add_common_arguments(parser, default_out="runs/ppo")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override a field of ppo.Args (repeatable), e.g. --set gamma=0.95")
+
+
+def build_args(ns: argparse.Namespace) -> ppo.Args:
+    overrides = {"seed": ns.seed, "preset": ns.preset}
+    if ns.steps is not None:
+        overrides["total_steps"] = ns.steps
+    if ns.budget_seconds is not None:
+        overrides["budget_seconds"] = ns.budget_seconds
+    overrides.update(parse_overrides(ns.set))
+    return ppo.Args(**overrides)
+
+
+def parse_overrides(items) -> dict:
+    fields = {f.name: f for f in dataclasses.fields(ppo.Args)}
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or key not in fields:
+            raise SystemExit(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
+        default = fields[key].default
+        if isinstance(default, bool):
+            value = text.lower() in ("1", "true", "yes")
+        elif isinstance(default, tuple):
+            value = tuple(int(v) for v in text.split(",") if v)
+        elif isinstance(default, int):
+            value = int(float(text))
+        else:
+            value = type(default)(text)
+        out[key] = value
+    return out
+
+
+def main(ns: argparse.Namespace) -> int:
+    args = build_args(ns)
+    out = Path(ns.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
+    bar = training.progress_bar(args.total_steps, disable=ns.no_progress, desc=f"ppo seed {args.seed}")
+    last = [0]
+
+    def on_progress(steps, row):
+        bar.update(steps - last[0])
+        last[0] = steps
+        if row is not None:
+            bar.set_postfix(test=f"{row['test_wins']}/80", steps_to_win=f"{row['test_mean_steps']:.2f}",
+                            val=f"{row['val_win_rate']:.3f}", refresh=False)
+
+    result = ppo.train(args, on_progress, checkpoint_path=out / "best.pt")
+    bar.close()
+    ppo.save_checkpoint(out / "final.pt", result["final_model"], args=dataclasses.asdict(args))
+    frame = training.save_log(result["log"], out / "log.csv")
+    training.plot_win_rates(frame, out / "win_rate.png", title=f"PPO, {args.preset} preset, seed {args.seed}")
+    best = result["best"]
+    print(f"selected on validation: step {best.get('steps')} "
+          f"(validation {best.get('val_win_rate', float('nan')):.3f}); canonical "
+          f"{best.get('test_wins')}/80, mean steps to win {best.get('test_mean_steps', float('nan')):.2f}")
+    print(f"wrote {out / 'log.csv'}, {out / 'best.pt'}, {out / 'final.pt'}, {out / 'win_rate.png'}")
+    return 0
