@@ -70,6 +70,14 @@ def test_failed_submission_changes_nothing_and_resubmit_is_idempotent(tmp_path, 
     assert len(results) == 80 and set(results["submission"]) == {"good"}
     assert (board_dir / "README.md").read_text().count("| 1 | [good]") == 1
 
+    # new content under the same name replaces that name's rows (one name, one row per track)
+    (good / "policy.py").write_text(textwrap.dedent(SLOW))
+    capsys.readouterr()
+    assert main(["submit", str(good), "--board-dir", str(board_dir), *FAST]) == 0
+    assert "new content" in capsys.readouterr().err
+    after = board.read_results(board_dir)
+    assert len(after) == 80 and after["submission_hash"].iloc[0] != results["submission_hash"].iloc[0]
+
 
 def test_glob_litter_is_skipped_and_missing_manifest_is_an_error(tmp_path, capsys):
     board_dir = tmp_path / "leaderboard"

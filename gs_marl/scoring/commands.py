@@ -212,11 +212,30 @@ def run_submit(args) -> int:
         accepted.append(rows)
         print(_line(spec, result, rows, time.perf_counter() - start))
     if accepted:
+        _note_replacements(board.read_results(board_dir), accepted)
         board.update(board_dir, accepted, figures=not args.no_figures)
         print(f"board updated: {board_dir / board.RESULTS} ({len(accepted)} submission(s))")
     if failed:
         print(f"{len(failed)} submission(s) failed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def _note_replacements(existing, accepted) -> None:
+    """Say so when a name's board rows came from another spec or other content."""
+    if existing.empty:
+        return
+    before = existing.groupby("submission").first()
+    for rows in accepted:
+        name = rows["submission"].iloc[0]
+        if name not in before.index:
+            continue
+        old = before.loc[name]
+        if old["spec"] != rows["spec"].iloc[0]:
+            print(f"note: {name} ({rows['spec'].iloc[0]}) replaces the board rows of {old['spec']}, "
+                  "which used the same name", file=sys.stderr)
+        elif old["submission_hash"] != rows["submission_hash"].iloc[0]:
+            print(f"note: {name}: new content {rows['submission_hash'].iloc[0]} replaces "
+                  f"{old['submission_hash']}", file=sys.stderr)
 
 
 def _relative_spec(spec: str, board_dir: Path) -> str:

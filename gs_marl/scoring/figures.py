@@ -35,6 +35,9 @@ DRAW = "#c9c9c9"
 OUTCOME_CODES = {"blue_win": 0, "red_win": 1, "draw": 2}
 #: Heatmaps are drawn for tracks with at most this many cases.
 HEATMAP_MAX_CASES = 100
+#: Trajectory grids are drawn for this many submissions, best on the canonical track first
+#: (any other: ``gs-marl show SPEC --case N``).
+TRAJECTORY_SUBMISSIONS = 6
 DPI = 110
 
 
@@ -153,10 +156,15 @@ def board_figures(results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame):
         out.append((name, f"Outcome per case on {track} (rows in board order)"))
     if "canonical" in set(results["track"]):
         order = list(table.loc[table["track"] == "canonical", "submission"])
-        for submission in order:
+        for submission in order[:TRAJECTORY_SUBMISSIONS]:
             name = f"trajectories_{slug(submission)}_canonical.png"
             if trajectory_grid(results, submission, "canonical", figure_dir / name):
                 out.append((name, f"{submission}: canonical cases {', '.join(map(str, PAPER_CASES))}"))
+    # Figures this board no longer shows (a submission fell out of the top) are removed.
+    drawn = {name for name, _ in out}
+    for old in list(figure_dir.glob("heatmap_*.png")) + list(figure_dir.glob("trajectories_*.png")):
+        if old.name not in drawn:
+            old.unlink()
     return out
 
 
