@@ -41,7 +41,7 @@ def _add_limits(p: argparse.ArgumentParser) -> None:
     g.add_argument("--episode-limit", type=float, default=d.episode_s, metavar="S",
                    help=f"seconds in act() per play of a suite (default {d.episode_s:g})")
     g.add_argument("--memory-limit", type=float, default=d.memory_mb, metavar="MIB",
-                   help=f"MiB of address space the policy may add (default {d.memory_mb:g})")
+                   help=f"MiB of memory the policy may add (default {d.memory_mb:g})")
     g.add_argument("--no-sandbox", action="store_true",
                    help="play in this process (same checks, no memory cap; for debugging)")
 

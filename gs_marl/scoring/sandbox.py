@@ -15,7 +15,7 @@ the policy and plays each requested track twice through :func:`gs_marl.rollout.p
              ``Limits.episode_s`` in ``act``, or the process stopped answering.
 
 Each verdict names the track, the first offending case (where one case is to blame) and the
-step, with the message. The child's address space is capped with ``resource.setrlimit``
+step, with the message. The child's memory is capped with ``resource.setrlimit(RLIMIT_DATA)``
 (``Limits.memory_mb`` above what it holds at start); the parent enforces the time limits
 from outside as well, killing a child that hangs in native code, so nothing a policy does
 takes the runner down.
@@ -47,7 +47,7 @@ GRACE_S = 30.0
 class Limits:
     call_s: float = 5.0  #: one ``act`` call on the whole batch
     episode_s: float = 60.0  #: all ``act`` calls of one play of a suite
-    memory_mb: float = 4096  #: address space the child may add once started
+    memory_mb: float = 4096  #: memory (MiB) the child may add once started
     load_s: float = 120.0  #: importing and building the policy
     grace_s: float = GRACE_S  #: the parent's allowance beyond a phase's limit before it kills
 
@@ -143,7 +143,7 @@ class GuardedPolicy:
         except MemoryError as exc:
             self._fault(ERROR, f"{what} ran out of memory (limit {self.limits.memory_mb:g} MiB "
                                f"above the sandbox's start): {exc}")
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:
             self._fault(ERROR, f"{what} raised {type(exc).__name__}: {exc}")
         finally:
             _disarm_alarm(previous)
@@ -160,14 +160,14 @@ class GuardedPolicy:
             nan = np.flatnonzero(~np.isfinite(a))
             if nan.size:
                 i = int(nan[0])
-                self._fault(INVALID, f"act() returned {a[i]!r}, not a finite action", i)
+                self._fault(INVALID, f"act() returned {a[i].item()!r}, not a finite action", i)
         if a.dtype.kind not in "iu":
             self._fault(INVALID, f"act() returned dtype {a.dtype}; blue's actions must be "
                                  "integers in 0..9")
         bad = np.flatnonzero((a < 0) | (a > 9))
         if bad.size:
             i = int(bad[0])
-            self._fault(INVALID, f"act() returned action {a[i]!r}, outside 0..9", i)
+            self._fault(INVALID, f"act() returned action {a[i].item()!r}, outside 0..9", i)
         return np.ascontiguousarray(a, dtype=np.int64)
 
     def _fault(self, status: str, message: str, game: int | None = None):
@@ -305,20 +305,24 @@ def _child_main(conn, spec: str, track_dicts: list[dict], limits_dict: dict, wan
 
 
 def _cap_memory(memory_mb: float) -> None:
+    """Cap the data segment (``RLIMIT_DATA``: private writable memory, which Linux counts
+    since 4.7) at what the process holds now plus ``memory_mb``. Not ``RLIMIT_AS``: thread
+    stacks and malloc arenas reserve address space by the gigabyte on many-core machines
+    without using it."""
     try:
         import resource
     except ImportError:  # pragma: no cover - not POSIX
         return
     try:
         with open("/proc/self/status") as f:
-            vm = next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmSize:"))
+            held = next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmData:"))
     except (OSError, StopIteration):
-        vm = 0
-    limit = int(vm + memory_mb * 2**20)
-    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+        held = 0
+    limit = int(held + memory_mb * 2**20)
+    soft, hard = resource.getrlimit(resource.RLIMIT_DATA)
     if hard != resource.RLIM_INFINITY:
         limit = min(limit, hard)
-    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    resource.setrlimit(resource.RLIMIT_DATA, (limit, hard))
 
 
 # --------------------------------------------------------------------------- the parent
