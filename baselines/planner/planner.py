@@ -1,0 +1,480 @@
+"""The optimal planner: shortest winning action sequences against the greedy shooter.
+
+Red's policy is known and the rules are deterministic, so blue's game against the greedy
+shooter is a deterministic shortest-path problem. Two searches, both simulating every step
+with the kernel's element functions (:mod:`gs_marl.kernel`: ``_blue_controls``,
+``_pursuit_turn``, ``_advance`` -- the one implementation of the rules; nothing here steps
+a state by any other code):
+
+* :func:`solve` -- the **upper bound**: breadth-first search over blue's 10 actions per step.
+  Every kept state is an exact float64 world state simulated from the real start, so the
+  returned sequence replays bit for bit in any env that uses the kernel. States are
+  de-duplicated on a grid of the relative state (blue's observation: x, y in red's frame and
+  the relative heading), first come first kept; the grid makes the search fast and may make
+  it miss the optimum, never return a non-winning sequence.
+* :func:`certify` -- the **lower bound**: depth-first search over *every* action sequence
+  (no de-duplication) pruned only by admissible bounds (docs/planner.md proves each). If no
+  win exists in fewer than ``target`` steps the search says so, and ``target`` is proven
+  optimal; if it meets a shorter win it returns it (a better upper bound).
+
+Both are deterministic. Run ``python baselines/planner/planner.py --help`` for the command
+that writes ``leaderboard/optimal_capture.csv``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from gs_marl import kernel
+from gs_marl.config import EngagementConfig, make_config
+
+#: Default de-duplication grid of the BFS: relative position (m) and relative heading (rad).
+DEFAULT_CELL = 0.01
+DEFAULT_CELL_HEADING = math.radians(2.0)
+#: The BFS grid covers relative positions within this many metres of red (per axis).
+DEFAULT_RADIUS = 3.0
+#: Slack added to every admissible bound's threshold so float rounding can never prune a win.
+BOUND_SLACK = 1e-9
+
+_NONE, _BLUE = 0, 1
+#: Not cached on disk: this file is loaded under several module names (a script, the board,
+#: the tests), and numba's cache pickles the module name, so a cached entry can poison another.
+_njit = numba.njit(cache=False)
+
+
+def _params(cfg: EngagementConfig) -> tuple:
+    slow, fast = cfg.blue_speeds
+    return (cfg.blue_turn_step, slow, fast, cfg.red_speed, cfg.red_turn_limit,
+            cfg.targeting_range, cfg.targeting_half_angle, cfg.max_steps)
+
+
+# --------------------------------------------------------------------------- numba core
+@_njit
+def _step_greedy(S, BO, RO, T, OC, BF, RF, i, action, turn_step, slow, fast, red_speed,
+                 red_limit, rng, half, max_steps):
+    """One step of row i against the greedy shooter: the kernel's _step_actions_loop body."""
+    bt, bv = kernel._blue_controls(action, turn_step, slow, fast)
+    rt = kernel._pursuit_turn(RO[i, 0], RO[i, 1], RO[i, 2], red_limit)
+    kernel._advance(S, T, OC, i, bt, bv, rt, red_speed, rng, half, max_steps, BF, RF, BO, RO)
+
+
+@_njit
+def _distance_steps(bx, by, closing, rng):
+    """Fewest steps from relative position (bx, by) to any separation below ``rng``."""
+    d = math.sqrt(bx * bx + by * by)
+    if d < rng:
+        return 1
+    return int(math.floor((d - rng - 1e-9) / closing)) + 1
+
+
+@_njit
+def _bfs_layer(S, BO, RO, depth, params, inv_cell, inv_cell_h, limit_depth, closing,
+               nS, nBO, nRO, parent, act, T, OC, BF, RF, seen, half_n, n_h):
+    """Expand every frontier row by the 10 actions; keep the first state of each grid cell.
+
+    Returns (kept count, index of the first winning child or -1). Child rows are written
+    into nS/nBO/nRO; parent/act say where each came from.
+    """
+    turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
+    m = 0
+    n = S.shape[0]
+    for i in range(n):
+        for a in range(10):
+            for k in range(6):
+                nS[m, k] = S[i, k]
+            for k in range(3):
+                nBO[m, k] = BO[i, k]
+                nRO[m, k] = RO[i, k]
+            T[m] = depth - 1
+            OC[m] = _NONE
+            _step_greedy(nS, nBO, nRO, T, OC, BF, RF, m, a, turn_step, slow, fast, red_speed,
+                         red_limit, rng, half, max_steps)
+            if OC[m] == _BLUE:
+                parent[m] = i
+                act[m] = a
+                return m, m
+            if OC[m] != _NONE:
+                continue
+            if limit_depth > 0 and depth + _distance_steps(nBO[m, 0], nBO[m, 1], closing, rng) > limit_depth:
+                continue
+            ix = int(math.floor(nBO[m, 0] * inv_cell)) + half_n
+            iy = int(math.floor(nBO[m, 1] * inv_cell)) + half_n
+            ih = int(math.floor(nBO[m, 2] * inv_cell_h))
+            if ih >= n_h:
+                ih = n_h - 1
+            if ix < 0 or iy < 0 or ix >= 2 * half_n or iy >= 2 * half_n:
+                continue  # beyond the grid: farther than any win within max_depth needs
+            bit = (ix * 2 * half_n + iy) * n_h + ih
+            word = bit >> 6
+            b = np.uint64(1) << np.uint64(bit & 63)
+            if seen[word] & b:
+                continue
+            seen[word] |= b
+            parent[m] = i
+            act[m] = a
+            m += 1
+    return m, -1
+
+
+@dataclass
+class Plan:
+    """A search's answer for one start."""
+
+    steps: int | None  #: capture time of ``actions`` (None: no win found within max_depth)
+    actions: list[int] = field(default_factory=list)  #: blue's action indices, one per step
+    nodes: int = 0  #: states simulated
+    seconds: float = 0.0
+
+
+def _start(start) -> np.ndarray:
+    s = kernel.as_states(start)
+    if s.shape[0] != 1:
+        raise ValueError(f"one start at a time, got {s.shape[0]}")
+    return s
+
+
+def solve(start, config: EngagementConfig | str = "reference", cell: float = DEFAULT_CELL,
+          cell_heading: float = DEFAULT_CELL_HEADING, max_depth: int | None = None,
+          limit_depth: int = 0, closed: bool = True, radius: float = DEFAULT_RADIUS,
+          max_nodes: int | None = None) -> Plan:
+    """Upper bound: BFS with grid de-duplication from world state ``start`` (6,).
+
+    Returns the first depth at which some kept state wins, with its action sequence.
+    ``limit_depth`` > 0 drops states that the distance bound proves cannot win by then.
+    ``closed``: a grid cell met at any earlier depth is not re-entered (else only within
+    a layer). States farther than ``radius`` from red are not expanded. ``max_nodes``
+    stops the search (no plan) once that many states were simulated.
+    """
+    cfg = make_config(config) if isinstance(config, str) else config
+    t0 = time.perf_counter()
+    S = _start(start)
+    bf, rf = kernel.can_fire(S, cfg)
+    if bf[0] or rf[0]:
+        raise ValueError("the start is a firing state")
+    BO, RO = kernel.observe(S)
+    params = _params(cfg)
+    closing = max(cfg.blue_speeds) + cfg.red_speed
+    max_depth = cfg.max_steps if max_depth is None else min(max_depth, cfg.max_steps)
+    half_n = int(math.ceil(radius / cell))
+    n_h = int(math.ceil(kernel.TWO_PI / cell_heading))
+    seen = np.zeros(((2 * half_n) ** 2 * n_h + 63) // 64, np.uint64)
+    parents: list[np.ndarray] = []
+    acts: list[np.ndarray] = []
+    nodes = 0
+    for depth in range(1, max_depth + 1):
+        n = S.shape[0]
+        if n == 0:
+            break
+        cap = 10 * n
+        if max_nodes is not None and nodes + cap > max_nodes:
+            break
+        nS = np.empty((cap, 6))
+        nBO = np.empty((cap, 3))
+        nRO = np.empty((cap, 3))
+        parent = np.empty(cap, np.int64)
+        act = np.empty(cap, np.int8)
+        T = np.empty(cap, np.int64)
+        OC = np.empty(cap, np.int8)
+        BF = np.empty(cap, np.bool_)
+        RF = np.empty(cap, np.bool_)
+        if not closed:
+            seen[:] = 0
+        m, win = _bfs_layer(S, BO, RO, depth, params, 1.0 / cell, 1.0 / cell_heading,
+                            limit_depth, closing, nS, nBO, nRO, parent, act, T, OC, BF, RF, seen,
+                            half_n, n_h)
+        if win >= 0:
+            nodes += int(win) + 1
+            seq = [int(act[win])]
+            p = int(parent[win])
+            for par, ac in zip(reversed(parents), reversed(acts)):
+                seq.append(int(ac[p]))
+                p = int(par[p])
+            return Plan(depth, seq[::-1], nodes, time.perf_counter() - t0)
+        nodes += cap
+        parents.append(parent[:m].copy())
+        acts.append(act[:m].copy())
+        S, BO, RO = nS[:m], nBO[:m], nRO[:m]
+    return Plan(None, [], nodes, time.perf_counter() - t0)
+
+
+# --------------------------------------------------------------------------- certification
+@_njit
+def _heading_steps(bx, by, bh, closing, turn_max, rng, half):
+    """Fewest steps before blue's nose can be within ``half`` of the line of sight to red.
+
+    Blue's angle-off e = wrap(h_blue - bearing(blue -> red)), in red's frame (bx, by, bh),
+    changes per step by at most blue's largest turn plus the rotation of the line of sight,
+    which is at most asin(closing / rho) while the separation rho exceeds ``closing`` (else
+    pi), with rho at least d - closing * j after j steps. Proof: docs/planner.md.
+    """
+    d = math.sqrt(bx * bx + by * by)
+    e = abs(kernel._wrap(bh - math.atan2(-by, -bx)))
+    need = e - half - 1e-9
+    if need < 0.0:
+        return 1
+    total = 0.0
+    for j in range(1, 1000):
+        rho = d - closing * (j - 1)
+        if rho > closing:
+            total += turn_max + math.asin(closing / rho)
+        else:
+            return j
+        if total >= need:
+            return j
+    return 1000
+
+
+@_njit
+def _bound(bx, by, bh, closing, turn_max, rng, half, use_heading):
+    k = _distance_steps(bx, by, closing, rng)
+    if use_heading:
+        kh = _heading_steps(bx, by, bh, closing, turn_max, rng, half)
+        if kh > k:
+            k = kh
+    return k
+
+
+@_njit
+def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, use_heading,
+         budget):
+    """Every action sequence of at most ``limit`` steps from row 0, admissible pruning only.
+
+    Returns (code, nodes, win depth): code 0 = no win within ``limit`` (proof), 1 = a win
+    (its actions are ``nxt[1..depth] - 1``), 2 = the node budget ran out (no conclusion).
+    """
+    turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
+    nodes = 0
+    d = 1
+    nxt[1] = 0
+    while d >= 1:
+        a = nxt[d]
+        if a == 10:
+            d -= 1
+            continue
+        nxt[d] = a + 1
+        for k in range(6):
+            S[d, k] = S[d - 1, k]
+        for k in range(3):
+            BO[d, k] = BO[d - 1, k]
+            RO[d, k] = RO[d - 1, k]
+        T[d] = d - 1
+        OC[d] = _NONE
+        _step_greedy(S, BO, RO, T, OC, BF, RF, d, a, turn_step, slow, fast, red_speed,
+                     red_limit, rng, half, max_steps)
+        nodes += 1
+        if OC[d] == _BLUE:
+            return 1, nodes, d
+        if OC[d] != _NONE or d >= limit:
+            continue
+        if d + _bound(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng, half,
+                      use_heading) > limit:
+            continue
+        if nodes >= budget:
+            return 2, nodes, d
+        d += 1
+        nxt[d] = 0
+    return 0, nodes, 0
+
+
+@dataclass
+class Certificate:
+    """What the exhaustive search proved for one start."""
+
+    lower_bound: int  #: no win exists in fewer steps (proven)
+    win: Plan | None  #: a win shorter than the target, if the search met one
+    complete: bool  #: True iff the lower bound reached the target (target proven optimal)
+    nodes: int = 0
+    seconds: float = 0.0
+    limits: list = field(default_factory=list)  #: (limit, code, nodes) per deepening pass
+
+
+def root_bound(start, config: EngagementConfig | str = "reference", use_heading: bool = True) -> int:
+    """The admissible bound at the start itself: a proven lower bound on its capture time."""
+    cfg = make_config(config) if isinstance(config, str) else config
+    S = _start(start)
+    BO, _ = kernel.observe(S)
+    closing = max(cfg.blue_speeds) + cfg.red_speed
+    return int(_bound(BO[0, 0], BO[0, 1], BO[0, 2], closing, 2 * cfg.blue_turn_step,
+                      cfg.targeting_range, cfg.targeting_half_angle, use_heading))
+
+
+def certify(start, target: int, config: EngagementConfig | str = "reference",
+            budget: int = 10**8, use_heading: bool = True) -> Certificate:
+    """Prove that no win exists in fewer than ``target`` steps, by iterative deepening.
+
+    Pass ``limit`` (from the root bound up to ``target - 1``) searches every sequence of at
+    most ``limit`` steps; each completed pass without a win proves ``lower_bound = limit + 1``.
+    A win met on the way is returned (deepening makes it a shortest one, so it is optimal)
+    and ends the search. ``budget`` caps the nodes of the whole call.
+    """
+    cfg = make_config(config) if isinstance(config, str) else config
+    t0 = time.perf_counter()
+    S0 = _start(start)
+    BO0, RO0 = kernel.observe(S0)
+    params = _params(cfg)
+    closing = max(cfg.blue_speeds) + cfg.red_speed
+    turn_max = 2 * cfg.blue_turn_step
+    lb = root_bound(S0, cfg, use_heading)
+    n = max(target, lb) + 1
+    S = np.zeros((n, 6))
+    BO = np.zeros((n, 3))
+    RO = np.zeros((n, 3))
+    S[0], BO[0], RO[0] = S0[0], BO0[0], RO0[0]
+    T = np.zeros(n, np.int64)
+    OC = np.zeros(n, np.int8)
+    BF = np.zeros(n, np.bool_)
+    RF = np.zeros(n, np.bool_)
+    nxt = np.zeros(n + 1, np.int64)
+    nodes = 0
+    limits = []
+    win = None
+    for limit in range(lb, target):
+        code, used, depth = _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing,
+                                 turn_max, use_heading, max(1, budget - nodes))
+        nodes += int(used)
+        limits.append((limit, int(code), int(used)))
+        if code == 0:
+            lb = limit + 1
+            continue
+        if code == 1:
+            win = Plan(int(depth), [int(x) - 1 for x in nxt[1:depth + 1]], int(used), 0.0)
+            lb = int(depth)
+        break
+    return Certificate(lb, win, lb >= target or win is not None, nodes,
+                       time.perf_counter() - t0, limits)
+
+
+# --------------------------------------------------------------------------- replay
+def replay(start, actions, config: EngagementConfig | str = "reference") -> tuple[int, int]:
+    """Play ``actions`` from ``start`` with the kernel: ``(outcome, steps)``."""
+    cfg = make_config(config) if isinstance(config, str) else config
+    S = _start(start)
+    t = np.zeros(1, np.int64)
+    oc = np.zeros(1, np.int8)
+    bo, ro = kernel.observe(S)
+    for a in actions:
+        if oc[0] != _NONE:
+            break
+        kernel.step_actions_inplace(S, t, oc, np.array([a], np.int64), cfg, None, bo, ro)
+    return int(oc[0]), int(t[0])
+
+
+def canonical_starts() -> np.ndarray:
+    from gs_marl import suites
+
+    return suites.to_states(suites.canonical())
+
+
+CSV_COLUMNS = ("preset", "case", "found_steps", "lower_bound", "certified", "actions")
+DEFAULT_GRIDS = ((DEFAULT_CELL, DEFAULT_CELL_HEADING), (0.0075, math.radians(1.5)))
+
+
+def plan_case(start, config: EngagementConfig, grids=DEFAULT_GRIDS, budget: int = 10**7,
+              log=None) -> dict:
+    """Best BFS sequence over ``grids``, then certification with ``budget`` nodes.
+
+    Every sequence is replayed with the kernel before it is kept.
+    """
+    best = None
+    for cell, ch in grids:
+        p = solve(start, config, cell=cell, cell_heading=ch)
+        if p.steps is None:
+            continue
+        if replay(start, p.actions, config) != (_BLUE, p.steps):
+            raise AssertionError("a BFS sequence did not replay as a win")
+        if best is None or p.steps < best.steps:
+            best = p
+    if best is None:
+        return {"found_steps": None, "lower_bound": root_bound(start, config), "actions": []}
+    cert = certify(start, best.steps, config, budget=budget)
+    steps, actions = best.steps, best.actions
+    if cert.win is not None:
+        if replay(start, cert.win.actions, config) != (_BLUE, cert.win.steps):
+            raise AssertionError("a certification win did not replay as a win")
+        steps, actions = cert.win.steps, cert.win.actions
+    return {"found_steps": steps, "lower_bound": min(cert.lower_bound, steps),
+            "actions": actions, "cert_nodes": cert.nodes, "cert_seconds": cert.seconds}
+
+
+def build_table(presets=("reference", "paper"), cases=None, grids=DEFAULT_GRIDS,
+                budget: int = 10**7, log=print):
+    """The rows of ``leaderboard/optimal_capture.csv`` for the canonical cases."""
+    import pandas as pd
+
+    starts = canonical_starts()
+    cases = list(range(1, len(starts) + 1)) if cases is None else list(cases)
+    rows = []
+    for preset in presets:
+        cfg = make_config(preset)
+        for case in cases:
+            t0 = time.perf_counter()
+            r = plan_case(starts[case - 1], cfg, grids, budget)
+            found, lb = r["found_steps"], r["lower_bound"]
+            rows.append({"preset": preset, "case": case, "found_steps": found,
+                         "lower_bound": lb, "certified": found is not None and lb == found,
+                         "actions": " ".join(str(a) for a in r["actions"])})
+            if log:
+                log(f"{preset} case {case}: found {found} lower bound {lb} "
+                    f"({time.perf_counter() - t0:.1f} s)")
+    return pd.DataFrame(rows, columns=list(CSV_COLUMNS))
+
+
+def merge_tables(old, new):
+    """Per (preset, case) keep the shorter sequence and the larger proven lower bound."""
+    import pandas as pd
+
+    if old is None or len(old) == 0:
+        return new
+    out = {(r.preset, int(r.case)): r._asdict() for r in old.itertuples(index=False)}
+    for r in new.itertuples(index=False):
+        key = (r.preset, int(r.case))
+        cur = out.get(key)
+        if cur is None:
+            out[key] = r._asdict()
+            continue
+        if r.found_steps < cur["found_steps"]:
+            cur["found_steps"], cur["actions"] = r.found_steps, r.actions
+        cur["lower_bound"] = min(max(cur["lower_bound"], r.lower_bound), cur["found_steps"])
+        cur["certified"] = cur["lower_bound"] == cur["found_steps"]
+    rows = sorted(out.values(), key=lambda d: (d["preset"] != "reference", d["preset"], d["case"]))
+    return pd.DataFrame(rows, columns=list(CSV_COLUMNS))
+
+
+def main(argv=None) -> int:
+    import argparse
+    from pathlib import Path
+
+    import pandas as pd
+
+    ap = argparse.ArgumentParser(description="optimal capture times of the canonical cases")
+    ap.add_argument("--preset", action="append", choices=["reference", "paper"])
+    ap.add_argument("--cases", type=str, default=None, help="e.g. 1-10,45")
+    ap.add_argument("--budget", type=int, default=10**7, help="certification nodes per case")
+    ap.add_argument("--out", type=Path,
+                    default=Path(__file__).resolve().parents[2] / "leaderboard" / "optimal_capture.csv")
+    ap.add_argument("--merge", action="store_true", help="merge into an existing --out")
+    args = ap.parse_args(argv)
+    cases = None
+    if args.cases:
+        cases = []
+        for part in args.cases.split(","):
+            a, _, b = part.partition("-")
+            cases += list(range(int(a), int(b or a) + 1))
+    table = build_table(tuple(args.preset or ("reference", "paper")), cases, budget=args.budget)
+    if args.merge and args.out.exists():
+        table = merge_tables(pd.read_csv(args.out, keep_default_na=False), table)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.out, index=False)
+    for preset, g in table.groupby("preset"):
+        print(f"{preset}: mean {g.found_steps.mean():.4f} max {g.found_steps.max()} "
+              f"certified {int(g.certified.sum())}/{len(g)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,97 @@
+"""Benchmark the optimal planner: BFS time per case, totals, capture times, certificates.
+
+    python benchmarks/planner.py                       # both presets, default grid
+    python benchmarks/planner.py --preset reference --cell 0.0075 --cell-heading 1.5
+    python benchmarks/planner.py --certify 3000000     # also run certification per case
+
+Prints the machine load (``uptime``) beside the timings: the machines are shared.
+The certificate count of the published table (leaderboard/optimal_capture.csv) is printed too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("gs_marl_baselines_planner_search",
+                                               ROOT / "baselines" / "planner" / "planner.py")
+planner = importlib.util.module_from_spec(_spec)
+sys.modules[_spec.name] = planner
+_spec.loader.exec_module(planner)
+
+from gs_marl.config import make_config  # noqa: E402
+
+
+def _load() -> str:
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    except OSError:
+        return "load %.2f %.2f %.2f" % os.getloadavg()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", action="append", choices=["reference", "paper"])
+    ap.add_argument("--cell", type=float, default=planner.DEFAULT_CELL)
+    ap.add_argument("--cell-heading", type=float, default=math.degrees(planner.DEFAULT_CELL_HEADING),
+                    help="degrees")
+    ap.add_argument("--certify", type=int, default=0, metavar="NODES",
+                    help="also certify each case with this node budget")
+    ap.add_argument("--verbose", action="store_true")
+    args = ap.parse_args(argv)
+    starts = planner.canonical_starts()
+    planner.solve(starts[0], make_config("reference"), max_depth=2)  # compile outside timing
+    planner.certify(starts[10], 3, make_config("reference"))
+    print(f"grid {args.cell} m / {args.cell_heading} deg; cpu count {os.cpu_count()}")
+    for preset in args.preset or ("reference", "paper"):
+        cfg = make_config(preset)
+        print(f"[{preset}] before: {_load()}")
+        steps, times, certs = [], [], 0
+        t0 = time.perf_counter()
+        cpu0 = time.process_time()
+        for case in range(1, 81):
+            p = planner.solve(starts[case - 1], cfg, cell=args.cell,
+                              cell_heading=math.radians(args.cell_heading))
+            assert planner.replay(starts[case - 1], p.actions, cfg) == (1, p.steps)
+            steps.append(p.steps)
+            times.append(p.seconds)
+            line = f"  case {case:2d}: {p.steps:2d} steps, {p.seconds:6.2f} s, {p.nodes} nodes"
+            if args.certify:
+                c = planner.certify(starts[case - 1], p.steps, cfg, budget=args.certify)
+                certs += c.complete and c.win is None
+                line += f"; lower bound {c.lower_bound} ({c.seconds:.1f} s, {c.nodes} nodes)"
+            if args.verbose:
+                print(line, flush=True)
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - cpu0
+        times = np.array(times)
+        print(f"[{preset}] 80 cases: BFS {times.sum():.1f} s (per case mean {times.mean():.2f} s, "
+              f"max {times.max():.2f} s), wall {wall:.1f} s, cpu {cpu:.1f} s; "
+              f"capture mean {np.mean(steps):.4f} max {max(steps)}")
+        if args.certify:
+            print(f"[{preset}] certified optimal with {args.certify} nodes per case: {certs}/80")
+        print(f"[{preset}] after: {_load()}")
+    table = ROOT / "leaderboard" / "optimal_capture.csv"
+    if table.exists():
+        import pandas as pd
+
+        t = pd.read_csv(table, keep_default_na=False)
+        for preset, g in t.groupby("preset", sort=False):
+            cert = g["certified"].astype(str).str.lower().eq("true").sum()
+            print(f"published {preset}: mean {g.found_steps.mean():.4f} max {g.found_steps.max()}, "
+                  f"certified {cert}/{len(g)}, mean gap found - lower bound "
+                  f"{(g.found_steps - g.lower_bound).mean():.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,236 @@
+"""The optimal planner (baselines/planner): its published table, its search and its policy.
+
+- every sequence of ``leaderboard/optimal_capture.csv`` replays as a win in exactly
+  ``found_steps`` steps through ``rollout.play`` (all 160) and the ParallelEnv (a sample);
+- ``lower_bound <= found_steps`` and ``certified`` iff they are equal;
+- no shipped blue policy (every ``baselines/*/submission.toml``, played here) and no board row
+  of ``leaderboard/results.csv`` wins a canonical case in fewer steps than the planner: a policy
+  beating the planner is a failure of the planner;
+- the searches themselves on small cases, and the planner as a policy.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gs_marl import kernel, rollout, suites
+from gs_marl.config import make_config
+from gs_marl.policies import GreedyShooter
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLE = ROOT / "leaderboard" / "optimal_capture.csv"
+PRESETS = ("reference", "paper")
+#: The board's tracks played on the canonical cases against the greedy shooter.
+TRACK_PRESET = {"canonical": "reference", "paper": "paper"}
+
+
+def _load(name: str, path: Path):
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+policy_mod = _load("gs_marl_baselines_planner_policy", ROOT / "baselines" / "planner" / "policy.py")
+planner = policy_mod.planner
+
+
+@pytest.fixture(scope="module")
+def table() -> pd.DataFrame:
+    return pd.read_csv(TABLE, keep_default_na=False)
+
+
+def _found(table, preset) -> pd.DataFrame:
+    return table[table["preset"] == preset].set_index("case").sort_index()
+
+
+class SequencePolicy:
+    """Blue plays a fixed action sequence per game (row), then action 2."""
+
+    side = "blue"
+
+    def __init__(self, sequences):
+        self.sequences = [list(s) for s in sequences]
+        self.k = 0
+
+    def reset(self):
+        self.k = 0
+
+    def act(self, obs):
+        out = np.array([s[self.k] if self.k < len(s) else 2 for s in self.sequences], np.int64)
+        self.k += 1
+        return out
+
+
+def _actions(text) -> list[int]:
+    return [int(a) for a in str(text).split()]
+
+
+def test_table_shape_and_bounds(table):
+    assert list(table.columns) == list(planner.CSV_COLUMNS)
+    for preset in PRESETS:
+        t = _found(table, preset)
+        assert list(t.index) == list(range(1, 81))
+        assert (t["found_steps"] >= 1).all()
+        assert (t["lower_bound"] <= t["found_steps"]).all()
+        assert (t["lower_bound"] >= 1).all()
+        certified = t["certified"].astype(str).str.lower() == "true"
+        assert (certified == (t["lower_bound"] == t["found_steps"])).all()
+        assert all(len(_actions(a)) == n for a, n in zip(t["actions"], t["found_steps"]))
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_every_sequence_replays_as_a_win_through_play(table, preset):
+    t = _found(table, preset)
+    cfg = make_config(preset)
+    starts = suites.to_states(suites.canonical())
+    seqs = [_actions(a) for a in t["actions"]]
+    r = rollout.play(starts, SequencePolicy(seqs), cfg)
+    assert (r.outcome == kernel.Outcome.BLUE_WIN).all()
+    np.testing.assert_array_equal(r.steps, t["found_steps"].to_numpy())
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_sample_replays_as_wins_through_the_parallel_env(table, preset):
+    import gs_marl
+
+    t = _found(table, preset)
+    suite = suites.canonical().set_index("case")
+    for case in (1, 13, 29, 41, 45, 56, 71, 76):
+        env = gs_marl.parallel_env(preset=preset)
+        red = GreedyShooter("red", config=env.config if hasattr(env, "config") else make_config(preset))
+        row = suite.loc[case]
+        obs, _ = env.reset(options={"blue": (row.blue_x, row.blue_y, row.blue_heading),
+                                    "red": (row.red_x, row.red_y, row.red_heading)})
+        acts = _actions(t.loc[case, "actions"])
+        infos = {}
+        for k, a in enumerate(acts):
+            assert env.agents, f"case {case}: the game ended after {k} steps"
+            turn = np.asarray(red.act(np.asarray(obs["red_0"])[None, :]), np.float64).reshape(1)
+            obs, _, term, trunc, infos = env.step({"blue_0": a, "red_0": turn})
+        assert term["blue_0"] and not trunc["blue_0"]
+        assert infos["blue_0"]["outcome"] == int(kernel.Outcome.BLUE_WIN)
+        assert infos["blue_0"]["step"] == len(acts) == t.loc[case, "found_steps"]
+
+
+def _shipped_blue_submissions():
+    from gs_marl.scoring.loading import read_manifest
+
+    out = []
+    for manifest in sorted((ROOT / "baselines").glob("*/submission.toml")):
+        meta = read_manifest(manifest.parent)
+        if meta.get("side", "blue") == "blue" and manifest.parent.name != "planner":
+            out.append(manifest.parent)
+    return out
+
+
+def test_no_shipped_policy_wins_faster_than_the_planner(table):
+    from gs_marl.scoring.loading import load_policy
+
+    dirs = _shipped_blue_submissions()
+    if not dirs:
+        pytest.skip("no blue submission shipped yet")
+    starts = suites.to_states(suites.canonical())
+    faster = []
+    for d in dirs:
+        try:
+            policy = load_policy(str(d))
+        except Exception as exc:  # a submission that cannot load here is the board's business
+            print(f"skipping {d.name}: {exc}")
+            continue
+        for preset in PRESETS:
+            found = _found(table, preset)["found_steps"].to_numpy()
+            r = rollout.play(starts, policy, make_config(preset))
+            won = r.outcome == kernel.Outcome.BLUE_WIN
+            for case in np.flatnonzero(won & (r.steps < found)) + 1:
+                faster.append((d.name, preset, int(case), int(r.steps[case - 1]),
+                               int(found[case - 1])))
+    assert not faster, f"policies beat the planner (name, preset, case, steps, planner): {faster}"
+
+
+def test_no_board_row_wins_faster_than_the_planner(table):
+    path = ROOT / "leaderboard" / "results.csv"
+    if not path.exists():
+        pytest.skip("no leaderboard/results.csv yet")
+    rows = pd.read_csv(path, dtype=str, keep_default_na=False)
+    rows = rows[rows["track"].isin(TRACK_PRESET) & (rows["outcome"] == "blue_win")]
+    faster = []
+    for r in rows.itertuples(index=False):
+        preset = TRACK_PRESET[r.track]
+        found = int(_found(table, preset).loc[int(r.case), "found_steps"])
+        if int(r.steps) < found:
+            faster.append((r.submission, r.track, int(r.case), int(r.steps), found))
+    assert not faster, f"board rows beat the planner: {faster}"
+
+
+def test_bfs_finds_the_published_time_on_small_cases(table):
+    starts = planner.canonical_starts()
+    cfg = make_config("reference")
+    t = _found(table, "reference")
+    for case in (11, 16, 26):
+        p = planner.solve(starts[case - 1], cfg)
+        assert p.steps == t.loc[case, "found_steps"]
+        assert planner.replay(starts[case - 1], p.actions, cfg) == (1, p.steps)
+
+
+def test_certify_proves_a_short_case_and_finds_shorter_wins():
+    starts = planner.canonical_starts()
+    cfg = make_config("reference")
+    start = starts[10]  # case 11: 7 steps
+    c = planner.certify(start, 7, cfg)
+    assert c.complete and c.lower_bound == 7 and c.win is None
+    # asked to prove an over-long target, the exhaustive search returns a real shorter win
+    c = planner.certify(start, 9, cfg)
+    assert c.win is not None and c.win.steps == 7 and c.lower_bound == 7
+    assert planner.replay(start, c.win.actions, cfg) == (1, 7)
+
+
+def test_root_bound_is_admissible(table):
+    starts = planner.canonical_starts()
+    for preset in PRESETS:
+        found = _found(table, preset)["found_steps"]
+        for case in range(1, 81):
+            assert planner.root_bound(starts[case - 1], preset) <= found.loc[case]
+
+
+def test_policy_plays_published_times_on_canonical_cases(table):
+    cfg = make_config("reference")
+    starts = suites.to_states(suites.canonical())
+    pol = policy_mod.PlannerPolicy("reference")
+    r = rollout.play(starts, pol, cfg)
+    assert (r.outcome == kernel.Outcome.BLUE_WIN).all()
+    np.testing.assert_array_equal(r.steps, _found(table, "reference")["found_steps"].to_numpy())
+
+
+def test_policy_plans_from_observations_alone():
+    # red away from the origin and turned: the policy sees only blue's relative pose
+    cfg = make_config("reference")
+    base = suites.to_states(suites.fair(4, seed=7, config=cfg))
+    rng = np.random.default_rng(0)
+    shift = np.column_stack([rng.uniform(-3, 3, 4), rng.uniform(-3, 3, 4)])
+    turn = rng.uniform(0, 2 * math.pi, 4)
+    starts = base.copy()
+    for i in range(4):  # rotate the whole picture about the origin, then translate it
+        c, s = math.cos(turn[i]), math.sin(turn[i])
+        for j in (0, 3):
+            x, y = base[i, j], base[i, j + 1]
+            starts[i, j], starts[i, j + 1] = c * x - s * y + shift[i, 0], s * x + c * y + shift[i, 1]
+            starts[i, j + 2] = (base[i, j + 2] + turn[i]) % (2 * math.pi)
+    pol = policy_mod.PlannerPolicy("reference", use_table=False)
+    r = rollout.play(starts, pol, cfg)
+    assert (r.outcome == kernel.Outcome.BLUE_WIN).all()
+    # the same plans from red-at-origin reconstructions take the same number of steps
+    for i in range(4):
+        obs, _ = kernel.observe(starts[i])
+        p = planner.solve(np.array([*obs[0], 0, 0, 0]), cfg, cell=policy_mod.ONLINE_CELL,
+                          cell_heading=policy_mod.ONLINE_CELL_HEADING)
+        assert r.steps[i] <= p.steps + 1
