@@ -48,7 +48,7 @@ class Args:
     """seed of numpy, torch and the training starts"""
     preset: str = "reference"
     """engagement preset to train on (gs_marl.config.PRESETS)"""
-    total_steps: int = 20_000_000
+    total_steps: int = 6_000_000
     """stop after this many env transitions (all games together)"""
     budget_seconds: float = 0.0
     """stop after this many wall-clock seconds (0: no time limit)"""
@@ -60,11 +60,11 @@ class Args:
     """network input: 'raw' (x, y, th), 'cartesian' (x, y, cos th, sin th), 'polar' (+ range, both aim errors)"""
     hidden: tuple[int, ...] = (128, 128)
     """hidden layer widths of the actor and of the critic (tanh), separate networks"""
-    learning_rate: float = 3e-4
+    learning_rate: float = 1e-3
     """Adam learning rate at the start"""
     anneal_lr: bool = True
     """decay the learning rate linearly to 0 over total_steps"""
-    gamma: float = 0.97
+    gamma: float = 0.95
     """discount factor; with a terminal-only reward, V(s) ~ gamma ** (steps to win - 1)"""
     gae_lambda: float = 0.95
     """lambda of generalised advantage estimation"""
