@@ -199,7 +199,7 @@ def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) ->
     for name in _track_names(table):
         rows = table[table["track"] == name]
         track = TRACKS.get(name)
-        parts.append(f"### `{name}`" + (" (headline)" if name == "canonical" else ""))
+        parts.append(f"### `{name}`")
         if track is not None:
             parts.append(f"\n{track.description}.\n")
         else:
@@ -283,6 +283,7 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None,
                   f"`{OPTIMAL}`, averaged over the won cases it solved; optimal-time wins "
                   "count the cases won in at most the planner's time.", ""]
     lines.append(markdown_tables(table, board_dir))
+    lines.append(submissions_section(table, board_dir))
     if figure_lines:
         lines += ["## Figures", ""] + figure_lines
     path = board_dir / README
@@ -290,6 +291,30 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None,
     if not path.is_file() or path.read_text() != text:
         atomic_write(path, text)
     return path
+
+
+def submissions_section(table: pd.DataFrame, board_dir: Path) -> str:
+    """Name, description and authors of each submission, read from its manifest when the
+    spec is a directory beside the board (TOML only: no submission code runs)."""
+    if table.empty:
+        return ""
+    from gs_marl.scoring.loading import SubmissionError, read_manifest
+
+    first = table.drop_duplicates("submission").sort_values("submission")
+    out = ["## Submissions", "", "| submission | description | authors | spec |", "|---|---|---|---|"]
+    for _, r in first.iterrows():
+        spec = str(r.get("spec") or "")
+        description, authors = "", ""
+        directory = board_dir.parent / spec
+        if spec and not spec.startswith("/") and directory.is_dir():
+            try:
+                meta = read_manifest(directory)
+                description = meta["description"].replace("|", "/")
+                authors = ", ".join(meta["authors"])
+            except SubmissionError:
+                pass
+        out.append(f"| {_link(r, board_dir)} | {description} | {authors} | `{spec}` |")
+    return "\n".join(out) + "\n"
 
 
 def terminal_tables(table: pd.DataFrame) -> str:
