@@ -143,23 +143,32 @@ def single_engagement(states: np.ndarray, outcome: int, steps: int, config: Enga
 
 
 def board_figures(results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame):
-    """Draw every board figure; yield ``(path relative to figure_dir, caption)``."""
+    """Draw every board figure; return ``(path relative to figure_dir, caption)`` pairs."""
+    import sys
+
+    from tqdm import tqdm
+
     figure_dir.mkdir(parents=True, exist_ok=True)
-    out = []
+    jobs = []
     for track in [t for t in TRACKS if t in set(results["track"])]:
-        rows = results[results["track"] == track]
-        if rows["case"].nunique() > HEATMAP_MAX_CASES:
+        if results.loc[results["track"] == track, "case"].nunique() > HEATMAP_MAX_CASES:
             continue
         order = list(table.loc[table["track"] == track, "submission"])
         name = f"heatmap_{slug(track)}.png"
-        outcome_heatmap(results, track, order, figure_dir / name)
-        out.append((name, f"Outcome per case on {track} (rows in board order)"))
+        jobs.append((name, f"Outcome per case on {track} (rows in board order)",
+                     lambda t=track, o=order, n=name: outcome_heatmap(results, t, o, figure_dir / n)))
     if "canonical" in set(results["track"]):
         order = list(table.loc[table["track"] == "canonical", "submission"])
         for submission in order[:TRAJECTORY_SUBMISSIONS]:
             name = f"trajectories_{slug(submission)}_canonical.png"
-            if trajectory_grid(results, submission, "canonical", figure_dir / name):
-                out.append((name, f"{submission}: canonical cases {', '.join(map(str, PAPER_CASES))}"))
+            jobs.append((name, f"{submission}: canonical cases {', '.join(map(str, PAPER_CASES))}",
+                         lambda s=submission, n=name: trajectory_grid(results, s, "canonical",
+                                                                      figure_dir / n)))
+    out = []
+    for name, caption, draw in tqdm(jobs, desc="figures", unit="fig", leave=False,
+                                    file=sys.stderr, disable=None):
+        if draw() is not None:
+            out.append((name, caption))
     # Figures this board no longer shows (a submission fell out of the top) are removed.
     drawn = {name for name, _ in out}
     for old in list(figure_dir.glob("heatmap_*.png")) + list(figure_dir.glob("trajectories_*.png")):
