@@ -179,3 +179,9 @@ def test_board_command_regenerates_readme_and_figures(tmp_path, canonical_rows, 
     assert "[pursuit](https://e.org)" in readme
     figures = sorted(p.name for p in (board_dir / "figures").iterdir())
     assert figures == ["heatmap_canonical.png", "trajectories_pursuit_canonical.png"]
+    assert "stale" not in readme
+
+    # rows scored on another definition of the track are flagged for re-submission
+    old = canonical_rows.assign(suite_hash="0" * 16)
+    board.update(board_dir, old, figures=False)
+    assert "pursuit](https://e.org) (stale: re-submit)" in (board_dir / "README.md").read_text()

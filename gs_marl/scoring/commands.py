@@ -318,6 +318,7 @@ def run_show(args) -> int:
     rollout = evaluate.replay_row(row, track, suite)
     title = f"{result.submission['name']}, {track.name} case {args.case}"
     out = figures.single_engagement(rollout.states[:, 0], int(rollout.outcome[0]),
-                                    int(rollout.steps[0]), track.config(), title, Path(args.out))
+                                    int(rollout.steps[0]), track.config(), title, Path(args.out),
+                                    red=track.red)
     print(f"wrote {out}: {row['outcome']} in {row['steps']} steps")
     return 0

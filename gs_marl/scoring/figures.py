@@ -77,14 +77,17 @@ def outcome_heatmap(results: pd.DataFrame, track: str, order: list[str], path: P
     return _save(fig, path, key)
 
 
+RED_LABELS = {"greedy": "red (greedy shooter)", "lead-pursuit": "red (lead pursuit)"}
+
+
 def draw_engagement(ax, states: np.ndarray, outcome: int, steps: int, config: EngagementConfig,
-                    title: str = "") -> None:
+                    title: str = "", red: str = "greedy") -> None:
     """One game on ``ax``: ``states`` is (T + 1, 6), start first."""
     states = np.asarray(states)[: steps + 1]
     xb, yb, hb, xr, yr, hr = (states[:, k] for k in range(6))
     scale = 0.045
     for x, y, h, colour, label in ((xb, yb, hb, BLUE, "blue (learner)"),
-                                   (xr, yr, hr, RED, "red (greedy shooter)")):
+                                   (xr, yr, hr, RED, RED_LABELS.get(red, f"red ({red})"))):
         ax.plot(x, y, "-", color=colour, linewidth=0.6, alpha=0.5)
         ax.plot(x, y, "o", color=colour, markersize=2.6, label=label)
         ax.quiver(x, y, np.cos(h), np.sin(h), color=colour, angles="xy", scale_units="xy",
@@ -123,7 +126,7 @@ def trajectory_grid(results: pd.DataFrame, submission: str, track_name: str, pat
     for ax, (_, row) in zip(axes.flat, rows.iterrows()):
         rollout = evaluate.replay_row(row, track, suite)
         draw_engagement(ax, rollout.states[:, 0], int(rollout.outcome[0]), int(rollout.steps[0]),
-                        config, title=f"case {int(row['case'])}")
+                        config, title=f"case {int(row['case'])}", red=track.red)
     for ax in list(axes.flat)[len(rows):]:
         ax.axis("off")
     handles, labels = axes.flat[0].get_legend_handles_labels()
@@ -134,9 +137,9 @@ def trajectory_grid(results: pd.DataFrame, submission: str, track_name: str, pat
 
 
 def single_engagement(states: np.ndarray, outcome: int, steps: int, config: EngagementConfig,
-                      title: str, path: Path) -> Path:
+                      title: str, path: Path, red: str = "greedy") -> Path:
     fig, ax = plt.subplots(figsize=(5.5, 5.2))
-    draw_engagement(ax, states, outcome, steps, config, title=title)
+    draw_engagement(ax, states, outcome, steps, config, title=title, red=red)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
