@@ -99,30 +99,41 @@ def check_yardstick(config, games=20):
 
 
 # --------------------------------------------------------------------- timed loops
-def timed(run, seconds):
-    """Calls ``run(budget)`` (returns env-steps done) once to warm up, then times it."""
-    run(0.05)
-    start = time.perf_counter()
-    steps = run(seconds)
-    return steps / (time.perf_counter() - start)
+def timed(block, seconds):
+    """Runs ``block()`` (returns env-steps done) over and over for ``seconds`` after a warm-up.
+
+    Returns ``(mean, best)`` env-steps/s: all steps over all time, and the fastest block (on
+    a shared machine the best block shows what the code does when it gets the cores).
+    """
+    block()
+    done, spent, best = 0, 0.0, 0.0
+    while spent < seconds:
+        start = time.perf_counter()
+        steps = block()
+        elapsed = time.perf_counter() - start
+        done += steps
+        spent += elapsed
+        best = max(best, steps / elapsed)
+    return done / spent, best
 
 
 def yardstick(config, seconds):
     rng = np.random.default_rng(1)
     starts = suites.training_starts(rng, 256, config)
     actions = rng.integers(0, 10, 4096).tolist()
+    played = [0]
 
-    def run(budget):
-        steps, k, end = 0, 0, time.perf_counter() + budget
-        while time.perf_counter() < end:
-            game = PlainGame(config, starts[k % 256])
-            k += 1
+    def block():
+        steps = 0
+        while steps < 2000:  # whole episodes, about 2000 steps
+            game = PlainGame(config, starts[played[0] % 256])
+            played[0] += 1
             outcome = 0
             while outcome == 0:
                 outcome = game.step(actions[steps % 4096])
                 steps += 1
         return steps
-    return timed(run, seconds)
+    return timed(block, seconds)
 
 
 def parallel_env_rate(config, seconds, red_policy=False):
@@ -131,11 +142,11 @@ def parallel_env_rate(config, seconds, red_policy=False):
     blue = rng.integers(0, 10, 4096).tolist()
     red_turns = [np.array([x]) for x in rng.uniform(-config.red_turn_limit, config.red_turn_limit, 4096)]
     shooter = GreedyShooter("red", config=config)
+    env.reset(seed=0)
 
-    def run(budget):
-        steps, end = 0, time.perf_counter() + budget
-        env.reset(seed=0)
-        while time.perf_counter() < end:
+    def block():
+        steps = 0
+        while steps < 2000:
             obs, _ = env.reset()
             while env.agents:
                 i = steps % 4096
@@ -143,17 +154,17 @@ def parallel_env_rate(config, seconds, red_policy=False):
                 obs, *_ = env.step({"blue_0": blue[i], "red_0": red})
                 steps += 1
         return steps
-    return timed(run, seconds)
+    return timed(block, seconds)
 
 
 def gymnasium_rate(config, seconds, made=True):
     env = gym.make(gs_marl.GYMNASIUM_ID, preset=config) if made else GreedyShooterEnv(preset=config)
     blue = np.random.default_rng(3).integers(0, 10, 4096).tolist()
+    env.reset(seed=0)
 
-    def run(budget):
-        steps, end = 0, time.perf_counter() + budget
-        env.reset(seed=0)
-        while time.perf_counter() < end:
+    def block():
+        steps = 0
+        while steps < 2000:
             env.reset()
             done = False
             while not done:
@@ -161,41 +172,41 @@ def gymnasium_rate(config, seconds, made=True):
                 done = term or trunc
                 steps += 1
         return steps
-    return timed(run, seconds)
+    return timed(block, seconds)
 
 
 def vector_rate(config, n, seconds):
     envs = GreedyShooterVectorEnv(n, preset=config)
     pool = [np.random.default_rng(4 + k).integers(0, 10, n) for k in range(8)]
+    calls_per_block = max(10, 20_000 // n)
+    envs.reset(seed=0)
 
-    def run(budget):
-        calls, end = 0, time.perf_counter() + budget
-        envs.reset(seed=0)
-        while time.perf_counter() < end:
-            for _ in range(10):
-                envs.step(pool[calls % 8])
-                calls += 1
-        return calls * n
-    return timed(run, seconds)
+    def block():
+        for k in range(calls_per_block):
+            envs.step(pool[k % 8])
+        return calls_per_block * n
+    return timed(block, seconds)
 
 
 def kernel_rate(config, n, seconds):
     starts = suites.training_starts(np.random.default_rng(5), n, config)
     pool = [np.random.default_rng(6 + k).integers(0, 10, n) for k in range(8)]
+    state = starts.copy()
+    t = np.zeros(n, np.int64)
+    outcome = np.zeros(n, np.int8)
+    blue_obs, red_obs = kernel.observe(state)
 
-    def run(budget):
-        calls, end = 0, time.perf_counter() + budget
-        while time.perf_counter() < end:
-            state = starts.copy()
-            t = np.zeros(n, np.int64)
-            outcome = np.zeros(n, np.int8)
-            blue_obs, red_obs = kernel.observe(state)
-            for _ in range(10):  # games that end stay frozen: measure the first steps only
-                kernel.step_actions_inplace(state, t, outcome, pool[calls % 8], config,
-                                            None, blue_obs, red_obs)
-                calls += 1
-        return calls * n
-    return timed(run, seconds)
+    def block():
+        # the first 10 steps from fresh starts (games that end stay frozen in the kernel)
+        state[:] = starts
+        t[:] = 0
+        outcome[:] = 0
+        blue_obs[:], red_obs[:] = kernel.observe(state)
+        for k in range(10):
+            kernel.step_actions_inplace(state, t, outcome, pool[k % 8], config, None,
+                                        blue_obs, red_obs)
+        return 10 * n
+    return timed(block, seconds)
 
 
 def main(argv=None) -> int:
@@ -217,21 +228,23 @@ def main(argv=None) -> int:
     for n in (1, 1024, 65536):
         rows.append((f"vector env, N={n}", vector_rate(config, n, s)))
     rows.append(("kernel step_actions_inplace alone, N=65536", kernel_rate(config, 65536, s)))
-    base = rows[0][1]
+    base = rows[0][1][0]
     goals = {1: 40_000, 7: 10_000_000}  # row index -> goal (issue 2, "Benchmark")
     print(f"gs_marl engine benchmark: preset {args.preset}, {s:g} s per row, "
           f"{os.cpu_count()} CPUs visible, numba threads {_numba_threads()}, "
           f"python {platform.python_version()}, load average {load_before:.1f} before / "
           f"{os.getloadavg()[0]:.1f} after")
     print("yardstick checked against the kernel: same states (1e-9) and outcomes on 20 games")
+    print("mean: all steps / all time; best: fastest block; ratios are of the means")
     print()
-    print(f"| {'what':<52} | {'env-steps/s':>14} | {'x yardstick':>11} | {'goal':>19} |")
-    print(f"|{'-' * 54}|{'-' * 16}|{'-' * 13}|{'-' * 21}|")
-    for i, (name, rate) in enumerate(rows):
+    print(f"| {'what':<52} | {'mean steps/s':>13} | {'best block':>13} | {'x yardstick':>11} "
+          f"| {'goal (mean)':>19} |")
+    print(f"|{'-' * 54}|{'-' * 15}|{'-' * 15}|{'-' * 13}|{'-' * 21}|")
+    for i, (name, (mean, best)) in enumerate(rows):
         goal = f">= {goals[i]:,}" if i in goals else ""
         if goal:
-            goal += " ok" if rate >= goals[i] else " MISS"
-        print(f"| {name:<52} | {rate:>14,.0f} | {rate / base:>11.2f} | {goal:>19} |")
+            goal += " ok" if mean >= goals[i] else " MISS"
+        print(f"| {name:<52} | {mean:>13,.0f} | {best:>13,.0f} | {mean / base:>11.2f} | {goal:>19} |")
     return 0
 
 
