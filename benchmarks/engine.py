@@ -8,7 +8,10 @@ random blue actions (red the greedy shooter unless stated), resets included, and
 env-steps (one game advanced one step). The yardstick is the rules written the obvious way
 for one game in pure Python (``math``): the one allowed second copy of the rules, kept here
 as a benchmark baseline only, and checked against the kernel before anything is timed.
-Timings are wall-clock on a shared machine: expect noise of tens of percent.
+Timings are wall-clock on a shared machine: expect noise of tens of percent. On an
+oversubscribed machine numba's OpenMP threading layer spin-waits and its batched rows can
+drop many-fold; ``OMP_WAIT_POLICY=PASSIVE python benchmarks/engine.py`` (or
+``NUMBA_THREADING_LAYER=workqueue``) shows the difference.
 """
 
 from __future__ import annotations
@@ -230,10 +233,13 @@ def main(argv=None) -> int:
     rows.append(("kernel step_actions_inplace alone, N=65536", kernel_rate(config, 65536, s)))
     base = rows[0][1][0]
     goals = {1: 40_000, 7: 10_000_000}  # row index -> goal (issue 2, "Benchmark")
+    import numba
+
     print(f"gs_marl engine benchmark: preset {args.preset}, {s:g} s per row, "
-          f"{os.cpu_count()} CPUs visible, numba threads {_numba_threads()}, "
-          f"python {platform.python_version()}, load average {load_before:.1f} before / "
-          f"{os.getloadavg()[0]:.1f} after")
+          f"{os.cpu_count()} CPUs visible, python {platform.python_version()}, "
+          f"load average {load_before:.1f} before / {os.getloadavg()[0]:.1f} after")
+    print(f"numba {numba.__version__}: {numba.get_num_threads()} threads, threading layer "
+          f"{numba.threading_layer()}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', '(unset)')}")
     print("yardstick checked against the kernel: same states (1e-9) and outcomes on 20 games")
     print("mean: all steps / all time; best: fastest block; ratios are of the means")
     print()
@@ -246,12 +252,6 @@ def main(argv=None) -> int:
             goal += " ok" if mean >= goals[i] else " MISS"
         print(f"| {name:<52} | {mean:>13,.0f} | {best:>13,.0f} | {mean / base:>11.2f} | {goal:>19} |")
     return 0
-
-
-def _numba_threads():
-    import numba
-
-    return numba.get_num_threads()
 
 
 if __name__ == "__main__":
