@@ -126,6 +126,7 @@ def run_evaluate(args) -> int:
             "summary": {k: _plain(summary[k]) for k in (
                 "n", "wins", "losses", "draws", "win_rate", "win_rate_low", "win_rate_high",
                 "mean_steps_to_win", "max_steps_to_win")},
+            "act_seconds": list(result.act_seconds.get(track.name, ())),
             "stamps": {k: str(rows[k].iloc[0]) for k in (
                 "package_version", "suite_hash", "config_hash", "submission_hash")},
             "cases": [{"case": int(c), "outcome": o, "steps": int(s), "trajectory_hash": h}
@@ -143,7 +144,9 @@ def run_evaluate(args) -> int:
           f"max {_fmt(summary['max_steps_to_win'], 0)}")
     print(f"  stamps: version {rows['package_version'].iloc[0]}, suite {rows['suite_hash'].iloc[0]}, "
           f"config {rows['config_hash'].iloc[0]}, submission {rows['submission_hash'].iloc[0]}")
-    print(f"  {result.verdict}  ({result.seconds:.1f} s)")
+    acts = result.act_seconds.get(track.name, ())
+    print(f"  {result.verdict}  ({result.seconds:.1f} s in all; the policy's act() took "
+          f"{' and '.join(f'{a:.2f} s' for a in acts)} in the two plays)")
     return 0
 
 

@@ -45,8 +45,8 @@ GRACE_S = 30.0
 
 @dataclass(frozen=True)
 class Limits:
-    call_s: float = 5.0  #: one ``act`` call on the whole batch
-    episode_s: float = 60.0  #: all ``act`` calls of one play of a suite
+    call_s: float = 30.0  #: one ``act`` call on the whole batch (up to 1,000 games)
+    episode_s: float = 300.0  #: all ``act`` calls of one play of a suite
     memory_mb: float = 4096  #: memory (MiB) the child may add once started
     load_s: float = 120.0  #: importing and building the policy
     grace_s: float = GRACE_S  #: the parent's allowance beyond a phase's limit before it kills
@@ -84,6 +84,8 @@ class SandboxResult:
     rows: pd.DataFrame | None = None  #: all tracks' rows when VALID and rows were asked for
     submission: dict[str, Any] | None = None  #: the submission's metadata, once loaded
     seconds: float = 0.0
+    #: track -> seconds spent in the policy's ``act`` in each of the two plays
+    act_seconds: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
 
 
 class PolicyFault(Exception):
@@ -230,16 +232,18 @@ def check_and_score(spec: str, tracks: Sequence, limits: Limits,
         return SandboxResult(Verdict(INVALID, f"side {sub.side!r}: every track scores a blue "
                                      "policy against a scripted red"), submission=meta)
     frames = []
+    timings: dict[str, tuple] = {}
     for track in tracks:
         try:
             suite = track.load_suite()
             cases = suite["case"].to_numpy()
-            plays = []
+            plays, act_times = [], []
             for attempt in (1, 2):
                 report("phase", f"{track.name} play {attempt}", limits.episode_s)
                 guard = GuardedPolicy(sub.policy, cases, limits, track.name)
                 _, rollout = evaluate.play_track(guard, track, suite)
                 plays.append((rollout, evaluate.trajectory_hashes(rollout)))
+                act_times.append(guard.act_seconds)
             (first, h1), (second, h2) = plays
             if h1 != h2:
                 i = next(k for k in range(len(h1)) if h1[k] != h2[k])
@@ -250,6 +254,7 @@ def check_and_score(spec: str, tracks: Sequence, limits: Limits,
                     "in reset()", track.name, int(cases[i]), step), submission=meta)
             if want_rows:
                 frames.append(evaluate.rows(suite, first, track, meta, h1))
+            timings[track.name] = tuple(act_times)
             report("done", track.name, len(cases))
         except PolicyFault as fault:
             return SandboxResult(fault.verdict, submission=meta)
@@ -260,7 +265,8 @@ def check_and_score(spec: str, tracks: Sequence, limits: Limits,
                                          track.name), submission=meta)
     table = pd.concat(frames, ignore_index=True) if frames else None
     return SandboxResult(Verdict(VALID, f"{len(tracks)} track(s) played twice, identically"),
-                         rows=table, submission=meta, seconds=time.perf_counter() - start)
+                         rows=table, submission=meta, seconds=time.perf_counter() - start,
+                         act_seconds=timings)
 
 
 def _divergence(a, b, i: int) -> int:
@@ -367,12 +373,14 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
     deadline = time.monotonic() + STARTUP_S
     phase = "start-up"
     result: SandboxResult | None = None
+    unresponsive = False
     try:
         while result is None:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 result = SandboxResult(Verdict(TIMEOUT, f"the sandbox stopped answering during "
                                                f"{phase} (killed)"))
+                unresponsive = True
                 break
             try:
                 ready = receiver.poll(min(remaining, 0.25))
@@ -394,8 +402,8 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
             if progress is not None and msg[0] != "result":
                 progress(msg)
     finally:
-        if proc.is_alive():
-            proc.join(5.0 if result is not None and result.verdict.status != TIMEOUT else 0)
+        if proc.is_alive() and not unresponsive:
+            proc.join(10.0)  # it has answered: let it exit cleanly
         if proc.is_alive():
             proc.kill()
             proc.join(5.0)
