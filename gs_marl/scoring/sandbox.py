@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
+import os
 import signal
 import sys
 import time
@@ -293,6 +294,10 @@ def _child_main(conn, spec: str, track_dicts: list[dict], limits_dict: dict, wan
     from gs_marl.scoring.tracks import Track
 
     limits = Limits(**limits_dict)
+    # Spin-waiting OpenMP threads (numba's default layer) collapse on a shared machine, and
+    # the 1,000-game tracks run the kernel in parallel; the setting only changes speed.
+    # Read when the threading layer starts, at the child's first parallel call.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     _cap_memory(limits.memory_mb)
 
     def report(*msg):
