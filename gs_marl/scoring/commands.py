@@ -66,8 +66,10 @@ def _score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False)
             return
         if msg[0] == "phase":
             bar.set_postfix_str("loading" if msg[1] == "load" else msg[1])
+            if msg[1].endswith(" play 2"):
+                bar.update(1)
         elif msg[0] == "done":
-            bar.update(2)
+            bar.update(1)
 
     try:
         if getattr(args, "no_sandbox", False):
