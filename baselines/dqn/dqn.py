@@ -54,7 +54,7 @@ class Args:
     """engagements stepped together by the vectorised kernel"""
     features: str = "polar"
     """network input: 'raw' (x, y, th), 'cartesian' (x, y, cos th, sin th), 'polar' (+ range, both aim errors)"""
-    hidden: tuple[int, ...] = (256, 256, 256)
+    hidden: tuple[int, ...] = (128, 128, 128)
     """hidden layer widths of the Q-network (ReLU)"""
     dueling: bool = False
     """dueling head: Q = V + A - mean(A)"""
@@ -94,7 +94,7 @@ class Args:
     """... decays linearly to this"""
     exploration_steps: int = 30_000
     """... over this many env transitions"""
-    eval_ema: float = 0.0
+    eval_ema: float = 0.005
     """if > 0, evaluate and ship a Polyak average of the online weights with this rate per update"""
     eval_every: int = 8_192
     """env transitions between evaluations"""
@@ -154,7 +154,7 @@ def features(obs: torch.Tensor, kind: str) -> torch.Tensor:
 class QNetwork(nn.Module):
     """Observation (N, 3) -> Q-values (N, 10) through an MLP on :func:`features`."""
 
-    def __init__(self, kind: str = "polar", hidden=(256, 256, 256), dueling: bool = False,
+    def __init__(self, kind: str = "polar", hidden=(128, 128, 128), dueling: bool = False,
                  n_actions: int = 10):
         super().__init__()
         self.kind, self.hidden, self.dueling = kind, tuple(hidden), dueling
