@@ -1,7 +1,7 @@
 """Benchmark the optimal planner: BFS time per case, totals, capture times, certificates.
 
     python benchmarks/planner.py                       # both presets, default grid
-    python benchmarks/planner.py --preset reference --cell 0.0075 --cell-heading 1.5
+    python benchmarks/planner.py --method bfs --cell 0.01 --cell-heading 2
     python benchmarks/planner.py --certify 3000000     # also run certification per case
 
 Prints the machine load (``uptime``) beside the timings: the machines are shared.
@@ -41,8 +41,10 @@ def _load() -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", action="append", choices=["reference", "paper"])
-    ap.add_argument("--cell", type=float, default=planner.DEFAULT_CELL)
-    ap.add_argument("--cell-heading", type=float, default=math.degrees(planner.DEFAULT_CELL_HEADING),
+    ap.add_argument("--method", choices=["deepening", "bfs"], default="deepening",
+                    help="solve_deepening (bound-pruned BFS passes, the table's) or plain solve")
+    ap.add_argument("--cell", type=float, default=planner.TABLE_GRID[0])
+    ap.add_argument("--cell-heading", type=float, default=math.degrees(planner.TABLE_GRID[1]),
                     help="degrees")
     ap.add_argument("--certify", type=int, default=0, metavar="NODES",
                     help="also certify each case with this node budget")
@@ -51,7 +53,8 @@ def main(argv=None) -> int:
     starts = planner.canonical_starts()
     planner.solve(starts[0], make_config("reference"), max_depth=2)  # compile outside timing
     planner.certify(starts[10], 3, make_config("reference"))
-    print(f"grid {args.cell} m / {args.cell_heading} deg; cpu count {os.cpu_count()}")
+    print(f"{args.method}, grid {args.cell} m / {args.cell_heading} deg; "
+          f"cpu count {os.cpu_count()}, one process")
     for preset in args.preset or ("reference", "paper"):
         cfg = make_config(preset)
         print(f"[{preset}] before: {_load()}")
@@ -59,8 +62,9 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         cpu0 = time.process_time()
         for case in range(1, 81):
-            p = planner.solve(starts[case - 1], cfg, cell=args.cell,
-                              cell_heading=math.radians(args.cell_heading))
+            search = planner.solve_deepening if args.method == "deepening" else planner.solve
+            p = search(starts[case - 1], cfg, cell=args.cell,
+                       cell_heading=math.radians(args.cell_heading))
             assert planner.replay(starts[case - 1], p.actions, cfg) == (1, p.steps)
             steps.append(p.steps)
             times.append(p.seconds)

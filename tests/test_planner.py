@@ -234,3 +234,26 @@ def test_policy_plans_from_observations_alone():
         p = planner.solve(np.array([*obs[0], 0, 0, 0]), cfg, cell=policy_mod.ONLINE_CELL,
                           cell_heading=policy_mod.ONLINE_CELL_HEADING)
         assert r.steps[i] <= p.steps + 1
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_joint_bound_never_exceeds_the_exact_optimum(preset):
+    """Random starts near red: the bound vs the optimum of an unpruned-by-geometry search."""
+    cfg = make_config(preset)
+    rng = np.random.default_rng(11)
+    checked = 0
+    while checked < 40:
+        d, b = rng.uniform(0.1, 0.7), rng.uniform(-math.pi, math.pi)
+        s = np.array([d * math.cos(b), d * math.sin(b), rng.uniform(0, 2 * math.pi), 0, 0, 0])
+        bf, rf = kernel.can_fire(s, cfg)
+        if bf[0] or rf[0]:
+            continue
+        exact = planner.certify(s, 5, cfg, use_heading=False)  # distance bound only
+        assert exact.complete
+        pruned = planner.certify(s, 5, cfg)
+        assert pruned.complete
+        assert (exact.win is None) == (pruned.win is None)
+        if exact.win is not None:
+            assert pruned.win.steps == exact.win.steps
+            assert planner.root_bound(s, cfg) <= exact.win.steps
+        checked += 1

@@ -100,8 +100,13 @@ def _bfs_layer(S, BO, RO, depth, params, inv_cell, inv_cell_h, limit_depth, clos
                 return m, m
             if OC[m] != _NONE:
                 continue
-            if limit_depth > 0 and depth + _distance_steps(nBO[m, 0], nBO[m, 1], closing, rng) > limit_depth:
-                continue
+            if limit_depth > 0:
+                left = limit_depth - depth
+                if _distance_steps(nBO[m, 0], nBO[m, 1], closing, rng) > left:
+                    continue
+                if _joint_steps(nBO[m, 0], nBO[m, 1], nBO[m, 2], closing, 2.0 * turn_step, rng,
+                                half, red_speed, slow, fast, red_limit, left) > left:
+                    continue
             ix = int(math.floor(nBO[m, 0] * inv_cell)) + half_n
             iy = int(math.floor(nBO[m, 1] * inv_cell)) + half_n
             ih = int(math.floor(nBO[m, 2] * inv_cell_h))
@@ -145,7 +150,8 @@ def solve(start, config: EngagementConfig | str = "reference", cell: float = DEF
     """Upper bound: BFS with grid de-duplication from world state ``start`` (6,).
 
     Returns the first depth at which some kept state wins, with its action sequence.
-    ``limit_depth`` > 0 drops states that the distance bound proves cannot win by then.
+    ``limit_depth`` > 0 drops states that the admissible bounds (distance, joint) prove
+    cannot win by then.
     ``closed``: a grid cell met at any earlier depth is not re-entered (else only within
     a layer). States farther than ``radius`` from red are not expanded. ``max_nodes``
     stops the search (no plan) once that many states were simulated.
@@ -202,6 +208,27 @@ def solve(start, config: EngagementConfig | str = "reference", cell: float = DEF
     return Plan(None, [], nodes, time.perf_counter() - t0)
 
 
+def solve_deepening(start, config: EngagementConfig | str = "reference",
+                    cell: float = DEFAULT_CELL, cell_heading: float = DEFAULT_CELL_HEADING,
+                    max_depth: int | None = None, radius: float = DEFAULT_RADIUS) -> Plan:
+    """Upper bound, faster: the BFS of :func:`solve` with a target depth D, every state that
+    the admissible bounds prove cannot win within D dropped; D = the root bound, +1, ...
+
+    Returns the first (smallest-D) win; nodes and seconds cover all passes.
+    """
+    cfg = make_config(config) if isinstance(config, str) else config
+    t0 = time.perf_counter()
+    max_depth = cfg.max_steps if max_depth is None else min(max_depth, cfg.max_steps)
+    nodes = 0
+    for D in range(root_bound(start, cfg), max_depth + 1):
+        p = solve(start, cfg, cell=cell, cell_heading=cell_heading, max_depth=D,
+                  limit_depth=D, radius=radius)
+        nodes += p.nodes
+        if p.steps is not None:
+            return Plan(p.steps, p.actions, nodes, time.perf_counter() - t0)
+    return Plan(None, [], nodes, time.perf_counter() - t0)
+
+
 # --------------------------------------------------------------------------- certification
 @_njit
 def _heading_steps(bx, by, bh, closing, turn_max, rng, half):
@@ -230,12 +257,76 @@ def _heading_steps(bx, by, bh, closing, turn_max, rng, half):
 
 
 @_njit
-def _bound(bx, by, bh, closing, turn_max, rng, half, use_heading):
+def _joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, red_limit,
+                 max_j=1000):
+    """Fewest steps to a state with separation < ``rng`` AND blue's angle-off < ``half``.
+
+    Tracks lower bounds together: rho on the separation, L on blue's |angle-off| (blue's
+    heading against the line of sight to red) and M on red's |angle-off| (red's heading
+    against the line of sight to blue). In a step blue's new heading is at least
+    A = L - turn_max off the old line of sight and red's exactly max(0, |phi| - R) >= M - R
+    (red turns toward blue by at most R), so each side closes at most v*cos(angle) and moves
+    across the line of sight at most v*sin(angle) (angle >= pi/2) or v. That bounds the
+    step's closing and its line-of-sight rotation theta; then L' = L - turn_max - theta,
+    M' = max(0, M - R) - theta, rho' = rho - closing. Proof and monotonicity: docs/planner.md.
+    Returns at most ``max_j + 1`` (the search only asks whether the bound exceeds max_j).
+    """
+    rho = math.sqrt(bx * bx + by * by)
+    L = abs(kernel._wrap(bh - math.atan2(-by, -bx)))
+    M = abs(kernel._wrap(math.atan2(by, bx)))
+    c = closing
+    half_pi = 0.5 * math.pi
+    for j in range(1, max_j + 1):
+        A = L - turn_max
+        if A < 0.0:
+            A = 0.0
+        B = M - red_limit
+        if B < 0.0:
+            B = 0.0
+        cA = math.cos(A)
+        cl = red_speed * math.cos(B) + (fast * cA if cA >= 0.0 else slow * cA)
+        perp = ((red_speed * math.sin(B) if B >= half_pi else red_speed)
+                + (fast * math.sin(A) if A >= half_pi else fast))
+        if perp > c:
+            perp = c
+        if rho <= c:
+            theta = math.pi
+        else:
+            tangent = c * math.sqrt(rho * rho - c * c) / rho
+            if perp >= tangent:
+                theta = math.asin(c / rho)
+            else:
+                theta = math.atan2(perp, rho - math.sqrt(c * c - perp * perp))
+        if rho - cl > 0.0:
+            t2 = math.atan2(perp, rho - cl)
+            if t2 < theta:
+                theta = t2
+        L = L - turn_max - theta
+        M = B - theta
+        rho = rho - cl
+        if rho < 0.0:
+            rho = 0.0
+        if L < half + 1e-9 and rho < rng + 1e-9:
+            return j
+        if L < 0.0:
+            L = 0.0
+        if M < 0.0:
+            M = 0.0
+    return max_j + 1
+
+
+@_njit
+def _bound(bx, by, bh, closing, turn_max, rng, half, use_heading, red_speed, slow, fast,
+           red_limit):
     k = _distance_steps(bx, by, closing, rng)
     if use_heading:
         kh = _heading_steps(bx, by, bh, closing, turn_max, rng, half)
         if kh > k:
             k = kh
+        kj = _joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
+                          red_limit)
+        if kj > k:
+            k = kj
     return k
 
 
@@ -271,8 +362,11 @@ def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, use_he
             return 1, nodes, d
         if OC[d] != _NONE or d >= limit:
             continue
-        if d + _bound(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng, half,
-                      use_heading) > limit:
+        left = limit - d
+        if _distance_steps(BO[d, 0], BO[d, 1], closing, rng) > left:
+            continue
+        if use_heading and _joint_steps(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng,
+                                        half, red_speed, slow, fast, red_limit, left) > left:
             continue
         if nodes >= budget:
             return 2, nodes, d
@@ -299,18 +393,21 @@ def root_bound(start, config: EngagementConfig | str = "reference", use_heading:
     S = _start(start)
     BO, _ = kernel.observe(S)
     closing = max(cfg.blue_speeds) + cfg.red_speed
+    slow, fast = cfg.blue_speeds
     return int(_bound(BO[0, 0], BO[0, 1], BO[0, 2], closing, 2 * cfg.blue_turn_step,
-                      cfg.targeting_range, cfg.targeting_half_angle, use_heading))
+                      cfg.targeting_range, cfg.targeting_half_angle, use_heading,
+                      cfg.red_speed, slow, fast, cfg.red_turn_limit))
 
 
 def certify(start, target: int, config: EngagementConfig | str = "reference",
-            budget: int = 10**8, use_heading: bool = True) -> Certificate:
+            budget: int = 10**8, use_heading: bool = True, proven: int = 0) -> Certificate:
     """Prove that no win exists in fewer than ``target`` steps, by iterative deepening.
 
     Pass ``limit`` (from the root bound up to ``target - 1``) searches every sequence of at
     most ``limit`` steps; each completed pass without a win proves ``lower_bound = limit + 1``.
     A win met on the way is returned (deepening makes it a shortest one, so it is optimal)
-    and ends the search. ``budget`` caps the nodes of the whole call.
+    and ends the search. ``budget`` caps the nodes of the whole call. ``proven``: a lower
+    bound already proven (an earlier run's), so the passes below it are skipped.
     """
     cfg = make_config(config) if isinstance(config, str) else config
     t0 = time.perf_counter()
@@ -319,7 +416,7 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     params = _params(cfg)
     closing = max(cfg.blue_speeds) + cfg.red_speed
     turn_max = 2 * cfg.blue_turn_step
-    lb = root_bound(S0, cfg, use_heading)
+    lb = max(root_bound(S0, cfg, use_heading), int(proven))
     n = max(target, lb) + 1
     S = np.zeros((n, 6))
     BO = np.zeros((n, 3))
@@ -371,18 +468,22 @@ def canonical_starts() -> np.ndarray:
 
 
 CSV_COLUMNS = ("preset", "case", "found_steps", "lower_bound", "certified", "actions")
-DEFAULT_GRIDS = ((DEFAULT_CELL, DEFAULT_CELL_HEADING), (0.0075, math.radians(1.5)))
+#: The published table's grid: solve_deepening at 0.0075 m / 1.5 deg (sum 843 on the reference
+#: cases, as good as 0.005 m / 1 deg, at half its cost).
+TABLE_GRID = (0.0075, math.radians(1.5))
+DEFAULT_GRIDS = (TABLE_GRID,)
 
 
 def plan_case(start, config: EngagementConfig, grids=DEFAULT_GRIDS, budget: int = 10**7,
               log=None) -> dict:
-    """Best BFS sequence over ``grids``, then certification with ``budget`` nodes.
+    """Best :func:`solve_deepening` sequence over ``grids``, then :func:`certify` with
+    ``budget`` nodes.
 
     Every sequence is replayed with the kernel before it is kept.
     """
     best = None
     for cell, ch in grids:
-        p = solve(start, config, cell=cell, cell_heading=ch)
+        p = solve_deepening(start, config, cell=cell, cell_heading=ch)
         if p.steps is None:
             continue
         if replay(start, p.actions, config) != (_BLUE, p.steps):
@@ -445,6 +546,48 @@ def merge_tables(old, new):
     return pd.DataFrame(rows, columns=list(CSV_COLUMNS))
 
 
+def _certify_task(task):
+    preset, case, found, proven, budget = task
+    starts = canonical_starts()
+    cfg = make_config(preset)
+    c = certify(starts[case - 1], found, cfg, budget=budget, proven=proven)
+    win = None
+    if c.win is not None:
+        if replay(starts[case - 1], c.win.actions, cfg) != (_BLUE, c.win.steps):
+            raise AssertionError("a certification win did not replay as a win")
+        win = c.win.actions
+    return preset, case, c.lower_bound, win, c.nodes, c.seconds
+
+
+def certify_table(table, budget: int, workers: int = 2, cases=None, log=print):
+    """Run :func:`certify` on the uncertified rows of ``table`` (in ``workers`` processes,
+    easiest first: smallest gap, then fewest steps); returns the updated table."""
+    import multiprocessing as mp
+
+    t = table.copy()
+    todo = []
+    for r in t.itertuples(index=False):
+        if cases is not None and int(r.case) not in cases:
+            continue
+        if int(r.lower_bound) < int(r.found_steps):
+            todo.append((r.preset, int(r.case), int(r.found_steps), int(r.lower_bound), budget))
+    todo.sort(key=lambda x: (x[2] - x[3], x[2], x[0], x[1]))
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers) as pool:
+        for preset, case, lb, win, nodes, secs in pool.imap_unordered(_certify_task, todo):
+            i = t.index[(t.preset == preset) & (t.case == case)][0]
+            if win is not None:
+                t.loc[i, "found_steps"] = len(win)
+                t.loc[i, "actions"] = " ".join(map(str, win))
+            t.loc[i, "lower_bound"] = max(int(t.loc[i, "lower_bound"]), min(lb, int(t.loc[i, "found_steps"])))
+            t.loc[i, "certified"] = bool(t.loc[i, "lower_bound"] == t.loc[i, "found_steps"])
+            if log:
+                log(f"{preset} case {case}: lower bound {t.loc[i, 'lower_bound']} / found "
+                    f"{t.loc[i, 'found_steps']}{' (shorter win: ' + ' '.join(map(str, win)) + ')' if win else ''} "
+                    f"({nodes} nodes, {secs:.1f} s)")
+    return t
+
+
 def main(argv=None) -> int:
     import argparse
     from pathlib import Path
@@ -458,6 +601,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path,
                     default=Path(__file__).resolve().parents[2] / "leaderboard" / "optimal_capture.csv")
     ap.add_argument("--merge", action="store_true", help="merge into an existing --out")
+    ap.add_argument("--certify-only", action="store_true",
+                    help="no BFS: certify the uncertified rows of --out (in place)")
+    ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
     cases = None
     if args.cases:
@@ -465,7 +611,20 @@ def main(argv=None) -> int:
         for part in args.cases.split(","):
             a, _, b = part.partition("-")
             cases += list(range(int(a), int(b or a) + 1))
-    table = build_table(tuple(args.preset or ("reference", "paper")), cases, budget=args.budget)
+    if args.certify_only:
+        table = pd.read_csv(args.out, keep_default_na=False)
+        if args.preset:
+            keep = table[table.preset.isin(args.preset)]
+        else:
+            keep = table
+
+        def save(msg):
+            print(msg, flush=True)
+
+        done = certify_table(keep, args.budget, args.workers, set(cases) if cases else None, save)
+        table = merge_tables(table, done)
+    else:
+        table = build_table(tuple(args.preset or ("reference", "paper")), cases, budget=args.budget)
     if args.merge and args.out.exists():
         table = merge_tables(pd.read_csv(args.out, keep_default_na=False), table)
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,9 @@ of the plane), so the world state ``(x, y, h, 0, 0, 0)`` -- red at the origin he
 plays the same game. The policy then plays the plan's actions while each new observation
 matches the one the plan predicted (within ``TOLERANCE``); any mismatch (another preset,
 another red, float drift) re-plans from the current observation, so it is a receding-horizon
-controller whenever its model is not the game being played.
+controller whenever its model is not the game being played. When a broken prediction is
+explained exactly by another preset's rules (the board scores every submission on the
+``paper`` track too), the policy adopts that preset until its next ``reset()``.
 
 Planning is deterministic and bounded by node counts, never by the clock (the board replays
 suites and compares trajectories): a starting observation that is one of the canonical cases
@@ -15,7 +17,9 @@ fine search); any other is planned by the BFS of ``planner.py`` on a coarse grid
 ``NODES_PER_PLAN`` states; at most ``NODES_PER_CALL`` states are searched per ``act`` call
 and ``NODES_PER_EPISODE`` per batch (between ``reset()`` calls), and a game left without a
 plan flies the brake-and-turn heuristic (:class:`gs_marl.policies.BrakeAndTurn`) meanwhile.
-These budgets keep one call within a few seconds and a 1000-game suite within a minute.
+About 1e6 to 5e6 states are simulated per second, so these budgets keep one call within a
+few seconds and one play of a suite within the board's minute even on a loaded machine;
+``make_policy`` compiles the search once before play.
 """
 
 from __future__ import annotations
@@ -43,13 +47,13 @@ def _load_planner():
 planner = _load_planner()
 
 from gs_marl import kernel  # noqa: E402
-from gs_marl.config import EngagementConfig, make_config  # noqa: E402
+from gs_marl.config import PRESETS, EngagementConfig, make_config  # noqa: E402
 from gs_marl.policies import BrakeAndTurn  # noqa: E402
 
 TOLERANCE = 1e-9
-NODES_PER_PLAN = 4_000_000
-NODES_PER_CALL = 8_000_000
-NODES_PER_EPISODE = 100_000_000
+NODES_PER_PLAN = 2_500_000
+NODES_PER_CALL = 2_500_000
+NODES_PER_EPISODE = 30_000_000
 ONLINE_CELL = 0.02
 ONLINE_CELL_HEADING = math.radians(4.0)
 ONLINE_MAX_DEPTH = 40
@@ -75,6 +79,8 @@ class PlannerPolicy:
         self.cell, self.cell_heading, self.max_depth = cell, cell_heading, max_depth
         self.nodes_per_episode = nodes_per_episode
         self.fallback = BrakeAndTurn(config=self.config)
+        self.use_table = use_table
+        self.home = self.config
         self.table = self._load_table() if use_table else []
         self.reset()
 
@@ -97,6 +103,8 @@ class PlannerPolicy:
         return out
 
     def reset(self) -> None:
+        if self.config is not self.home:
+            self._switch(self.home)
         self.plans: dict[int, tuple[list[int], np.ndarray, int]] = {}
         self.last: dict[int, tuple[np.ndarray, int]] = {}
         self.episode_budget = self.nodes_per_episode
@@ -143,6 +151,31 @@ class PlannerPolicy:
             self.last[i] = (obs[i].copy(), int(out[i]))
         return out
 
+    def _switch(self, config: EngagementConfig) -> None:
+        self.config = config
+        self.fallback = BrakeAndTurn(config=config)
+        self.table = self._load_table() if self.use_table else []
+        self.plans = {}
+
+    def _identify(self, i: int, o: np.ndarray) -> None:
+        """The observation broke the plan: if another preset's rules explain the last step
+        exactly (the board also scores this policy on the ``paper`` track), adopt them."""
+        last = self.last.get(i)
+        if last is None:
+            return
+        prev, action = last
+        world = np.array([prev[0], prev[1], prev[2], 0.0, 0.0, 0.0])
+        for cfg in PRESETS.values():
+            if cfg == self.config:
+                continue
+            s = kernel.as_states(world)
+            kernel.step_actions_inplace(s, np.zeros(1, np.int64), np.zeros(1, np.int8),
+                                        np.array([action], np.int64), cfg)
+            bo, _ = kernel.observe(s)
+            if np.all(np.abs(bo[0] - o) <= TOLERANCE):
+                self._switch(cfg)
+                return
+
     def _act_one(self, i: int, o: np.ndarray, default: int) -> int:
         plan = self.plans.get(i)
         if plan is not None:
@@ -151,6 +184,7 @@ class PlannerPolicy:
                 self.plans[i] = (acts, pred, k + 1)
                 return acts[k]
             del self.plans[i]
+            self._identify(i, o)
         if self.budget <= 0:
             return default
         plan, used = self._plan(o, self.budget)
@@ -163,5 +197,11 @@ class PlannerPolicy:
         return acts[0]
 
 
+def warm_up() -> None:
+    """Compile the planner's numba loops now (they are not cached on disk), not in act()."""
+    planner.solve(planner.canonical_starts()[0], "reference", max_depth=1)
+
+
 def make_policy() -> PlannerPolicy:
+    warm_up()
     return PlannerPolicy("reference")
