@@ -257,3 +257,15 @@ def test_joint_bound_never_exceeds_the_exact_optimum(preset):
             assert pruned.win.steps == exact.win.steps
             assert planner.root_bound(s, cfg) <= exact.win.steps
         checked += 1
+
+
+def test_value_iteration_builds_and_wins():
+    vi = _load("gs_marl_baselines_value_iteration", ROOT / "baselines" / "value_iteration" / "policy.py")
+    cfg = make_config("reference")
+    coarse = vi.build(cfg, cell=0.1, cell_heading_deg=30.0, extent=1.0)
+    assert coarse["values"].shape == (20, 20, 12)
+    assert (coarse["values"] == 1).any()
+    pol = vi.make_policy()
+    starts = suites.to_states(suites.canonical())
+    r = rollout.play(starts[:20], pol, cfg)
+    assert (r.outcome == kernel.Outcome.BLUE_WIN).all()
