@@ -36,8 +36,12 @@ def configure_train(parser: argparse.ArgumentParser) -> None:
 
 
 def run_train(args: argparse.Namespace) -> int:
+    # The trainer's options follow NAME and argparse hands them over unparsed, so
+    # --baselines-dir may be among them (`gs-marl train dqn --baselines-dir DIR ...`).
+    rest, where = _pop_option(list(args.trainer_args), "--baselines-dir")
+    where = where or args.baselines_dir
     try:
-        trainer = load_trainer(args.name, args.baselines_dir)
+        trainer = load_trainer(args.name, where)
     except FileNotFoundError as exc:
         print(f"gs-marl train: {exc}", file=sys.stderr)
         return 2
@@ -45,7 +49,21 @@ def run_train(args: argparse.Namespace) -> int:
                                      description=(trainer.__doc__ or "").strip().splitlines()[0]
                                      if trainer.__doc__ else None)
     trainer.configure(parser)
-    return int(trainer.main(parser.parse_args(args.trainer_args)) or 0)
+    return int(trainer.main(parser.parse_args(rest)) or 0)
+
+
+def _pop_option(argv: list[str], option: str) -> tuple[list[str], str | None]:
+    """``argv`` without ``option VALUE`` / ``option=VALUE``, and that VALUE (the last one)."""
+    rest, value, i = [], None, 0
+    while i < len(argv):
+        if argv[i] == option and i + 1 < len(argv):
+            value, i = argv[i + 1], i + 2
+        elif argv[i].startswith(option + "="):
+            value, i = argv[i].split("=", 1)[1], i + 1
+        else:
+            rest.append(argv[i])
+            i += 1
+    return rest, value
 
 
 def baselines_dir(explicit: str | os.PathLike | None = None) -> Path:

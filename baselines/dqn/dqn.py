@@ -102,6 +102,8 @@ class Args:
     """cases of the validation suite suites.fair(validation_size, validation_seed) (selection)"""
     validation_seed: int = 20_240
     """seed of the validation suite; never the seed of a suite reported as a test"""
+    validation_grid: bool = True
+    """add to the validation suite the 64 canonical-form starts at the distances 0.55..0.85 (none a test case)"""
     stop_at_test: bool = False
     """the paper's protocol: stop at the first evaluation scoring 80/80 on the canonical suite"""
     torch_threads: int = 1
@@ -324,6 +326,24 @@ def evaluate(q_network: QNetwork, starts: np.ndarray, config: EngagementConfig) 
             "mean_steps": float(out.steps[win].mean()) if win.any() else float("nan")}
 
 
+def validation_suite(args: Args, config: EngagementConfig) -> np.ndarray:
+    """The starts models are selected on: ``suites.fair(validation_size, validation_seed)``
+    and, with ``validation_grid``, the canonical suite's form (red at the origin heading 0 or
+    pi, blue at (d, 0) heading k*pi/4) at the distances between the test's, 0.55 to 0.85.
+
+    The grid matters: the test has blue exactly dead astern of red (cases 41-80), where red's
+    pursuit turn switches side, and random starts never land there exactly.
+    """
+    starts = [suites.to_states(suites.fair(args.validation_size, args.validation_seed, config=config))]
+    if args.validation_grid:
+        grid = np.array([(d, 0.0, k * math.pi / 4, 0.0, 0.0, red_heading)
+                         for red_heading in (0.0, math.pi) for k in range(8)
+                         for d in (0.55, 0.65, 0.75, 0.85)])
+        blue_fires, red_fires = kernel.can_fire(grid, config)
+        starts.append(grid[~(blue_fires | red_fires)])
+    return np.concatenate(starts)
+
+
 def selection_key(result: dict) -> tuple:
     """Better validation result first by win rate, then by fewer steps to win."""
     steps = result["mean_steps"]
@@ -346,8 +366,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     rng = np.random.default_rng(args.seed)
     cfg = make_config(args.preset)
     test_starts = suites.to_states(suites.canonical())
-    validation_starts = suites.to_states(
-        suites.fair(args.validation_size, args.validation_seed, config=cfg))
+    validation_starts = validation_suite(args, cfg)
 
     q_network = QNetwork(args.features, args.hidden, args.dueling)
     target_network = copy.deepcopy(q_network)
@@ -370,6 +389,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     update_debt = 0.0
     last_loss = float("nan")
     start = time.perf_counter()
+    cpu_start = time.process_time()
     next_eval = args.eval_every
     while steps < args.total_steps:
         # --- act: epsilon-greedy over all games with one forward pass
@@ -427,7 +447,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
             next_eval += args.eval_every
             val = evaluate(eval_network, validation_starts, cfg)
             test = evaluate(eval_network, test_starts, cfg)
-            row = {"steps": steps, "seconds": time.perf_counter() - start, "updates": updates,
+            row = {"steps": steps, "seconds": time.perf_counter() - start,
+                   "cpu_seconds": time.process_time() - cpu_start, "updates": updates,
                    "episodes": episodes, "epsilon": epsilon, "loss": last_loss,
                    "train_win_rate": float(np.mean(recent)) if recent else float("nan"),
                    "val_win_rate": val["win_rate"], "val_mean_steps": val["mean_steps"],
