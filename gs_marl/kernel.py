@@ -23,14 +23,21 @@ start-up would dominate, and parallel over the cores for large N), from the same
 from __future__ import annotations
 
 import math
+import os
 import types
 from enum import IntEnum
 from typing import NamedTuple
 
-import numba
-import numpy as np
+# numba's OpenMP threading layer spin-waits between parallel regions by default; on a shared,
+# oversubscribed machine that made batched steps many-fold slower (docs/environments.md,
+# "Speed"). Passive waiting costs little here, since each parallel region is one whole batch.
+# Set OMP_WAIT_POLICY yourself (before importing gs_marl) to choose otherwise.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from gs_marl.config import EngagementConfig
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from gs_marl.config import EngagementConfig  # noqa: E402
 
 TWO_PI = 2.0 * math.pi
 #: A relative bearing within this many radians of +pi counts as the exact reversal -pi.
@@ -356,4 +363,6 @@ def blue_controls(actions, config: EngagementConfig) -> tuple[np.ndarray, np.nda
 
 
 def _vec(x, n: int) -> np.ndarray:
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (n,) and x.flags.c_contiguous:
+        return x  # the per-step fast path: already what the loops take
     return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (n,)))
