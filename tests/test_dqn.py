@@ -1,0 +1,190 @@
+"""The DQN baseline: its parts do what they claim, a short run learns, the shipped models win.
+
+The baselines are reached by path (the package never imports ``baselines``).
+"""
+
+import importlib.util
+import math
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from gs_marl import cli, kernel, rollout, suites, training
+from gs_marl.config import make_config
+from gs_marl.policies import RandomPolicy
+
+ROOT = Path(__file__).resolve().parents[1]
+BASELINES = ROOT / "baselines"
+sys.path.insert(0, str(BASELINES / "dqn"))
+import dqn  # noqa: E402
+
+
+def canonical_wins(policy, preset="reference"):
+    out = rollout.play(suites.to_states(suites.canonical()), policy, make_config(preset))
+    win = out.outcome == kernel.Outcome.BLUE_WIN
+    return int(win.sum()), float(out.steps[win].mean()) if win.any() else math.nan
+
+
+def load_submission(name):
+    """The policy of baselines/NAME through its submission.toml entry point, by path."""
+    folder = BASELINES / name
+    manifest = tomllib.loads((folder / "submission.toml").read_text())
+    file, attr = manifest["entry_point"].split(":")
+    spec = importlib.util.spec_from_file_location(f"_test_sub_{name}", folder / file)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    obj = getattr(module, attr)
+    return manifest, obj() if callable(obj) and not hasattr(obj, "act") else obj
+
+
+# ------------------------------------------------------------------ schedule, target, loss
+def test_epsilon_schedule_is_linear_then_flat():
+    assert dqn.linear_schedule(1.0, 0.02, 100, 0) == 1.0
+    assert dqn.linear_schedule(1.0, 0.02, 100, 50) == pytest.approx(0.51)
+    assert dqn.linear_schedule(1.0, 0.02, 100, 100) == pytest.approx(0.02)
+    assert dqn.linear_schedule(1.0, 0.02, 100, 10_000) == pytest.approx(0.02)
+    assert dqn.linear_schedule(1.0, 0.02, 0, 0) == 0.02
+
+
+def test_soft_update_is_polyak_average_and_tau_one_copies():
+    torch.manual_seed(0)
+    source, target = dqn.QNetwork(hidden=(8,)), dqn.QNetwork(hidden=(8,))
+    before = [p.detach().clone() for p in target.parameters()]
+    dqn.soft_update(target, source, 0.25)
+    for t, b, s in zip(target.parameters(), before, source.parameters()):
+        torch.testing.assert_close(t, 0.25 * s + 0.75 * b)
+    dqn.soft_update(target, source, 1.0)
+    for t, s in zip(target.parameters(), source.parameters()):
+        torch.testing.assert_close(t, s)
+
+
+class TableQ(torch.nn.Module):
+    """Q-values looked up by the integer in obs[:, 0]: a network with known outputs."""
+
+    def __init__(self, table):
+        super().__init__()
+        self.table = torch.tensor(table, dtype=torch.float32)
+
+    def forward(self, obs):
+        return self.table[obs[:, 0].long()]
+
+
+def test_td_loss_targets_double_and_plain():
+    online = TableQ([[0.5, 0.0], [0.0, 2.0], [3.0, 1.0]])
+    target = TableQ([[0.0, 0.0], [10.0, 20.0], [30.0, 40.0]])
+    obs = torch.tensor([[0.0, 0, 0], [0.0, 0, 0]])
+    next_obs = torch.tensor([[1.0, 0, 0], [2.0, 0, 0]])
+    batch = (obs, torch.tensor([0, 1]), torch.tensor([1.0, 0.0]), next_obs, torch.tensor([0.5, 0.0]))
+    # double: online picks a'=1 in state 1 (target 20), a'=0 in state 2 (discount 0)
+    y = torch.tensor([1.0 + 0.5 * 20.0, 0.0])
+    q = torch.tensor([0.5, 0.0])
+    expect = torch.nn.functional.smooth_l1_loss(q, y)
+    assert dqn.td_loss(online, target, batch, double_q=True) == pytest.approx(float(expect))
+    # plain: the target net picks its own max (20 in state 1); mse
+    expect = torch.mean((q - y) ** 2)
+    assert dqn.td_loss(online, target, batch, double_q=False, loss="mse") == pytest.approx(float(expect))
+    # double and plain differ when the two nets disagree
+    batch2 = (obs, torch.tensor([0, 0]), torch.tensor([0.0, 0.0]), next_obs, torch.tensor([1.0, 1.0]))
+    d = dqn.td_loss(online, target, batch2, double_q=True, loss="mse")   # targets 20, 30
+    p = dqn.td_loss(online, target, batch2, double_q=False, loss="mse")  # targets 20, 40
+    assert float(d) == pytest.approx(((0.5 - 20) ** 2 + (0.5 - 30) ** 2) / 2)
+    assert float(p) == pytest.approx(((0.5 - 20) ** 2 + (0.5 - 40) ** 2) / 2)
+
+
+def test_huber_loss_is_quadratic_near_zero_linear_far():
+    online, target = TableQ([[0.0]]), TableQ([[0.0]])
+    obs = torch.zeros(1, 3)
+    for ret, expect in ((0.5, 0.125), (3.0, 2.5)):
+        batch = (obs, torch.tensor([0]), torch.tensor([ret]), obs, torch.tensor([0.0]))
+        assert float(dqn.td_loss(online, target, batch)) == pytest.approx(expect)
+
+
+def test_n_step_collector_returns_and_discounts():
+    gamma = 0.5
+    c = dqn.NStepCollector(num_games=2, n=3, gamma=gamma)
+    obs = lambda k: np.full((2, 3), float(k), np.float32)  # noqa: E731
+    no = np.zeros(2, bool)
+    # steps 0 and 1: nothing complete yet
+    for k in range(2):
+        out = c.push(obs(k), np.array([k, k]), np.zeros(2, np.float32), obs(k + 1), no, no)
+        assert len(out[0]) == 0
+    # step 2: both games emit the 3-step transition from obs 0, bootstrapping from obs 3
+    out = c.push(obs(2), np.array([2, 2]), np.zeros(2, np.float32), obs(3), no, no)
+    np.testing.assert_array_equal(out[0][:, 0], [0, 0])
+    np.testing.assert_allclose(out[4], [gamma ** 3] * 2)
+    # step 3: game 0 wins (reward 1, terminated), game 1 hits the time limit (truncated)
+    out = c.push(obs(3), np.array([3, 3]), np.array([1.0, 0.0], np.float32), obs(4),
+                 np.array([True, False]), np.array([False, True]))
+    o, a, ret, nxt, disc = out
+    assert len(a) == 6  # each game flushes the 3 it holds
+    g0 = slice(0, 3)
+    np.testing.assert_array_equal(a[g0], [1, 2, 3])
+    np.testing.assert_allclose(ret[g0], [gamma ** 2, gamma, 1.0])
+    np.testing.assert_allclose(disc[g0], [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(ret[3:], [0, 0, 0])
+    np.testing.assert_allclose(disc[3:], [gamma ** 3, gamma ** 2, gamma])  # bootstrap the draw
+    np.testing.assert_array_equal(nxt[:, 0], [4] * 6)
+    assert list(c.length) == [0, 0]
+
+
+def test_replay_buffer_wraps_around():
+    buf = dqn.ReplayBuffer(capacity=5)
+    for k in range(3):
+        buf.add(np.full((3, 3), k), np.full(3, k), np.zeros(3), np.zeros((3, 3)), np.zeros(3))
+    assert buf.size == 5 and buf.pos == 4
+    assert sorted(buf.actions.tolist()) == [1, 1, 2, 2, 2]
+    batch = buf.sample(7, np.random.default_rng(0))
+    assert batch[0].shape == (7, 3) and batch[1].dtype == torch.int64
+
+
+def test_features_are_transforms_of_the_observation_only():
+    obs = torch.tensor([[0.3, -0.4, 1.0]])
+    f = dqn.features(obs, "polar")
+    assert f.shape == (1, 9)
+    assert float(f[0, 4]) == pytest.approx(0.5)  # range
+    assert float(f[0, 5]) == pytest.approx(0.6)  # cos of blue's bearing in red's frame
+    torch.testing.assert_close(dqn.features(obs, "raw"), obs)
+
+
+# ------------------------------------------------------------------ a short run learns
+def test_short_training_run_through_cli_beats_random(tmp_path):
+    random_wins, _ = canonical_wins(RandomPolicy("blue", seed=0))
+    out = tmp_path / "run"
+    argv = ["train", "dqn", "--baselines-dir", str(BASELINES), "--seed", "0", "--out", str(out),
+            "--steps", "16000", "--no-progress",
+            "--set", "hidden=64,64", "--set", "learning_starts=2000", "--set", "exploration_steps=8000",
+            "--set", "eval_every=8000", "--set", "validation_size=50", "--set", "batch_size=128"]
+    assert cli.main(argv) == 0
+    log = pd.read_csv(out / "log.csv")
+    assert {"steps", "train_win_rate", "val_win_rate", "test_wins", "test_mean_steps"} <= set(log.columns)
+    assert (out / "win_rate.png").stat().st_size > 0
+    wins, _ = canonical_wins(dqn.GreedyPolicy(dqn.load_q_network(out / "best.pt")))
+    assert wins > random_wins + 10, (wins, random_wins)
+
+
+def test_train_command_errors_clearly_without_trainer(tmp_path, capsys):
+    assert cli.main(["train", "nosuch", "--baselines-dir", str(tmp_path)]) == 2
+    assert "no trainer 'nosuch'" in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError, match="GS_MARL_BASELINES"):
+        training.load_trainer("nosuch", tmp_path)
+
+
+# ------------------------------------------------------------------ the shipped models
+# The paper-preset model chosen on validation loses canonical case 59 (blue dead astern, where
+# red's turn is the reversal tie-break); it is shipped as selected, not re-chosen on the test
+# (docs/dqn.md, "Shipped models").
+@pytest.mark.parametrize("name, expected_wins", [("dqn", 80), ("dqn_paper", 79)])
+def test_shipped_model_scores_its_documented_canonical_wins(name, expected_wins):
+    manifest, policy = load_submission(name)
+    assert manifest["side"] == "blue"
+    obs = suites.training_starts(np.random.default_rng(0), 7, make_config(manifest["preset"]))[:, :3]
+    a = policy.act(obs)
+    assert a.dtype == np.int64 and a.shape == (7,)
+    np.testing.assert_array_equal(a, policy.act(obs))  # deterministic
+    wins, _ = canonical_wins(policy, manifest["preset"])
+    assert wins >= expected_wins
