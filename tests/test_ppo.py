@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import sys
 from pathlib import Path
@@ -61,8 +62,8 @@ def readme_score() -> tuple[int, float]:
 
 
 def test_shipped_model_scores_what_the_readme_says():
-    spec = __import__("importlib.util").util.spec_from_file_location("ppo_policy", PPO_DIR / "policy.py")
-    module = __import__("importlib.util").util.module_from_spec(spec)
+    spec = importlib.util.spec_from_file_location("ppo_policy", PPO_DIR / "policy.py")
+    module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     policy = module.make_policy()
     first = policy.act(CANONICAL[:5, :3])

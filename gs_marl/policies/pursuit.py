@@ -26,7 +26,6 @@ import numpy as np
 
 from gs_marl import kernel
 from gs_marl.config import EngagementConfig
-from gs_marl.policies.base import check_side
 from gs_marl.policies.scripted import _config
 
 SPEEDS = ("slow", "fast")
@@ -283,7 +282,6 @@ class LeadPursuitRed:
             raise ValueError(f"horizon must be non-negative, got {horizon!r}")
         self.horizon = float(horizon)
         self.blue_speed = float(max(self.config.blue_speeds) if blue_speed is None else blue_speed)
-        check_side(self.side)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = np.ascontiguousarray(obs, dtype=np.float64).reshape(-1, 3)
