@@ -72,11 +72,14 @@ def test_failed_submission_changes_nothing_and_resubmit_is_idempotent(tmp_path, 
 
     # new content under the same name replaces that name's rows (one name, one row per track)
     (good / "policy.py").write_text(textwrap.dedent(SLOW))
+    board.generate(board_dir, figures=False)
+    assert "[good](../good) (changed since scored: re-submit)" in (board_dir / "README.md").read_text()
     capsys.readouterr()
     assert main(["submit", str(good), "--board-dir", str(board_dir), *FAST]) == 0
     assert "new content" in capsys.readouterr().err
     after = board.read_results(board_dir)
     assert len(after) == 80 and after["submission_hash"].iloc[0] != results["submission_hash"].iloc[0]
+    assert "changed since scored" not in (board_dir / "README.md").read_text()
 
 
 def test_glob_litter_is_skipped_and_missing_manifest_is_an_error(tmp_path, capsys):

@@ -189,11 +189,27 @@ def stale_rows(table: pd.DataFrame) -> pd.Series:
                      index=table.index)
 
 
+def changed_rows(table: pd.DataFrame, board_dir: Path) -> pd.Series:
+    """True where the row's submission directory (beside the board) no longer has the
+    content hash it was scored with. Hashes files only; no submission code runs."""
+    from gs_marl.scoring.loading import MANIFEST, hash_directory
+
+    current: dict[str, str | None] = {}
+    for spec in table["spec"].unique():
+        spec = str(spec)
+        directory = board_dir.parent / spec
+        ok = spec and not spec.startswith("/") and (directory / MANIFEST).is_file()
+        current[spec] = hash_directory(directory) if ok else None
+    return pd.Series([current[str(sp)] is not None and current[str(sp)] != h
+                      for sp, h in zip(table["spec"], table["submission_hash"])], index=table.index)
+
+
 # --------------------------------------------------------------------------- README
 def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) -> str:
     if table.empty:
         return "_No results yet: `gs-marl submit SPEC`._\n"
     stale = stale_rows(table)
+    changed = changed_rows(table, board_dir)
     has_gap = "gap_mean" in table.columns
     parts = []
     for name in _track_names(table):
@@ -218,6 +234,8 @@ def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) ->
             name_cell = _link(r, board_dir) if links else str(r["submission"])
             if stale[idx]:
                 name_cell += " (stale: re-submit)"
+            elif changed[idx]:
+                name_cell += " (changed since scored: re-submit)"
             cells = [str(int(r["rank"])), name_cell, f"{int(r['wins'])}/{n}",
                      str(int(r["losses"])), str(int(r["draws"])),
                      f"{r['win_rate']:.1%} [{r['win_rate_low']:.1%}, {r['win_rate_high']:.1%}]",
