@@ -137,7 +137,7 @@ def run_evaluate(args) -> int:
         }
         print(json.dumps(payload, indent=2))
         return 0
-    print(f"{result.submission['name']} on {track.name} ({track.description})")
+    print(f"{result.submission['name']} on {track.name}: {track.description}")
     print(f"  wins {summary['wins']}/{summary['n']}, losses {summary['losses']}, "
           f"draws {summary['draws']}")
     print(f"  win rate {summary['win_rate']:.1%} (95% CI {summary['win_rate_low']:.1%} to "
