@@ -16,7 +16,8 @@ plays the published sequence of ``leaderboard/optimal_capture.csv`` (found offli
 fine search); any other is planned by the BFS of ``planner.py`` on a coarse grid within
 ``NODES_PER_PLAN`` states; at most ``NODES_PER_CALL`` states are searched per ``act`` call
 and ``NODES_PER_EPISODE`` per batch (between ``reset()`` calls), and a game left without a
-plan flies the brake-and-turn heuristic (:class:`gs_marl.policies.BrakeAndTurn`) meanwhile.
+plan flies the value-iteration baseline meanwhile (``baselines/value_iteration``; the
+brake-and-turn heuristic where no table fits the preset).
 About 1e6 to 5e6 states are simulated per second, so these budgets keep one call within a
 few seconds and one play of a suite within the board's minute even on a loaded machine;
 ``make_policy`` compiles the search once before play.
@@ -59,6 +60,22 @@ ONLINE_CELL_HEADING = math.radians(4.0)
 ONLINE_MAX_DEPTH = 40
 
 
+def _fallback(config: EngagementConfig):
+    """What a game flies while it waits for a plan: the value-iteration baseline
+    (``baselines/value_iteration``, exact one-step lookahead on a cell value table) where
+    a table for this preset is shipped, else :class:`gs_marl.policies.BrakeAndTurn`."""
+    path = HERE.parent / "value_iteration" / "policy.py"
+    if path.exists() and (path.parent / f"values_{config.name}.npz").exists():
+        name = "gs_marl_baselines_value_iteration"
+        if name not in sys.modules:
+            spec = importlib.util.spec_from_file_location(name, path)
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[name] = mod
+            spec.loader.exec_module(mod)
+        return sys.modules[name].ValueIterationPolicy(config)
+    return BrakeAndTurn(config=config)
+
+
 def _table_path() -> Path:
     return HERE.parents[1] / "leaderboard" / "optimal_capture.csv"
 
@@ -78,7 +95,7 @@ class PlannerPolicy:
         self.nodes_per_call = nodes_per_call
         self.cell, self.cell_heading, self.max_depth = cell, cell_heading, max_depth
         self.nodes_per_episode = nodes_per_episode
-        self.fallback = BrakeAndTurn(config=self.config)
+        self.fallback = _fallback(self.config)
         self.use_table = use_table
         self.home = self.config
         self.table = self._load_table() if use_table else []
@@ -153,7 +170,7 @@ class PlannerPolicy:
 
     def _switch(self, config: EngagementConfig) -> None:
         self.config = config
-        self.fallback = BrakeAndTurn(config=config)
+        self.fallback = _fallback(config)
         self.table = self._load_table() if self.use_table else []
         self.plans = {}
 
