@@ -48,7 +48,7 @@ class Args:
     """seed of numpy, torch and the training starts"""
     preset: str = "reference"
     """engagement preset to train on (gs_marl.config.PRESETS)"""
-    total_steps: int = 12_000_000
+    total_steps: int = 24_000_000
     """stop after this many env transitions (all games together)"""
     budget_seconds: float = 0.0
     """stop after this many wall-clock seconds (0: no time limit)"""
