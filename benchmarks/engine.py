@@ -8,10 +8,10 @@ random blue actions (red the greedy shooter unless stated), resets included, and
 env-steps (one game advanced one step). The yardstick is the rules written the obvious way
 for one game in pure Python (``math``): the one allowed second copy of the rules, kept here
 as a benchmark baseline only, and checked against the kernel before anything is timed.
-Timings are wall-clock on a shared machine: expect noise of tens of percent. On an
-oversubscribed machine numba's OpenMP threading layer spin-waits and its batched rows can
-drop many-fold; ``OMP_WAIT_POLICY=PASSIVE python benchmarks/engine.py`` (or
-``NUMBA_THREADING_LAYER=workqueue``) shows the difference.
+Timings are wall-clock on a shared machine: expect noise of tens of percent. gs_marl sets
+``OMP_WAIT_POLICY=PASSIVE`` unless it is set (a spin-waiting OpenMP layer collapses on an
+oversubscribed machine); ``OMP_WAIT_POLICY=ACTIVE python benchmarks/engine.py`` shows the
+difference.
 """
 
 from __future__ import annotations
