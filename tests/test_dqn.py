@@ -142,6 +142,24 @@ def test_replay_buffer_wraps_around():
     assert batch[0].shape == (7, 3) and batch[1].dtype == torch.int64
 
 
+def test_mirror_commutes_with_the_kernel_off_the_tie_break():
+    cfg = make_config("reference")
+    rng = np.random.default_rng(1)
+    s = np.ascontiguousarray(suites.training_starts(rng, 64, cfg))
+    m = s.copy()
+    m[:, [1, 4]] *= -1
+    m[:, [2, 5]] = np.mod(-s[:, [2, 5]], 2 * np.pi)
+    a = rng.integers(0, 10, 64)
+    assert sorted(dqn.mirror_actions(np.arange(10)).tolist()) == list(range(10))
+    t, o = np.zeros(64, np.int64), np.zeros(64, np.int8)
+    t2, o2 = t.copy(), o.copy()
+    kernel.step_actions_inplace(s, t, o, a, cfg)
+    kernel.step_actions_inplace(m, t2, o2, dqn.mirror_actions(a), cfg)
+    d = dqn.mirror_obs(kernel.observe(s)[0]) - kernel.observe(m)[0]
+    d[:, 2] = (d[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    assert np.abs(d).max() < 1e-9 and (o == o2).all()
+
+
 def test_features_are_transforms_of_the_observation_only():
     obs = torch.tensor([[0.3, -0.4, 1.0]])
     f = dqn.features(obs, "polar")

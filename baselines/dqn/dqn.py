@@ -58,11 +58,11 @@ class Args:
     """hidden layer widths of the Q-network (ReLU)"""
     dueling: bool = False
     """dueling head: Q = V + A - mean(A)"""
-    learning_rate: float = 5e-4
+    learning_rate: float = 1e-3
     """Adam learning rate at the start"""
     lr_final_fraction: float = 0.1
     """learning rate decays linearly to this fraction of the start ..."""
-    lr_decay_steps: int = 600_000
+    lr_decay_steps: int = 300_000
     """... over this many env transitions, then stays there"""
     weight_decay: float = 0.0
     """L2 weight decay of Adam (the paper: 1e-5)"""
@@ -78,12 +78,14 @@ class Args:
     """advantage learning (Bellemare et al. 2016): subtract alpha * (max_b Q'(s, b) - Q'(s, a)) from the target, widening the action gap"""
     buffer_size: int = 200_000
     """replay capacity in transitions"""
-    batch_size: int = 256
+    batch_size: int = 512
     """minibatch size of one update"""
     train_frequency: int = 8
     """one gradient update per this many env transitions"""
     learning_starts: int = 5_000
     """transitions collected before the first update"""
+    mirror: bool = True
+    """also store each transition's mirror image (y -> -y, heading -> -heading, turn k -> 4 - k): the game is symmetric but for red's tie-break at an exact reversal"""
     tau: float = 0.01
     """soft target update rate per gradient update (1.0 with target_sync_every > 1: hard copy)"""
     target_sync_every: int = 1
@@ -123,7 +125,7 @@ def paper_args(**overrides) -> Args:
         double_q=False, loss="huber", buffer_size=100_000, batch_size=32, train_frequency=1,
         learning_starts=10_000, tau=1.0, target_sync_every=1000, start_epsilon=1.0,
         end_epsilon=0.02, exploration_steps=100_000, eval_ema=0.0, eval_every=25_000,
-        stop_at_test=True)
+        mirror=False, stop_at_test=True)
     base.update(overrides)
     return Args(**base)
 
@@ -277,6 +279,19 @@ class NStepCollector:
         return tuple(np.concatenate(parts) for parts in zip(*out))
 
 
+def mirror_obs(obs: np.ndarray) -> np.ndarray:
+    """The reflection y -> -y of paper-form observations: (x, y, th) -> (x, -y, -th mod 2 pi)."""
+    out = obs.copy()
+    out[:, 1] = -obs[:, 1]
+    out[:, 2] = np.mod(-obs[:, 2], 2 * np.pi)
+    return out
+
+
+def mirror_actions(actions: np.ndarray) -> np.ndarray:
+    """Blue's action under the reflection: the same speed, the opposite turn (k -> 4 - k)."""
+    return (actions // 5) * 5 + 4 - actions % 5
+
+
 # ===================================================================== schedules, loss, target
 def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
     """``start`` at t = 0, linearly to ``end`` at t = duration, then ``end``."""
@@ -405,7 +420,11 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         terminated = (outcome == kernel.Outcome.BLUE_WIN) | (outcome == kernel.Outcome.RED_WIN)
         truncated = outcome == kernel.Outcome.DRAW
         rewards = (outcome == kernel.Outcome.BLUE_WIN).astype(np.float32)
-        buffer.add(*collector.push(obs, actions, rewards, blue_obs, terminated, truncated))
+        batch = collector.push(obs, actions, rewards, blue_obs, terminated, truncated)
+        buffer.add(*batch)
+        if args.mirror:
+            o, a, ret, o2, disc = batch
+            buffer.add(mirror_obs(o), mirror_actions(a), ret, mirror_obs(o2), disc)
         steps += n
 
         # --- autoreset finished games from the paper's training distribution
