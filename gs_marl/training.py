@@ -117,6 +117,29 @@ def progress_bar(total: int, disable: bool = False, desc: str = "train"):
                 dynamic_ncols=True, mininterval=0.5)
 
 
+def progress_callback(bar):
+    """A trainer's ``on_progress(steps, row)``: advance ``bar`` to ``steps`` and, when an
+    evaluation ``row`` comes, show its canonical and validation figures."""
+    last = [0]
+
+    def on_progress(steps, row):
+        bar.update(steps - last[0])
+        last[0] = steps
+        if row is not None:
+            bar.set_postfix(test=f"{row['test_wins']}/80", steps_to_win=f"{row['test_mean_steps']:.2f}",
+                            val=f"{row['val_win_rate']:.3f}", refresh=False)
+
+    return on_progress
+
+
+def print_selection(best: dict, out: Path) -> None:
+    """The closing lines of a training run: the validation-selected checkpoint and the files."""
+    print(f"selected on validation: step {best.get('steps')} "
+          f"(validation {best.get('val_win_rate', float('nan')):.3f}); canonical "
+          f"{best.get('test_wins')}/80, mean steps to win {best.get('test_mean_steps', float('nan')):.2f}")
+    print(f"wrote {out / 'log.csv'}, {out / 'best.pt'}, {out / 'final.pt'}, {out / 'win_rate.png'}")
+
+
 def save_log(rows, path: str | os.PathLike):
     """Write evaluation rows (dicts) to CSV with pandas; return the DataFrame."""
     import pandas as pd

@@ -64,24 +64,12 @@ def main(ns: argparse.Namespace) -> int:
     (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
     total = args.total_steps
     bar = training.progress_bar(total, disable=ns.no_progress, desc=f"dqn seed {args.seed}")
-    last = [0]
-
-    def on_progress(steps, row):
-        bar.update(steps - last[0])
-        last[0] = steps
-        if row is not None:
-            bar.set_postfix(test=f"{row['test_wins']}/80", steps_to_win=f"{row['test_mean_steps']:.2f}",
-                            val=f"{row['val_win_rate']:.3f}", refresh=False)
-
+    on_progress = training.progress_callback(bar)
     result = dqn.train(args, on_progress, checkpoint_path=out / "best.pt")
     bar.close()
     dqn.save_checkpoint(out / "final.pt", result["final_network"], args=dataclasses.asdict(args))
     frame = training.save_log(result["log"], out / "log.csv")
     mode = "paper DQN" if ns.paper else "DQN"
     training.plot_win_rates(frame, out / "win_rate.png", title=f"{mode}, {args.preset} preset, seed {args.seed}")
-    best = result["best"]
-    print(f"selected on validation: step {best.get('steps')} "
-          f"(validation {best.get('val_win_rate', float('nan')):.3f}); canonical "
-          f"{best.get('test_wins')}/80, mean steps to win {best.get('test_mean_steps', float('nan')):.2f}")
-    print(f"wrote {out / 'log.csv'}, {out / 'best.pt'}, {out / 'final.pt'}, {out / 'win_rate.png'}")
+    training.print_selection(result["best"], out)
     return 0
