@@ -1,6 +1,6 @@
 """``gs-marl train NAME``: run the trainer of a baseline found by path.
 
-A baseline is a submission directory ``baselines/NAME/`` (see docs/TEAM.md); it can be
+A baseline is a submission directory ``baselines/NAME/`` (see docs/architecture.md); it can be
 trained by this command if it holds a ``train.py`` with::
 
     def configure(parser: argparse.ArgumentParser) -> None: ...   # add its options
