@@ -117,6 +117,41 @@ def progress_bar(total: int, disable: bool = False, desc: str = "train"):
                 dynamic_ncols=True, mininterval=0.5)
 
 
+def parse_overrides(args_class, items) -> dict:
+    """``--set FIELD=VALUE`` items as keyword overrides of the dataclass ``args_class``, each
+    value parsed by its field's default (bool, int, float, str, or a comma-separated tuple)."""
+    import dataclasses
+
+    fields = {f.name: f for f in dataclasses.fields(args_class)}
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or key not in fields:
+            raise SystemExit(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
+        default = fields[key].default
+        if isinstance(default, bool):
+            value = text.lower() in ("1", "true", "yes")
+        elif isinstance(default, tuple):
+            value = tuple(int(v) for v in text.split(",") if v)
+        elif isinstance(default, int):
+            value = int(float(text))
+        else:
+            value = type(default)(text)
+        out[key] = value
+    return out
+
+
+def common_overrides(args_class, ns: argparse.Namespace) -> dict:
+    """The overrides every trainer takes from :func:`add_common_arguments` and ``--set``."""
+    overrides = {"seed": ns.seed, "preset": ns.preset}
+    if ns.steps is not None:
+        overrides["total_steps"] = ns.steps
+    if ns.budget_seconds is not None:
+        overrides["budget_seconds"] = ns.budget_seconds
+    overrides.update(parse_overrides(args_class, ns.set))
+    return overrides
+
+
 def progress_callback(bar):
     """A trainer's ``on_progress(steps, row)``: advance ``bar`` to ``steps`` and, when an
     evaluation ``row`` comes, show its canonical and validation figures."""

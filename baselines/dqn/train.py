@@ -30,31 +30,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def build_args(ns: argparse.Namespace) -> dqn.Args:
-    overrides = {"seed": ns.seed, "preset": ns.preset}
-    if ns.steps is not None:
-        overrides["total_steps"] = ns.steps
-    if ns.budget_seconds is not None:
-        overrides["budget_seconds"] = ns.budget_seconds
-    overrides.update(parse_overrides(ns.set))
+    overrides = training.common_overrides(dqn.Args, ns)
     return dqn.paper_args(**overrides) if ns.paper else dqn.Args(**overrides)
-
-
-def parse_overrides(items) -> dict:
-    fields = {f.name: f for f in dataclasses.fields(dqn.Args)}
-    out = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or key not in fields:
-            raise SystemExit(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
-        default = fields[key].default
-        if isinstance(default, bool):
-            value = text.lower() in ("1", "true", "yes")
-        elif isinstance(default, tuple):
-            value = tuple(int(v) for v in text.split(",") if v)
-        else:
-            value = type(default)(float(text) if isinstance(default, int) else text)
-        out[key] = value
-    return out
 
 
 def main(ns: argparse.Namespace) -> int:
