@@ -248,15 +248,94 @@ def test_joint_bound_never_exceeds_the_exact_optimum(preset):
         bf, rf = kernel.can_fire(s, cfg)
         if bf[0] or rf[0]:
             continue
-        exact = planner.certify(s, 5, cfg, use_heading=False)  # distance bound only
+        exact = planner.certify(s, 5, cfg, bound="distance")  # distance bound only
         assert exact.complete
-        pruned = planner.certify(s, 5, cfg)
-        assert pruned.complete
-        assert (exact.win is None) == (pruned.win is None)
-        if exact.win is not None:
-            assert pruned.win.steps == exact.win.steps
-            assert planner.root_bound(s, cfg) <= exact.win.steps
+        for bound in ("joint", "fire"):
+            pruned = planner.certify(s, 5, cfg, bound=bound)
+            assert pruned.complete
+            assert (exact.win is None) == (pruned.win is None)
+            if exact.win is not None:
+                assert pruned.win.steps == exact.win.steps
+                assert planner.root_bound(s, cfg, bound) <= exact.win.steps
         checked += 1
+
+
+def _exact_tree_checker():
+    import numba
+
+    step, fire, joint = planner._step_greedy, planner._fire_steps, planner._joint_steps
+
+    @numba.njit
+    def tree(S, BO, RO, T, OC, BF, RF, d, K, params, closing, turn_max, stats):
+        """Exact fewest steps to a win (1000: none within K - d) from row d, by every action
+        sequence; at every winnable node, counts the bounds exceeding it (stats[1], [2])."""
+        turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
+        best = 1000
+        if d >= K:
+            return best
+        for a in range(10):
+            for k in range(6):
+                S[d + 1, k] = S[d, k]
+            for k in range(3):
+                BO[d + 1, k] = BO[d, k]
+                RO[d + 1, k] = RO[d, k]
+            T[d + 1] = 0
+            OC[d + 1] = 0
+            step(S, BO, RO, T, OC, BF, RF, d + 1, a, turn_step, slow, fast, red_speed,
+                 red_limit, rng, half, max_steps)
+            if OC[d + 1] == 1:
+                v = 1
+            elif OC[d + 1] != 0:
+                continue
+            else:
+                v = 1 + tree(S, BO, RO, T, OC, BF, RF, d + 1, K, params, closing, turn_max,
+                             stats)
+            best = min(best, v)
+        if best <= K:
+            args = (BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng, half, red_speed,
+                    slow, fast, red_limit, K)
+            stats[0] += 1
+            stats[1] += fire(*args) > best
+            stats[2] += joint(*args) > best
+            stats[3] += fire(*args) == best
+        return best
+
+    return tree
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_fire_bound_never_exceeds_the_exact_value_of_any_tree_node(preset):
+    """Every node of exhaustive 4-step trees from random starts near red: where a win within
+    the steps left exists (its exact fewest steps known from the tree), the pursuit-and-fire
+    bound (and the joint bound) never exceeds it. The final-step lemma is tight on many."""
+    cfg = make_config(preset)
+    tree = _exact_tree_checker()
+    params = planner._params(cfg)
+    closing = max(cfg.blue_speeds) + cfg.red_speed
+    K = 4
+    rng = np.random.default_rng(5)
+    stats = np.zeros(4, np.int64)
+    roots = 0
+    while roots < 250:
+        d, b = rng.uniform(0.1, 0.25 + 0.2 * K), rng.uniform(-math.pi, math.pi)
+        s = np.array([[d * math.cos(b), d * math.sin(b), rng.uniform(0, 2 * math.pi), 0, 0, 0]])
+        bf, rf = kernel.can_fire(s, cfg)
+        if bf[0] or rf[0]:
+            continue
+        roots += 1
+        S = np.zeros((K + 2, 6))
+        BO = np.zeros((K + 2, 3))
+        RO = np.zeros((K + 2, 3))
+        S[0] = s[0]
+        BO[0], RO[0] = (a[0] for a in kernel.observe(s))
+        T = np.zeros(K + 2, np.int64)
+        OC = np.zeros(K + 2, np.int8)
+        BF = np.zeros(K + 2, np.bool_)
+        RF = np.zeros(K + 2, np.bool_)
+        tree(S, BO, RO, T, OC, BF, RF, 0, K, params, closing, 2 * cfg.blue_turn_step, stats)
+    assert stats[0] > 1000  # winnable nodes checked
+    assert stats[1] == 0 and stats[2] == 0
+    assert stats[3] > stats[0] // 2
 
 
 def test_value_iteration_builds_and_wins():

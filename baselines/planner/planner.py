@@ -220,7 +220,7 @@ def solve_deepening(start, config: EngagementConfig | str = "reference",
     t0 = time.perf_counter()
     max_depth = cfg.max_steps if max_depth is None else min(max_depth, cfg.max_steps)
     nodes = 0
-    for D in range(root_bound(start, cfg), max_depth + 1):
+    for D in range(root_bound(start, cfg, "joint"), max_depth + 1):
         p = solve(start, cfg, cell=cell, cell_heading=cell_heading, max_depth=D,
                   limit_depth=D, radius=radius)
         nodes += p.nodes
@@ -316,10 +316,122 @@ def _joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast
 
 
 @_njit
-def _bound(bx, by, bh, closing, turn_max, rng, half, use_heading, red_speed, slow, fast,
+def _final_step_reach(b_up, rng, half, red_speed, fast):
+    """Largest separation before a step in which blue can win, red's new heading within b_up
+    of the old line of sight (red to blue).
+
+    In the step's last frame (red's new pose at the origin, heading +x), the old relative
+    position is p = (v_red, 0) + s*e(g) + v*e(g + eps) with s = the new separation (< range),
+    |g| >= half (red cannot fire), |eps| < half (blue can), v <= fast; red flew along its new
+    heading, so |angle(p)| <= b_up. Then |p| <= (v_red + fast + cos(half) * min(range,
+    (v_red + fast) sin(b_up) / sin(half - b_up))) / cos(b_up) while b_up < half; no limit
+    past that (the caller's distance bound applies). Proof: docs/planner.md.
+    """
+    if b_up >= half:
+        return 1e300
+    s = (red_speed + fast) * math.sin(b_up) / math.sin(half - b_up)
+    if s > rng:
+        s = rng
+    return (red_speed + fast + math.cos(half) * s) / math.cos(b_up)
+
+
+@_njit
+def _fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, red_limit,
+                max_j=1000):
+    """The joint bound sharpened by red's pursuit and red's fire rule.
+
+    On top of the lower bounds of :func:`_joint_steps` (rho, L, M) it tracks UPPER bounds on
+    both angle-offs: U on red's (red turns toward blue by exactly min(|phi|, R), so its new
+    heading is at most BU = max(0, U - R) off the old line of sight, and then
+    U' = BU + theta) and E on blue's (E' = E + turn_max + theta). They bound each side's
+    crossing speed by v*sin(upper) while the upper angle is below pi/2, which shrinks theta.
+    A win in step j also needs red unable to fire: U_j >= half, and (final-step lemma,
+    :func:`_final_step_reach`) rho_{j-1} < the largest separation from which one step can
+    put blue in front of red's sector with BU_j. Proof: docs/planner.md.
+    Returns at most ``max_j + 1``.
+    """
+    rho = math.sqrt(bx * bx + by * by)
+    L = abs(kernel._wrap(bh - math.atan2(-by, -bx)))
+    E = L
+    M = abs(kernel._wrap(math.atan2(by, bx)))
+    U = M
+    c = closing
+    half_pi = 0.5 * math.pi
+    for j in range(1, max_j + 1):
+        A = L - turn_max
+        if A < 0.0:
+            A = 0.0
+        AU = E + turn_max
+        if AU > math.pi:
+            AU = math.pi
+        B = M - red_limit
+        if B < 0.0:
+            B = 0.0
+        BU = U - red_limit
+        if BU < 0.0:
+            BU = 0.0
+        cA = math.cos(A)
+        cl = red_speed * math.cos(B) + (fast * cA if cA >= 0.0 else slow * cA)
+        if B >= half_pi:
+            pr = red_speed * math.sin(B)
+        elif BU < half_pi:
+            pr = red_speed * math.sin(BU)
+        else:
+            pr = red_speed
+        if A >= half_pi:
+            pb = fast * math.sin(A)
+        elif AU < half_pi:
+            pb = fast * math.sin(AU)
+        else:
+            pb = fast
+        perp = pr + pb
+        if perp > c:
+            perp = c
+        if rho <= c:
+            theta = math.pi
+        else:
+            tangent = c * math.sqrt(rho * rho - c * c) / rho
+            if perp >= tangent:
+                theta = math.asin(c / rho)
+            else:
+                theta = math.atan2(perp, rho - math.sqrt(c * c - perp * perp))
+        if rho - cl > 0.0:
+            t2 = math.atan2(perp, rho - cl)
+            if t2 < theta:
+                theta = t2
+        L = L - turn_max - theta
+        E = E + turn_max + theta
+        if E > math.pi:
+            E = math.pi
+        M = B - theta
+        U = BU + theta
+        if U > math.pi:
+            U = math.pi
+        rho_prev = rho
+        rho = rho - cl
+        if rho < 0.0:
+            rho = 0.0
+        if (L < half + 1e-9 and rho < rng + 1e-9 and U > half - 1e-9
+                and rho_prev < _final_step_reach(BU, rng, half, red_speed, fast) + 1e-9):
+            return j
+        if L < 0.0:
+            L = 0.0
+        if M < 0.0:
+            M = 0.0
+    return max_j + 1
+
+
+#: Bounds the exhaustive search can use, weakest first: the distance bound alone; with the
+#: joint bound; with the pursuit-and-fire bound (the default; each includes the previous).
+BOUNDS = ("distance", "joint", "fire")
+
+
+@_njit
+def _bound(bx, by, bh, closing, turn_max, rng, half, mode, red_speed, slow, fast,
            red_limit):
+    """The bound of index ``mode`` in :data:`BOUNDS` (0 distance, 1 joint, 2 fire)."""
     k = _distance_steps(bx, by, closing, rng)
-    if use_heading:
+    if mode >= 1:
         kh = _heading_steps(bx, by, bh, closing, turn_max, rng, half)
         if kh > k:
             k = kh
@@ -327,11 +439,16 @@ def _bound(bx, by, bh, closing, turn_max, rng, half, use_heading, red_speed, slo
                           red_limit)
         if kj > k:
             k = kj
+    if mode >= 2:
+        kf = _fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
+                         red_limit)
+        if kf > k:
+            k = kf
     return k
 
 
 @_njit
-def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, use_heading,
+def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, mode,
          budget):
     """Every action sequence of at most ``limit`` steps from row 0, admissible pruning only.
 
@@ -365,8 +482,11 @@ def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, use_he
         left = limit - d
         if _distance_steps(BO[d, 0], BO[d, 1], closing, rng) > left:
             continue
-        if use_heading and _joint_steps(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng,
-                                        half, red_speed, slow, fast, red_limit, left) > left:
+        if mode == 1 and _joint_steps(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng,
+                                      half, red_speed, slow, fast, red_limit, left) > left:
+            continue
+        if mode == 2 and _fire_steps(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng,
+                                     half, red_speed, slow, fast, red_limit, left) > left:
             continue
         if nodes >= budget:
             return 2, nodes, d
@@ -387,27 +507,30 @@ class Certificate:
     limits: list = field(default_factory=list)  #: (limit, code, nodes) per deepening pass
 
 
-def root_bound(start, config: EngagementConfig | str = "reference", use_heading: bool = True) -> int:
-    """The admissible bound at the start itself: a proven lower bound on its capture time."""
+def root_bound(start, config: EngagementConfig | str = "reference", bound: str = "fire") -> int:
+    """The admissible bound at the start itself: a proven lower bound on its capture time.
+
+    ``bound``: one of :data:`BOUNDS`."""
     cfg = make_config(config) if isinstance(config, str) else config
     S = _start(start)
     BO, _ = kernel.observe(S)
     closing = max(cfg.blue_speeds) + cfg.red_speed
     slow, fast = cfg.blue_speeds
     return int(_bound(BO[0, 0], BO[0, 1], BO[0, 2], closing, 2 * cfg.blue_turn_step,
-                      cfg.targeting_range, cfg.targeting_half_angle, use_heading,
+                      cfg.targeting_range, cfg.targeting_half_angle, BOUNDS.index(bound),
                       cfg.red_speed, slow, fast, cfg.red_turn_limit))
 
 
 def certify(start, target: int, config: EngagementConfig | str = "reference",
-            budget: int = 10**8, use_heading: bool = True, proven: int = 0) -> Certificate:
+            budget: int = 10**8, bound: str = "fire", proven: int = 0) -> Certificate:
     """Prove that no win exists in fewer than ``target`` steps, by iterative deepening.
 
     Pass ``limit`` (from the root bound up to ``target - 1``) searches every sequence of at
     most ``limit`` steps; each completed pass without a win proves ``lower_bound = limit + 1``.
     A win met on the way is returned (deepening makes it a shortest one, so it is optimal)
     and ends the search. ``budget`` caps the nodes of the whole call. ``proven``: a lower
-    bound already proven (an earlier run's), so the passes below it are skipped.
+    bound already proven (an earlier run's), so the passes below it are skipped. ``bound``:
+    which admissible bounds prune (one of :data:`BOUNDS`; "distance" is the plain search).
     """
     cfg = make_config(config) if isinstance(config, str) else config
     t0 = time.perf_counter()
@@ -416,7 +539,8 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     params = _params(cfg)
     closing = max(cfg.blue_speeds) + cfg.red_speed
     turn_max = 2 * cfg.blue_turn_step
-    lb = max(root_bound(S0, cfg, use_heading), int(proven))
+    mode = BOUNDS.index(bound)
+    lb = max(root_bound(S0, cfg, bound), int(proven))
     n = max(target, lb) + 1
     S = np.zeros((n, 6))
     BO = np.zeros((n, 3))
@@ -432,7 +556,7 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     win = None
     for limit in range(lb, target):
         code, used, depth = _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing,
-                                 turn_max, use_heading, max(1, budget - nodes))
+                                 turn_max, mode, max(1, budget - nodes))
         nodes += int(used)
         limits.append((limit, int(code), int(used)))
         if code == 0:
