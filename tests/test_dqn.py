@@ -160,6 +160,27 @@ def test_mirror_commutes_with_the_kernel_off_the_tie_break():
     assert np.abs(d).max() < 1e-9 and (o == o2).all()
 
 
+def test_rewards_paper_and_zero_sum():
+    o = np.array([kernel.Outcome.BLUE_WIN, kernel.Outcome.RED_WIN, kernel.Outcome.DRAW, 0], np.int8)
+    np.testing.assert_array_equal(dqn.blue_rewards(o), [1, 0, 0, 0])
+    np.testing.assert_array_equal(dqn.blue_rewards(o, -1.0), [1, -1, 0, 0])
+
+
+def test_signed_bearing_puts_dead_astern_on_reds_clockwise_side():
+    # Case 41's start: red heading pi, blue at (0.5, 0) heading 0, i.e. dead astern; red's
+    # first turn is clockwise (spec, "Known facts"), as for blue just below red's tail (y < 0).
+    cfg = make_config("reference")
+    start = suites.to_states(suites.canonical())[40:41]
+    assert kernel.pursuit_turn(kernel.observe(start)[1], cfg.red_turn_limit)[0] == pytest.approx(-cfg.red_turn_limit)
+    obs = torch.as_tensor(kernel.observe(start)[0], dtype=torch.float32)
+    side = lambda dy: dqn.features(obs + torch.tensor([[0.0, dy, 0.0]]), "signed")[0, -1]  # noqa: E731
+    for o in (obs, obs * torch.tensor([[1.0, -1.0, 1.0]])):  # either sign of the rounded y
+        assert float(dqn.features(o, "signed")[0, -1]) == pytest.approx(-1.0, abs=1e-6)
+    assert float(side(-1e-3)) == pytest.approx(-1.0, abs=1e-3)
+    assert float(side(+1e-3)) == pytest.approx(1.0, abs=1e-3)
+    torch.testing.assert_close(dqn.features(obs, "signed")[:, :9], dqn.features(obs, "polar"))
+
+
 def test_features_are_transforms_of_the_observation_only():
     obs = torch.tensor([[0.3, -0.4, 1.0]])
     f = dqn.features(obs, "polar")

@@ -53,7 +53,7 @@ class Args:
     num_games: int = 64
     """engagements stepped together by the vectorised kernel"""
     features: str = "polar"
-    """network input: 'raw' (x, y, th), 'cartesian' (x, y, cos th, sin th), 'polar' (+ range, both aim errors)"""
+    """network input: 'raw' (x, y, th), 'cartesian' (x, y, cos th, sin th), 'polar' (+ range, both aim errors), 'signed' (+ red's bearing with the tie-break)"""
     hidden: tuple[int, ...] = (128, 128, 128)
     """hidden layer widths of the Q-network (ReLU)"""
     dueling: bool = False
@@ -66,6 +66,8 @@ class Args:
     """... over this many env transitions, then stays there"""
     weight_decay: float = 0.0
     """L2 weight decay of Adam (the paper: 1e-5)"""
+    loss_reward: float = 0.0
+    """blue's reward when red wins (the paper: 0; the zero-sum scheme of the spec: -1)"""
     gamma: float = 0.9
     """discount factor; with a terminal-only reward, Q(s, a) ~ gamma ** (steps to win - 1)"""
     n_step: int = 3
@@ -131,7 +133,9 @@ def paper_args(**overrides) -> Args:
 
 
 # ===================================================================== network
-FEATURE_SIZES = {"raw": 3, "cartesian": 4, "polar": 9}
+FEATURE_SIZES = {"raw": 3, "cartesian": 4, "polar": 9, "signed": 10}
+#: float32 stand-in for the kernel's reversal tolerance (float32 resolves about 2.4e-7 rad at pi).
+SIGNED_BEARING_TOLERANCE = 1e-6
 
 
 def features(obs: torch.Tensor, kind: str) -> torch.Tensor:
@@ -146,12 +150,19 @@ def features(obs: torch.Tensor, kind: str) -> torch.Tensor:
     cart = [x, y, torch.cos(th), torch.sin(th)]
     if kind == "cartesian":
         return torch.stack(cart, 1)
-    if kind != "polar":
+    if kind not in ("polar", "signed"):
         raise ValueError(f"features must be one of {sorted(FEATURE_SIZES)}, got {kind!r}")
     r = torch.sqrt(x * x + y * y)
     red_aim = torch.atan2(y, x)
     blue_aim = th - torch.atan2(-y, -x)
     polar = [r, torch.cos(red_aim), torch.sin(red_aim), torch.cos(blue_aim), torch.sin(blue_aim)]
+    if kind == "signed":
+        # Red's bearing itself, in [-pi, pi) as red's pursuit turn reads it: a bearing at +pi
+        # (blue dead astern) counts as -pi (the kernel's reversal tie-break), so red turns
+        # clockwise there. cos/sin are continuous across the tail; this is not, which lets the
+        # network tell the side red will turn to on the line where the dynamics jump.
+        signed = torch.where(red_aim > math.pi - SIGNED_BEARING_TOLERANCE, red_aim - 2 * math.pi, red_aim)
+        polar.append(signed / math.pi)
     return torch.stack(cart + polar, 1)
 
 
@@ -292,6 +303,13 @@ def mirror_actions(actions: np.ndarray) -> np.ndarray:
     return (actions // 5) * 5 + 4 - actions % 5
 
 
+def blue_rewards(outcome: np.ndarray, loss_reward: float = 0.0) -> np.ndarray:
+    """Blue's terminal reward per game from the kernel's outcomes: 1 for a blue win,
+    ``loss_reward`` for a red win (0: the paper's scheme; -1: zero-sum), 0 otherwise."""
+    won = outcome == kernel.Outcome.BLUE_WIN
+    return np.where(outcome == kernel.Outcome.RED_WIN, loss_reward, won).astype(np.float32)
+
+
 # ===================================================================== schedules, loss, target
 def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
     """``start`` at t = 0, linearly to ``end`` at t = duration, then ``end``."""
@@ -338,7 +356,8 @@ def evaluate(q_network: QNetwork, starts: np.ndarray, config: EngagementConfig) 
     out = rollout.play(starts, GreedyPolicy(q_network), config)
     win = out.outcome == kernel.Outcome.BLUE_WIN
     return {"wins": int(win.sum()), "cases": int(win.size), "win_rate": float(win.mean()),
-            "mean_steps": float(out.steps[win].mean()) if win.any() else float("nan")}
+            "mean_steps": float(out.steps[win].mean()) if win.any() else float("nan"),
+            "lost": " ".join(str(i + 1) for i in np.flatnonzero(~win))}
 
 
 def validation_suite(args: Args, config: EngagementConfig) -> np.ndarray:
@@ -419,7 +438,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         kernel.step_actions_inplace(state, t, outcome, actions, cfg, blue_obs=blue_obs, red_obs=red_obs)
         terminated = (outcome == kernel.Outcome.BLUE_WIN) | (outcome == kernel.Outcome.RED_WIN)
         truncated = outcome == kernel.Outcome.DRAW
-        rewards = (outcome == kernel.Outcome.BLUE_WIN).astype(np.float32)
+        won = outcome == kernel.Outcome.BLUE_WIN
+        rewards = blue_rewards(outcome, args.loss_reward)
         batch = collector.push(obs, actions, rewards, blue_obs, terminated, truncated)
         buffer.add(*batch)
         if args.mirror:
@@ -431,8 +451,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         done = np.flatnonzero(terminated | truncated)
         if done.size:
             episodes += done.size
-            wins += int(rewards[done].sum())
-            recent = (recent + rewards[done].tolist())[-500:]
+            wins += int(won[done].sum())
+            recent = (recent + won[done].astype(float).tolist())[-500:]
             state[done] = suites.training_starts(rng, done.size, cfg)
             t[done] = 0
             outcome[done] = 0
@@ -472,7 +492,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                    "train_win_rate": float(np.mean(recent)) if recent else float("nan"),
                    "val_win_rate": val["win_rate"], "val_mean_steps": val["mean_steps"],
                    "test_wins": test["wins"], "test_win_rate": test["win_rate"],
-                   "test_mean_steps": test["mean_steps"]}
+                   "test_mean_steps": test["mean_steps"], "test_lost": test["lost"]}
             val_key = selection_key(val)
             row["selected"] = best is None or val_key > best["_key"]
             if row["selected"]:
