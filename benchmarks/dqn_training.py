@@ -10,6 +10,8 @@ the trainer selects its checkpoint on its validation suite only.
     python benchmarks/dqn_training.py --seeds 0 1 2 3 4 --budget-seconds 300
     python benchmarks/dqn_training.py --seeds 0 --paper --budget-seconds 600
 
+The clock starts after ``dqn.warm_up`` (torch's first optimizer step imports torch._dynamo,
+about 4 s once per process; reported as ``warm_up_s``; near 0 for the later seeds of one run).
 The machine's load (``os.getloadavg``) is recorded before and after every run: on a
 shared machine wall-clock figures are inflated by other work; the CPU seconds of the
 training process (``time.process_time``) are recorded beside them.
@@ -68,10 +70,12 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     full = log["test_wins"] == 80
     f80 = first(log, full)
     f12 = first(log, full & (log["test_mean_steps"] <= TARGET_STEPS_TO_WIN))
-    held = math.nan
+    held, dips = math.nan, ""
     if f12 is not None:
         later = log[log["steps"] >= f12["steps"]]
         held = float((later["test_wins"] == 80).mean())
+        lost = later.loc[later["test_wins"] < 80, "test_lost"] if "test_lost" in later else []
+        dips = " | ".join(str(x) for x in lost)
     cfg = make_config(ns.preset)
     canon = suites.to_states(suites.canonical())
     fair = suites.to_states(suites.fair(1000, ns.fair_seed, config=cfg))
@@ -86,8 +90,9 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
         "s_to_80_at12": f12["seconds"] if f12 is not None else math.nan,
         "cpu_s_to_80_at12": f12["cpu_seconds"] if f12 is not None else math.nan,
         "steps_to_80_at12": f12["steps"] if f12 is not None else math.nan,
-        "held_after_12": held, "evals": len(log), "total_steps": int(log["steps"].iloc[-1]),
-        "wall_s": wall,
+        "held_after_12": held, "cases_lost_after_12": dips or "-", "evals": len(log),
+        "total_steps": int(log["steps"].iloc[-1]), "wall_s": wall,
+        "warm_up_s": result.get("warm_up_seconds", math.nan),
         "final_test": f"{final_c['wins']}/80 @ {final_c['mean_steps']:.2f}",
         "selected_test": f"{best_c['wins']}/80 @ {best_c['mean_steps']:.2f}",
         "selected_fair1000": best_f["wins"] / best_f["n"],

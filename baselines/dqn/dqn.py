@@ -384,6 +384,32 @@ def selection_key(result: dict) -> tuple:
     return (result["win_rate"], -(steps if math.isfinite(steps) else 1e9))
 
 
+def warm_up(args: Args, config: EngagementConfig) -> float:
+    """Pay the process's one-off costs before the training clock starts; return their seconds.
+
+    torch's first ``Optimizer.step`` imports ``torch._dynamo`` (and sympy) lazily: about 4 s
+    on these machines, paid once per process whatever the training. The kernel and rollout
+    loops are loaded from numba's cache here too. Nothing here touches the seeded RNGs.
+    """
+    start = time.perf_counter()
+    scratch = nn.Parameter(torch.zeros(1))
+    optimizer = torch.optim.Adam([scratch], lr=args.learning_rate)
+    scratch.sum().backward()
+    optimizer.step()
+    rollout.play(suites.to_states(suites.canonical())[:1], _FixedAction(), config)
+    return time.perf_counter() - start
+
+
+class _FixedAction:
+    side = "blue"
+
+    def act(self, obs):
+        return np.full(len(obs), 7, np.int64)
+
+    def reset(self):
+        pass
+
+
 # ===================================================================== training loop
 def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = None,
           checkpoint_path=None) -> dict:
@@ -416,6 +442,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     t = np.zeros(n, np.int64)
     outcome = np.zeros(n, np.int8)
     blue_obs, red_obs = kernel.observe(state)
+
+    warm_up_seconds = warm_up(args, cfg)
 
     log, best, best_network = [], None, copy.deepcopy(eval_network)
     steps = updates = episodes = wins = 0
@@ -507,4 +535,5 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         if out_of_time or (args.stop_at_test and row is not None and row["test_win_rate"] == 1.0):
             break
     best = {k: v for k, v in (best or {}).items() if k != "_key"}
-    return {"log": log, "best": best, "best_network": best_network, "final_network": eval_network}
+    return {"log": log, "best": best, "best_network": best_network, "final_network": eval_network,
+            "warm_up_seconds": warm_up_seconds}
