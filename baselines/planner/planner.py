@@ -345,6 +345,9 @@ def _fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
     heading is at most BU = max(0, U - R) off the old line of sight, and then
     U' = BU + theta) and E on blue's (E' = E + turn_max + theta). They bound each side's
     crossing speed by v*sin(upper) while the upper angle is below pi/2, which shrinks theta.
+    Each side's own crossing turns the line of sight away from its own nose, so blue's
+    angle-off falls by at most the rotation that red's crossing can make (th_r) and red's by
+    at most blue's (th_b): L' = min(A - th_r, pi - theta), M' = min(B - th_b, pi - theta).
     A win in step j also needs red unable to fire: U_j >= half, and (final-step lemma,
     :func:`_final_step_reach`) rho_{j-1} < the largest separation from which one step can
     put blue in front of red's sector with BU_j. Proof: docs/planner.md.
@@ -384,6 +387,10 @@ def _fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
             pb = fast * math.sin(AU)
         else:
             pb = fast
+        if pr > c:
+            pr = c
+        if pb > c:
+            pb = c
         perp = pr + pb
         if perp > c:
             perp = c
@@ -399,11 +406,19 @@ def _fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
             t2 = math.atan2(perp, rho - cl)
             if t2 < theta:
                 theta = t2
-        L = L - turn_max - theta
+        # each side's own crossing turns the line of sight away from its own nose: blue's
+        # angle-off can fall only by the rotation red's crossing makes, red's only by blue's
+        if rho - cl > 0.0:
+            th_r = min(theta, math.atan2(pr, rho - cl))
+            th_b = min(theta, math.atan2(pb, rho - cl))
+        else:
+            th_r = theta
+            th_b = theta
+        L = min(A - th_r, math.pi - theta)
         E = E + turn_max + theta
         if E > math.pi:
             E = math.pi
-        M = B - theta
+        M = min(B - th_b, math.pi - theta)
         U = BU + theta
         if U > math.pi:
             U = math.pi
@@ -504,7 +519,8 @@ class Certificate:
     complete: bool  #: True iff the lower bound reached the target (target proven optimal)
     nodes: int = 0
     seconds: float = 0.0
-    limits: list = field(default_factory=list)  #: (limit, code, nodes) per deepening pass
+    limits: list = field(default_factory=list)  #: (limit, code, nodes, cpu s) per pass
+    cpu_seconds: float = 0.0  #: process CPU time of the call
 
 
 def root_bound(start, config: EngagementConfig | str = "reference", bound: str = "fire") -> int:
@@ -534,6 +550,7 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     """
     cfg = make_config(config) if isinstance(config, str) else config
     t0 = time.perf_counter()
+    c0 = time.process_time()
     S0 = _start(start)
     BO0, RO0 = kernel.observe(S0)
     params = _params(cfg)
@@ -555,10 +572,11 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     limits = []
     win = None
     for limit in range(lb, target):
+        cp = time.process_time()
         code, used, depth = _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing,
                                  turn_max, mode, max(1, budget - nodes))
         nodes += int(used)
-        limits.append((limit, int(code), int(used)))
+        limits.append((limit, int(code), int(used), time.process_time() - cp))
         if code == 0:
             lb = limit + 1
             continue
@@ -567,7 +585,7 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
             lb = int(depth)
         break
     return Certificate(lb, win, lb >= target or win is not None, nodes,
-                       time.perf_counter() - t0, limits)
+                       time.perf_counter() - t0, limits, time.process_time() - c0)
 
 
 # --------------------------------------------------------------------------- replay
@@ -671,19 +689,22 @@ def merge_tables(old, new):
 
 
 def _certify_task(task):
-    preset, case, found, proven, budget = task
+    preset, case, found, proven, budget, bound = task
     starts = canonical_starts()
     cfg = make_config(preset)
-    c = certify(starts[case - 1], found, cfg, budget=budget, proven=proven)
+    c = certify(starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven)
     win = None
     if c.win is not None:
         if replay(starts[case - 1], c.win.actions, cfg) != (_BLUE, c.win.steps):
             raise AssertionError("a certification win did not replay as a win")
         win = c.win.actions
-    return preset, case, c.lower_bound, win, c.nodes, c.seconds
+    passes = ", ".join(f"L={lim}: {'no win' if code == 0 else 'win' if code == 1 else 'budget out'}"
+                       f" {n} nodes {cpu:.1f} s CPU" for lim, code, n, cpu in c.limits)
+    return preset, case, c.lower_bound, win, c.nodes, c.cpu_seconds, passes
 
 
-def certify_table(table, budget: int, workers: int = 2, cases=None, log=print):
+def certify_table(table, budget: int, workers: int = 2, cases=None, log=print,
+                  bound: str = "fire"):
     """Run :func:`certify` on the uncertified rows of ``table`` (in ``workers`` processes,
     easiest first: smallest gap, then fewest steps); returns the updated table."""
     import multiprocessing as mp
@@ -694,11 +715,12 @@ def certify_table(table, budget: int, workers: int = 2, cases=None, log=print):
         if cases is not None and int(r.case) not in cases:
             continue
         if int(r.lower_bound) < int(r.found_steps):
-            todo.append((r.preset, int(r.case), int(r.found_steps), int(r.lower_bound), budget))
+            todo.append((r.preset, int(r.case), int(r.found_steps), int(r.lower_bound), budget,
+                         bound))
     todo.sort(key=lambda x: (x[2] - x[3], x[2], x[0], x[1]))
     ctx = mp.get_context("spawn")
     with ctx.Pool(workers) as pool:
-        for preset, case, lb, win, nodes, secs in pool.imap_unordered(_certify_task, todo):
+        for preset, case, lb, win, nodes, secs, passes in pool.imap_unordered(_certify_task, todo):
             i = t.index[(t.preset == preset) & (t.case == case)][0]
             if win is not None:
                 t.loc[i, "found_steps"] = len(win)
@@ -708,7 +730,7 @@ def certify_table(table, budget: int, workers: int = 2, cases=None, log=print):
             if log:
                 log(f"{preset} case {case}: lower bound {t.loc[i, 'lower_bound']} / found "
                     f"{t.loc[i, 'found_steps']}{' (shorter win: ' + ' '.join(map(str, win)) + ')' if win else ''} "
-                    f"({nodes} nodes, {secs:.1f} s)")
+                    f"({nodes} nodes, {secs:.1f} s CPU; bound {bound}; {passes})")
     return t
 
 
@@ -728,6 +750,8 @@ def main(argv=None) -> int:
     ap.add_argument("--certify-only", action="store_true",
                     help="no BFS: certify the uncertified rows of --out (in place)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--bound", choices=list(BOUNDS), default="fire",
+                    help="admissible bounds of the certification search (default fire)")
     args = ap.parse_args(argv)
     cases = None
     if args.cases:
@@ -745,7 +769,8 @@ def main(argv=None) -> int:
         def save(msg):
             print(msg, flush=True)
 
-        done = certify_table(keep, args.budget, args.workers, set(cases) if cases else None, save)
+        done = certify_table(keep, args.budget, args.workers, set(cases) if cases else None, save,
+                             args.bound)
         table = merge_tables(table, done)
     else:
         table = build_table(tuple(args.preset or ("reference", "paper")), cases, budget=args.budget)
