@@ -52,7 +52,7 @@ class Args:
     """stop after this many wall-clock seconds (0: no time limit)"""
     num_games: int = 64
     """engagements stepped together by the vectorised kernel"""
-    features: str = "polar"
+    features: str = "signed"
     """network input: 'raw' (x, y, th), 'cartesian' (x, y, cos th, sin th), 'polar' (+ range, both aim errors), 'signed' (+ red's bearing with the tie-break)"""
     hidden: tuple[int, ...] = (128, 128, 128)
     """hidden layer widths of the Q-network (ReLU)"""
@@ -98,7 +98,7 @@ class Args:
     """... decays linearly to this"""
     exploration_steps: int = 30_000
     """... over this many env transitions"""
-    eval_ema: float = 0.005
+    eval_ema: float = 0.001
     """if > 0, evaluate and ship a Polyak average of the online weights with this rate per update"""
     eval_every: int = 8_192
     """env transitions between evaluations"""
