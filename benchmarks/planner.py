@@ -3,9 +3,13 @@
     python benchmarks/planner.py                       # both presets, default grid
     python benchmarks/planner.py --method bfs --cell 0.01 --cell-heading 2
     python benchmarks/planner.py --certify 3000000     # also run certification per case
+    python benchmarks/planner.py --preset reference --cases 76,77 --certify 100000000 --verbose
 
 Prints the machine load (``uptime``) beside the timings: the machines are shared.
-The certificate count of the published table (leaderboard/optimal_capture.csv) is printed too.
+With --certify, each case is certified from scratch (deepening from the root bound) with that
+node budget and the given --bound; its CPU time and nodes are printed per case (--verbose) and
+the count of cases certified optimal per preset. The certificate count of the published table
+(leaderboard/optimal_capture.csv) is printed too.
 """
 
 from __future__ import annotations
@@ -48,20 +52,30 @@ def main(argv=None) -> int:
                     help="degrees")
     ap.add_argument("--certify", type=int, default=0, metavar="NODES",
                     help="also certify each case with this node budget")
+    ap.add_argument("--bound", choices=list(planner.BOUNDS), default="fire",
+                    help="certification bounds (default fire)")
+    ap.add_argument("--cases", type=str, default=None, help="e.g. 1-10,45 (default all 80)")
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args(argv)
     starts = planner.canonical_starts()
+    cases = list(range(1, 81))
+    if args.cases:
+        cases = []
+        for part in args.cases.split(","):
+            a, _, b = part.partition("-")
+            cases += list(range(int(a), int(b or a) + 1))
     planner.solve(starts[0], make_config("reference"), max_depth=2)  # compile outside timing
-    planner.certify(starts[10], 3, make_config("reference"))
+    for bound in planner.BOUNDS:
+        planner.certify(starts[10], 3, make_config("reference"), bound=bound)
     print(f"{args.method}, grid {args.cell} m / {args.cell_heading} deg; "
           f"cpu count {os.cpu_count()}, one process")
     for preset in args.preset or ("reference", "paper"):
         cfg = make_config(preset)
         print(f"[{preset}] before: {_load()}")
-        steps, times, certs = [], [], 0
+        steps, times, certs, cert_cpu, cert_nodes = [], [], 0, 0.0, 0
         t0 = time.perf_counter()
         cpu0 = time.process_time()
-        for case in range(1, 81):
+        for case in cases:
             search = planner.solve_deepening if args.method == "deepening" else planner.solve
             p = search(starts[case - 1], cfg, cell=args.cell,
                        cell_heading=math.radians(args.cell_heading))
@@ -70,19 +84,25 @@ def main(argv=None) -> int:
             times.append(p.seconds)
             line = f"  case {case:2d}: {p.steps:2d} steps, {p.seconds:6.2f} s, {p.nodes} nodes"
             if args.certify:
-                c = planner.certify(starts[case - 1], p.steps, cfg, budget=args.certify)
+                c = planner.certify(starts[case - 1], p.steps, cfg, budget=args.certify,
+                                    bound=args.bound)
                 certs += c.complete and c.win is None
-                line += f"; lower bound {c.lower_bound} ({c.seconds:.1f} s, {c.nodes} nodes)"
+                cert_cpu += c.cpu_seconds
+                cert_nodes += c.nodes
+                line += (f"; lower bound {c.lower_bound}"
+                         f"{' CERTIFIED' if c.complete and c.win is None else ''}"
+                         f" ({c.cpu_seconds:.1f} s CPU, {c.nodes} nodes)")
             if args.verbose:
                 print(line, flush=True)
         wall = time.perf_counter() - t0
         cpu = time.process_time() - cpu0
         times = np.array(times)
-        print(f"[{preset}] 80 cases: BFS {times.sum():.1f} s (per case mean {times.mean():.2f} s, "
+        print(f"[{preset}] {len(cases)} cases: BFS {times.sum():.1f} s (per case mean {times.mean():.2f} s, "
               f"max {times.max():.2f} s), wall {wall:.1f} s, cpu {cpu:.1f} s; "
               f"capture mean {np.mean(steps):.4f} max {max(steps)}")
         if args.certify:
-            print(f"[{preset}] certified optimal with {args.certify} nodes per case: {certs}/80")
+            print(f"[{preset}] certified optimal with {args.certify} nodes per case, bound "
+                  f"{args.bound}: {certs}/{len(cases)} ({cert_cpu:.1f} s CPU, {cert_nodes} nodes)")
         print(f"[{preset}] after: {_load()}")
     table = ROOT / "leaderboard" / "optimal_capture.csv"
     if table.exists():
