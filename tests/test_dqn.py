@@ -181,6 +181,18 @@ def test_signed_bearing_puts_dead_astern_on_reds_clockwise_side():
     torch.testing.assert_close(dqn.features(obs, "signed")[:, :9], dqn.features(obs, "polar"))
 
 
+def test_axis_starts_lie_on_reds_axis_and_skip_the_mirror_dead_astern():
+    cfg = make_config("reference")
+    s = dqn.starts(np.random.default_rng(1), 200, cfg, axis_share=1.0)
+    obs = kernel.observe(s)[0]
+    assert np.abs(obs[:, 1]).max() < 1e-12 and (obs[:, 0] > 0).any() and (obs[:, 0] < 0).any()
+    assert not np.any(kernel.can_fire(s, cfg))
+    behind = obs[:, 0] < 0
+    np.testing.assert_array_equal(dqn.off_the_tail(obs), ~behind)
+    paper = dqn.starts(np.random.default_rng(1), 200, cfg)  # share 0: the paper's starts, same RNG use
+    np.testing.assert_array_equal(paper, suites.training_starts(np.random.default_rng(1), 200, cfg))
+
+
 def test_features_are_transforms_of_the_observation_only():
     obs = torch.tensor([[0.3, -0.4, 1.0]])
     f = dqn.features(obs, "polar")
@@ -214,10 +226,7 @@ def test_train_command_errors_clearly_without_trainer(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ the shipped models
-# The paper-preset model chosen on validation loses canonical case 59 (blue dead astern, where
-# red's turn is the reversal tie-break); it is shipped as selected, not re-chosen on the test
-# (docs/dqn.md, "Shipped models").
-@pytest.mark.parametrize("name, expected_wins", [("dqn", 80), ("dqn_paper", 79)])
+@pytest.mark.parametrize("name, expected_wins", [("dqn", 80), ("dqn_paper", 80)])
 def test_shipped_model_scores_its_documented_canonical_wins(name, expected_wins):
     manifest, policy = load_submission(name)
     assert manifest["side"] == "blue"

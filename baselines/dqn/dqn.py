@@ -86,6 +86,8 @@ class Args:
     """one gradient update per this many env transitions"""
     learning_starts: int = 5_000
     """transitions collected before the first update"""
+    axis_starts: float = 0.0
+    """share of training starts put exactly on red's axis, the canonical suite's form (red's heading uniform, blue dead ahead or dead astern at U(0.3, 1.0) m, blue's heading uniform); 0: the paper's starts only"""
     mirror: bool = True
     """also store each transition's mirror image (y -> -y, heading -> -heading, turn k -> 4 - k): the game is symmetric but for red's tie-break at an exact reversal"""
     tau: float = 0.01
@@ -290,6 +292,32 @@ class NStepCollector:
         return tuple(np.concatenate(parts) for parts in zip(*out))
 
 
+def starts(rng: np.random.Generator, n: int, config: EngagementConfig, axis_share: float = 0.0) -> np.ndarray:
+    """``n`` training starts: the paper's (:func:`gs_marl.suites.training_starts`), of which a
+    share ``axis_share`` is replaced by starts with blue exactly on red's axis, ahead or astern.
+
+    On red's tail the pursuit turn jumps (the reversal tie-break), and the paper's Gaussian
+    starts never land on that line; the canonical suite's cases 41-80 all start on it.
+    """
+    out = suites.training_starts(rng, n, config)
+    if axis_share > 0:
+        axis = np.flatnonzero(rng.random(n) < axis_share)
+        k = axis.size
+        red_heading = rng.uniform(0, 2 * math.pi, k)
+        d = rng.uniform(0.3, 1.0, k) * np.where(rng.random(k) < 0.5, 1.0, -1.0)
+        out[axis] = np.column_stack([d * np.cos(red_heading), d * np.sin(red_heading),
+                                     rng.uniform(0, 2 * math.pi, k), np.zeros(k), np.zeros(k),
+                                     red_heading])
+    return out
+
+
+def off_the_tail(obs: np.ndarray) -> np.ndarray:
+    """Rows whose blue is not dead astern of red (bearing within SIGNED_BEARING_TOLERANCE of
+    +-pi): there the reversal tie-break makes red turn clockwise on both sides, so the mirror
+    image of a transition would not be a transition of the game."""
+    return np.abs(np.arctan2(obs[:, 1], obs[:, 0])) < math.pi - SIGNED_BEARING_TOLERANCE
+
+
 def mirror_obs(obs: np.ndarray) -> np.ndarray:
     """The reflection y -> -y of paper-form observations: (x, y, th) -> (x, -y, -th mod 2 pi)."""
     out = obs.copy()
@@ -438,7 +466,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
 
     # The games: world states, step counters and outcomes, advanced in place by the kernel.
     n = args.num_games
-    state = np.ascontiguousarray(suites.training_starts(rng, n, cfg))
+    state = np.ascontiguousarray(starts(rng, n, cfg, args.axis_starts))
     t = np.zeros(n, np.int64)
     outcome = np.zeros(n, np.int8)
     blue_obs, red_obs = kernel.observe(state)
@@ -471,7 +499,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         batch = collector.push(obs, actions, rewards, blue_obs, terminated, truncated)
         buffer.add(*batch)
         if args.mirror:
-            o, a, ret, o2, disc = batch
+            keep = off_the_tail(batch[0])
+            o, a, ret, o2, disc = (x[keep] for x in batch)
             buffer.add(mirror_obs(o), mirror_actions(a), ret, mirror_obs(o2), disc)
         steps += n
 
@@ -481,7 +510,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
             episodes += done.size
             wins += int(won[done].sum())
             recent = (recent + won[done].astype(float).tolist())[-500:]
-            state[done] = suites.training_starts(rng, done.size, cfg)
+            state[done] = starts(rng, done.size, cfg, args.axis_starts)
             t[done] = 0
             outcome[done] = 0
             blue_obs, red_obs = kernel.observe(state)
