@@ -194,6 +194,20 @@ def test_certify_proves_a_short_case_and_finds_shorter_wins():
     assert planner.replay(start, c.win.actions, cfg) == (1, 7)
 
 
+def test_certify_split_at_the_root_agrees_with_certify():
+    starts = planner.canonical_starts()
+    cfg = make_config("reference")
+    start = starts[10]  # case 11: 7 steps, certified
+    whole = planner.certify(start, 7, cfg, proven=6)
+    split = planner.certify_split(start, 7, cfg, proven=6, workers=1)
+    assert split.complete and split.lower_bound == whole.lower_bound == 7 and split.win is None
+    assert abs(split.nodes - whole.nodes) <= 10  # the same tree, less the root and its children's count
+    # over-long target: the split search finds the 7-step win through one first action
+    split = planner.certify_split(start, 9, cfg, proven=6, workers=1)
+    assert split.win is not None and split.win.steps == 7 == split.lower_bound
+    assert planner.replay(start, split.win.actions, cfg) == (1, 7)
+
+
 def test_root_bound_is_admissible(table):
     starts = planner.canonical_starts()
     for preset in PRESETS:

@@ -688,25 +688,95 @@ def merge_tables(old, new):
     return pd.DataFrame(rows, columns=list(CSV_COLUMNS))
 
 
-def _certify_task(task):
+def _certify_task(task, split_workers: int = 0):
     preset, case, found, proven, budget, bound = task
     starts = canonical_starts()
     cfg = make_config(preset)
-    c = certify(starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven)
+    if split_workers:
+        c = certify_split(starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven,
+                          workers=split_workers, log=lambda m: print(f"{preset} case {case}:{m}", flush=True))
+    else:
+        c = certify(starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven)
     win = None
     if c.win is not None:
         if replay(starts[case - 1], c.win.actions, cfg) != (_BLUE, c.win.steps):
             raise AssertionError("a certification win did not replay as a win")
         win = c.win.actions
-    passes = ", ".join(f"L={lim}: {'no win' if code == 0 else 'win' if code == 1 else 'budget out'}"
-                       f" {n} nodes {cpu:.1f} s CPU" for lim, code, n, cpu in c.limits)
+    passes = ", ".join(("" if len(x) == 4 else f"first action {x[0]} ")
+                       + f"L={x[-4]}: {'no win' if x[-3] == 0 else 'win' if x[-3] == 1 else 'budget out'}"
+                       f" {x[-2]} nodes {x[-1]:.1f} s CPU" for x in c.limits)
     return preset, case, c.lower_bound, win, c.nodes, c.cpu_seconds, passes
 
 
+def _certify_child(task):
+    start, action, target, cfg, budget, bound, proven = task
+    S = _start(start).copy()
+    t = np.zeros(1, np.int64)
+    oc = np.zeros(1, np.int8)
+    kernel.step_actions_inplace(S, t, oc, np.array([action], np.int64), cfg)
+    if oc[0] == _BLUE:
+        return action, Certificate(1, Plan(0, [], 0, 0.0), True)
+    if oc[0] != _NONE:
+        return action, None  # red wins or the game is drawn: no win through this child
+    return action, certify(S[0], target, cfg, budget=budget, bound=bound, proven=proven)
+
+
+def certify_split(start, target: int, config: EngagementConfig | str = "reference",
+                  budget: int = 10**8, bound: str = "fire", proven: int = 0,
+                  workers: int = 2, log=None) -> Certificate:
+    """:func:`certify`, split at the root over blue's 10 first actions (``workers`` processes).
+
+    Every sequence from ``start`` begins with one of the 10 actions, so if no win exists in
+    fewer than ``target - 1`` steps from any child, none exists in fewer than ``target`` steps
+    from ``start``: the root's lower bound is 1 + the smallest child lower bound (a child that
+    ends the game without a blue win contributes nothing). ``proven`` (the root's) gives each
+    child ``proven - 1``. ``budget`` is per child. The same passes as :func:`certify`'s last
+    ones, spread over processes (``workers`` <= 1: one after another in this process).
+    """
+    import multiprocessing as mp
+
+    cfg = make_config(config) if isinstance(config, str) else config
+    t0 = time.perf_counter()
+    S0 = _start(start)
+    tasks = [(S0[0], a, target - 1, cfg, budget, bound, max(0, int(proven) - 1)) for a in range(10)]
+    child_lb, wins, nodes, cpu, limits = [], [], 0, 0.0, []
+    pool = mp.get_context("spawn").Pool(workers) if workers > 1 else None
+    results = pool.imap_unordered(_certify_child, tasks) if pool else map(_certify_child, tasks)
+    try:
+        for a, c in results:
+            if c is None:
+                if log:
+                    log(f"  first action {a}: the game ends without a blue win")
+                continue
+            child_lb.append(c.lower_bound)
+            nodes += c.nodes
+            cpu += c.cpu_seconds
+            limits += [(a,) + tuple(x) for x in c.limits]
+            if c.win is not None:
+                wins.append(Plan(c.win.steps + 1, [a] + list(c.win.actions), c.win.nodes, 0.0))
+            if log:
+                log(f"  first action {a}: lower bound {c.lower_bound} from there, "
+                    f"{c.nodes} nodes, {c.cpu_seconds:.1f} s CPU, passes {c.limits}")
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    lb = 1 + min(child_lb) if child_lb else target
+    win = min(wins, key=lambda w: w.steps) if wins else None
+    if win is not None and win.steps > lb:
+        win = None  # a child's win that is not known to be a shortest one from the root
+    if win is not None:
+        lb = win.steps
+    return Certificate(lb, win, lb >= target or win is not None, nodes,
+                       time.perf_counter() - t0, limits, cpu)
+
+
 def certify_table(table, budget: int, workers: int = 2, cases=None, log=print,
-                  bound: str = "fire"):
+                  bound: str = "fire", split_root: bool = False):
     """Run :func:`certify` on the uncertified rows of ``table`` (in ``workers`` processes,
-    easiest first: smallest gap, then fewest steps); returns the updated table."""
+    easiest first: smallest gap, then fewest steps); returns the updated table. With
+    ``split_root``, the cases run one after another, each split at the root over ``workers``
+    processes (:func:`certify_split`; ``budget`` is then per first action)."""
     import multiprocessing as mp
 
     t = table.copy()
@@ -719,8 +789,13 @@ def certify_table(table, budget: int, workers: int = 2, cases=None, log=print,
                          bound))
     todo.sort(key=lambda x: (x[2] - x[3], x[2], x[0], x[1]))
     ctx = mp.get_context("spawn")
-    with ctx.Pool(workers) as pool:
-        for preset, case, lb, win, nodes, secs, passes in pool.imap_unordered(_certify_task, todo):
+    if split_root:
+        results = (_certify_task(task, workers) for task in todo)
+    else:
+        pool = ctx.Pool(workers)
+        results = pool.imap_unordered(_certify_task, todo)
+    try:
+        for preset, case, lb, win, nodes, secs, passes in results:
             i = t.index[(t.preset == preset) & (t.case == case)][0]
             if win is not None:
                 t.loc[i, "found_steps"] = len(win)
@@ -731,6 +806,10 @@ def certify_table(table, budget: int, workers: int = 2, cases=None, log=print,
                 log(f"{preset} case {case}: lower bound {t.loc[i, 'lower_bound']} / found "
                     f"{t.loc[i, 'found_steps']}{' (shorter win: ' + ' '.join(map(str, win)) + ')' if win else ''} "
                     f"({nodes} nodes, {secs:.1f} s CPU; bound {bound}; {passes})")
+    finally:
+        if not split_root:
+            pool.close()
+            pool.join()
     return t
 
 
@@ -750,6 +829,8 @@ def main(argv=None) -> int:
     ap.add_argument("--certify-only", action="store_true",
                     help="no BFS: certify the uncertified rows of --out (in place)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--split-root", action="store_true",
+                    help="with --certify-only: one case at a time, its search split over --workers processes by blue's first action")
     ap.add_argument("--bound", choices=list(BOUNDS), default="fire",
                     help="admissible bounds of the certification search (default fire)")
     args = ap.parse_args(argv)
@@ -770,7 +851,7 @@ def main(argv=None) -> int:
             print(msg, flush=True)
 
         done = certify_table(keep, args.budget, args.workers, set(cases) if cases else None, save,
-                             args.bound)
+                             args.bound, args.split_root)
         table = merge_tables(table, done)
     else:
         table = build_table(tuple(args.preset or ("reference", "paper")), cases, budget=args.budget)
