@@ -10,8 +10,8 @@ the trainer selects its checkpoint on its validation suite only.
     python benchmarks/dqn_training.py --seeds 0 1 2 3 4 --budget-seconds 300
     python benchmarks/dqn_training.py --seeds 0 --paper --budget-seconds 600
 
-The clock starts after ``dqn.warm_up`` (torch's first optimizer step imports torch._dynamo,
-about 4 s once per process; reported as ``warm_up_s``; near 0 for the later seeds of one run).
+The clock starts after the optimiser is built (its first construction imports torch._dynamo,
+about 4 s once per process) and after ``dqn.warm_up`` (reported as ``warm_up_s``).
 The machine's load (``os.getloadavg``) is recorded before and after every run: on a
 shared machine wall-clock figures are inflated by other work; the CPU seconds of the
 training process (``time.process_time``) are recorded beside them.

@@ -415,10 +415,12 @@ def selection_key(result: dict) -> tuple:
 def warm_up(args: Args, config: EngagementConfig) -> float:
     """Pay the process's one-off costs before the training clock starts; return their seconds.
 
-    torch's first ``Optimizer.step`` imports ``torch._dynamo`` (and sympy) lazily: about 4 s
-    on these machines, paid once per process whatever the training. The kernel and rollout
-    loops are loaded from numba's cache here too. Nothing here touches the seeded RNGs.
-    """
+    Building the first ``torch.optim.Adam`` imports ``torch._dynamo`` and sympy lazily (about
+    4 s once per process on these machines); :func:`train` builds its optimiser before the
+    clock starts, so that was never counted. This makes a first optimiser step and loads the
+    kernel's rollout loops from numba's cache before the clock too (about 0.02 s). Nothing here
+    touches the seeded RNGs.
+    """ """
     start = time.perf_counter()
     scratch = nn.Parameter(torch.zeros(1))
     optimizer = torch.optim.Adam([scratch], lr=args.learning_rate)
