@@ -420,7 +420,7 @@ def warm_up(args: Args, config: EngagementConfig) -> float:
     clock starts, so that was never counted. This makes a first optimiser step and loads the
     kernel's rollout loops from numba's cache before the clock too (about 0.02 s). Nothing here
     touches the seeded RNGs.
-    """ """
+    """
     start = time.perf_counter()
     scratch = nn.Parameter(torch.zeros(1))
     optimizer = torch.optim.Adam([scratch], lr=args.learning_rate)
