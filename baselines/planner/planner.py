@@ -257,6 +257,26 @@ def _heading_steps(bx, by, bh, closing, turn_max, rng, half):
 
 
 @_njit
+def _sight_rotation(rho, c, perp, cl):
+    """Largest rotation of the line of sight in one step (docs/planner.md, joint bound, item 3):
+    separation at least ``rho``, relative displacement at most ``c``, its crossing component at
+    most ``perp`` and its closing component at most ``cl``."""
+    if rho <= c:
+        theta = math.pi
+    else:
+        tangent = c * math.sqrt(rho * rho - c * c) / rho
+        if perp >= tangent:
+            theta = math.asin(c / rho)
+        else:
+            theta = math.atan2(perp, rho - math.sqrt(c * c - perp * perp))
+    if rho - cl > 0.0:
+        t2 = math.atan2(perp, rho - cl)
+        if t2 < theta:
+            theta = t2
+    return theta
+
+
+@_njit
 def _joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, red_limit,
                  max_j=1000):
     """Fewest steps to a state with separation < ``rng`` AND blue's angle-off < ``half``.
@@ -289,18 +309,7 @@ def _joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast
                 + (fast * math.sin(A) if A >= half_pi else fast))
         if perp > c:
             perp = c
-        if rho <= c:
-            theta = math.pi
-        else:
-            tangent = c * math.sqrt(rho * rho - c * c) / rho
-            if perp >= tangent:
-                theta = math.asin(c / rho)
-            else:
-                theta = math.atan2(perp, rho - math.sqrt(c * c - perp * perp))
-        if rho - cl > 0.0:
-            t2 = math.atan2(perp, rho - cl)
-            if t2 < theta:
-                theta = t2
+        theta = _sight_rotation(rho, c, perp, cl)
         L = L - turn_max - theta
         M = B - theta
         rho = rho - cl
@@ -394,18 +403,7 @@ def _fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
         perp = pr + pb
         if perp > c:
             perp = c
-        if rho <= c:
-            theta = math.pi
-        else:
-            tangent = c * math.sqrt(rho * rho - c * c) / rho
-            if perp >= tangent:
-                theta = math.asin(c / rho)
-            else:
-                theta = math.atan2(perp, rho - math.sqrt(c * c - perp * perp))
-        if rho - cl > 0.0:
-            t2 = math.atan2(perp, rho - cl)
-            if t2 < theta:
-                theta = t2
+        theta = _sight_rotation(rho, c, perp, cl)
         # each side's own crossing turns the line of sight away from its own nose: blue's
         # angle-off can fall only by the rotation red's crossing makes, red's only by blue's
         if rho - cl > 0.0:
