@@ -20,7 +20,6 @@ training process (``time.process_time``) are recorded beside them.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import os
 import sys
@@ -34,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines" / "dqn"))
 import dqn  # noqa: E402
 
-from gs_marl import kernel, rollout, suites  # noqa: E402
+from gs_marl import kernel, rollout, suites, training  # noqa: E402
 from gs_marl.config import make_config  # noqa: E402
 
 TARGET_STEPS_TO_WIN = 12.0
@@ -52,33 +51,12 @@ def score(net, starts, cfg) -> dict:
             "mean_steps": float(out.steps[win].mean()) if win.any() else math.nan}
 
 
-def parse_sets(pairs: list[str]) -> dict:
-    """``--set name=value`` pairs as typed ``dqn.Args`` overrides."""
-    fields = {f.name: f for f in dataclasses.fields(dqn.Args)}
-    out = {}
-    for pair in pairs:
-        name, sep, text = pair.partition("=")
-        if not sep or name not in fields:
-            raise SystemExit(f"--set {pair!r}: expected name=value with name one of dqn.Args' fields")
-        default = getattr(dqn.Args(), name)
-        try:
-            if isinstance(default, bool):
-                out[name] = text.lower() in ("1", "true", "yes")
-            elif isinstance(default, tuple):
-                out[name] = tuple(int(x) for x in text.split(","))
-            else:
-                out[name] = type(default)(text)
-        except ValueError as exc:
-            raise SystemExit(f"--set {pair!r}: {exc}") from None
-    return out
-
-
 def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     overrides = dict(seed=seed, preset=ns.preset, budget_seconds=ns.budget_seconds,
                      total_steps=ns.steps or 10**9)
     if ns.eval_every:
         overrides["eval_every"] = ns.eval_every
-    overrides.update(parse_sets(ns.set))
+    overrides.update(training.parse_overrides(dqn.Args, ns.set))
     if ns.paper:
         args = dqn.paper_args(stop_at_test=False, **overrides)
     else:
@@ -134,7 +112,7 @@ def main(argv=None) -> int:
     p.add_argument("--paper", action="store_true", help="the paper's DQN (dqn.paper_args), run to the budget")
     p.add_argument("--eval-every", type=int, default=None, help="env transitions between evaluations")
     p.add_argument("--fair-seed", type=int, default=7, help="seed of the fair(1000) suite (not the validation seed)")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override one dqn.Args field (repeatable), e.g. --set axis_starts=0.05")
     p.add_argument("--out", default="runs/bench_dqn", help="folder for summary.csv and evals.csv")
     ns = p.parse_args(argv)
