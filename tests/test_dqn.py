@@ -236,3 +236,19 @@ def test_shipped_model_scores_its_documented_canonical_wins(name, expected_wins)
     np.testing.assert_array_equal(a, policy.act(obs))  # deterministic
     wins, _ = canonical_wins(policy, manifest["preset"])
     assert wins >= expected_wins
+
+
+def test_training_is_deterministic_from_its_seed_and_the_jitter_changes_it():
+    small = dict(total_steps=2048, num_games=16, hidden=(16,), learning_starts=256, batch_size=32,
+                 exploration_steps=1024, eval_every=1024, validation_size=20, validation_grid=False)
+    def weights(**extra):
+        res = dqn.train(dqn.Args(seed=3, **small, **extra))
+        return [p.detach().clone() for p in res["final_network"].parameters()], res["log"]
+    jittered = dict(jitter_position=0.003, jitter_heading=0.01)
+    w1, log1 = weights(**jittered)
+    w2, log2 = weights(**jittered)
+    for a, b in zip(w1, w2):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert [r["test_wins"] for r in log1] == [r["test_wins"] for r in log2]
+    w0, _ = weights()
+    assert any(not torch.equal(a, b) for a, b in zip(w0, w1))

@@ -88,6 +88,10 @@ class Args:
     """transitions collected before the first update"""
     axis_starts: float = 0.0
     """share of training starts put exactly on red's axis, the canonical suite's form (red's heading uniform, blue dead ahead or dead astern at U(0.3, 1.0) m, blue's heading uniform); 0: the paper's starts only"""
+    jitter_position: float = 0.0
+    """training only: std (m) of a Gaussian jitter of blue's position before each step, so that knife-edge lines (a win by a millimetre) are worth less than safe ones"""
+    jitter_heading: float = 0.0
+    """training only: std (rad) of the same jitter of blue's heading"""
     mirror: bool = True
     """also store each transition's mirror image (y -> -y, heading -> -heading, turn k -> 4 - k): the game is symmetric but for red's tie-break at an exact reversal"""
     tau: float = 0.01
@@ -135,7 +139,7 @@ def paper_args(**overrides) -> Args:
 
 
 # ===================================================================== network
-FEATURE_SIZES = {"raw": 3, "cartesian": 4, "polar": 9, "signed": 10}
+FEATURE_SIZES = {"raw": 3, "cartesian": 4, "polar": 9, "signed": 10, "aims": 11}
 #: float32 stand-in for the kernel's reversal tolerance (float32 resolves about 2.4e-7 rad at pi).
 SIGNED_BEARING_TOLERANCE = 1e-6
 
@@ -152,19 +156,23 @@ def features(obs: torch.Tensor, kind: str) -> torch.Tensor:
     cart = [x, y, torch.cos(th), torch.sin(th)]
     if kind == "cartesian":
         return torch.stack(cart, 1)
-    if kind not in ("polar", "signed"):
+    if kind not in ("polar", "signed", "aims"):
         raise ValueError(f"features must be one of {sorted(FEATURE_SIZES)}, got {kind!r}")
     r = torch.sqrt(x * x + y * y)
     red_aim = torch.atan2(y, x)
     blue_aim = th - torch.atan2(-y, -x)
     polar = [r, torch.cos(red_aim), torch.sin(red_aim), torch.cos(blue_aim), torch.sin(blue_aim)]
-    if kind == "signed":
+    if kind in ("signed", "aims"):
         # Red's bearing itself, in [-pi, pi) as red's pursuit turn reads it: a bearing at +pi
         # (blue dead astern) counts as -pi (the kernel's reversal tie-break), so red turns
         # clockwise there. cos/sin are continuous across the tail; this is not, which lets the
         # network tell the side red will turn to on the line where the dynamics jump.
         signed = torch.where(red_aim > math.pi - SIGNED_BEARING_TOLERANCE, red_aim - 2 * math.pi, red_aim)
         polar.append(signed / math.pi)
+    if kind == "aims":
+        # Blue's aim error itself, wrapped to (-pi, pi]: the firing test reads |angle| < half_angle,
+        # a few degrees, where cos is flat and the sign of sin alone says nothing of the margin.
+        polar.append(torch.atan2(torch.sin(blue_aim), torch.cos(blue_aim)) / math.pi)
     return torch.stack(cart + polar, 1)
 
 
@@ -491,6 +499,10 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         explore = rng.random(n) < epsilon
         actions = np.where(explore, rng.integers(0, 10, n), actions).astype(np.int64)
         obs = blue_obs.copy()
+        if args.jitter_position > 0 or args.jitter_heading > 0:
+            # the recorded obs is the unjittered one: the jitter acts as noise in the transition
+            state[:, 0:2] += rng.normal(0.0, args.jitter_position, (n, 2))
+            state[:, 2] = np.mod(state[:, 2] + rng.normal(0.0, args.jitter_heading, n), 2 * math.pi)
 
         # --- step every game through the kernel (red: greedy shooter)
         kernel.step_actions_inplace(state, t, outcome, actions, cfg, blue_obs=blue_obs, red_obs=red_obs)
