@@ -362,3 +362,98 @@ def test_value_iteration_builds_and_wins():
     starts = suites.to_states(suites.canonical())
     r = rollout.play(starts[:20], pol, cfg)
     assert (r.outcome == kernel.Outcome.BLUE_WIN).all()
+
+
+def _table_tree_checker():
+    import numba
+
+    step, value = planner._step_greedy, planner._table_value
+
+    @numba.njit
+    def tree(S, BO, RO, T, OC, BF, RF, d, K, params, tab, geom, stats):
+        """Exact fewest steps to a win (1000: none within K - d) from row d; at every node
+        with a win within the steps left, counts the leaf table exceeding it (stats[1]) and
+        its being tight (stats[2]); stats[3] counts nodes it prunes (no win: nothing lost)."""
+        turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
+        best = 1000
+        if d >= K:
+            return best
+        for a in range(10):
+            for k in range(6):
+                S[d + 1, k] = S[d, k]
+            for k in range(3):
+                BO[d + 1, k] = BO[d, k]
+                RO[d + 1, k] = RO[d, k]
+            T[d + 1] = 0
+            OC[d + 1] = 0
+            step(S, BO, RO, T, OC, BF, RF, d + 1, a, turn_step, slow, fast, red_speed,
+                 red_limit, rng, half, max_steps)
+            if OC[d + 1] == 1:
+                v = 1
+            elif OC[d + 1] != 0:
+                continue
+            else:
+                v = 1 + tree(S, BO, RO, T, OC, BF, RF, d + 1, K, params, tab, geom, stats)
+            best = min(best, v)
+        t = value(tab, geom, BO[d, 0], BO[d, 1], BO[d, 2])
+        if best <= K - d:
+            stats[0] += 1
+            stats[1] += t > best
+            stats[2] += t == best
+        elif t > K - d:
+            stats[3] += 1
+        return best
+
+    return tree
+
+
+@pytest.mark.parametrize("preset, rho0", [("reference", 0.0), ("reference", 0.1), ("paper", 0.1)])
+def test_leaf_table_never_exceeds_the_exact_value_of_any_tree_node(preset, rho0):
+    """A coarse leaf table (the same code as the certificate's, at 6 deg and separation cells
+    of 0.04 m, or of 6 % of (0.1 m + rho) with rho0 = 0.1; K = 3): at every node of exhaustive
+    3-step trees from random starts near red with a win within the steps left, the table's
+    value at the node's cell never exceeds the exact fewest steps; and it prunes many of the
+    nodes without one."""
+    cfg = make_config(preset)
+    table = planner.leaf_table(cfg, K=3, cell=0.06 if rho0 else 0.04,
+                               cell_angle=math.radians(6.0), rho0=rho0)
+    tree = _table_tree_checker()
+    params = planner._params(cfg)
+    K = 3
+    rng = np.random.default_rng(17)
+    stats = np.zeros(4, np.int64)
+    roots = 0
+    while roots < 250:
+        d, b = rng.uniform(0.05, 0.25 + 0.2 * K), rng.uniform(-math.pi, math.pi)
+        s = np.array([[d * math.cos(b), d * math.sin(b), rng.uniform(0, 2 * math.pi), 0, 0, 0]])
+        bf, rf = kernel.can_fire(s, cfg)
+        if bf[0] or rf[0]:
+            continue
+        roots += 1
+        S = np.zeros((K + 2, 6))
+        BO = np.zeros((K + 2, 3))
+        RO = np.zeros((K + 2, 3))
+        S[0] = s[0]
+        BO[0], RO[0] = (a[0] for a in kernel.observe(s))
+        T = np.zeros(K + 2, np.int64)
+        OC = np.zeros(K + 2, np.int8)
+        BF = np.zeros(K + 2, np.bool_)
+        RF = np.zeros(K + 2, np.bool_)
+        tree(S, BO, RO, T, OC, BF, RF, 0, K, params, table.values, table.geometry(), stats)
+    assert stats[0] > 500, stats  # winnable nodes checked
+    assert stats[1] == 0, stats
+    assert stats[2] > stats[0] // 4, stats
+    assert stats[3] > 1000, stats
+
+
+def test_certify_with_a_leaf_table_agrees():
+    cfg = make_config("reference")
+    table = planner.leaf_table(cfg, K=3, cell=0.04, cell_angle=math.radians(6.0))
+    start = planner.canonical_starts()[10]  # case 11: 7 steps
+    plain = planner.certify(start, 7, cfg, proven=6)
+    c = planner.certify(start, 7, cfg, proven=6, table=table)
+    assert c.complete and c.lower_bound == 7 and c.win is None
+    assert c.nodes <= plain.nodes
+    c = planner.certify(start, 9, cfg, table=table)
+    assert c.win is not None and c.win.steps == 7
+    assert planner.replay(start, c.win.actions, cfg) == (1, 7)

@@ -434,6 +434,384 @@ def _fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
     return max_j + 1
 
 
+# --------------------------------------------------------------------------- leaf table
+#: Slack of the leaf table's cells and images (docs/planner.md, "Leaf table").
+TABLE_SLACK = 1e-9
+
+
+@_njit
+def _cos_range(a0, a1):
+    """(min, max) of cos over [a0, a1], a1 >= a0 (endpoints, and the extremes inside)."""
+    if a1 - a0 >= kernel.TWO_PI:
+        return -1.0, 1.0
+    c0 = math.cos(a0)
+    c1 = math.cos(a1)
+    lo = min(c0, c1)
+    hi = max(c0, c1)
+    if kernel.TWO_PI * math.ceil(a0 / kernel.TWO_PI) <= a1:
+        hi = 1.0
+    if math.pi + kernel.TWO_PI * math.ceil((a0 - math.pi) / kernel.TWO_PI) <= a1:
+        lo = -1.0
+    return lo, hi
+
+
+@_njit
+def _box_bearing(x0, x1, y0, y1):
+    """(lo, hi, full): atan2(y, x) of every point of the box lies in [lo, hi] modulo 2*pi
+    (widened by the slack); full: the box comes within 1e-5 of the origin (every bearing;
+    farther out, a float error of 1e-14 in a position moves its bearing by < 1e-9)."""
+    s = TABLE_SLACK
+    g = 1e-5
+    if x0 <= g and x1 >= -g and y0 <= g and y1 >= -g:
+        return -math.pi, math.pi, True
+    # a box off the origin subtends less than pi, its extreme bearings at corners; offsets
+    # from the centre's bearing lie in (-pi, pi)
+    c = math.atan2(0.5 * (y0 + y1), 0.5 * (x0 + x1))
+    lo = 0.0
+    hi = 0.0
+    for q in range(4):
+        x = x0 if q & 1 else x1
+        y = y0 if q & 2 else y1
+        dd = kernel._wrap(math.atan2(y, x) - c)
+        if dd < lo:
+            lo = dd
+        if dd > hi:
+            hi = dd
+    return c + lo - s, c + hi + s, False
+
+
+@_njit
+def _meets(lo, hi, a, b):
+    """The part of [lo, hi] that meets [a, b] modulo 2*pi, shifted next to [a, b]:
+    (found, lo', hi'). Both intervals are short enough (together under 2*pi) to meet once."""
+    for n in range(-2, 3):
+        l2 = lo - kernel.TWO_PI * n
+        h2 = hi - kernel.TWO_PI * n
+        if h2 >= a and l2 <= b:
+            return True, max(l2, a), min(h2, b)
+    return False, 0.0, 0.0
+
+
+@_njit
+def _near_multiple(d0, d1, thr):
+    """True iff some a in [d0, d1] is within thr of a multiple of 2*pi."""
+    m = math.ceil((d0 - thr) / kernel.TWO_PI)
+    return kernel.TWO_PI * m <= d1 + thr
+
+
+@_njit
+def _polar_may_win(img, rng, half):
+    """May a relative state of the image ``img`` (rho' >= img[0], phi' in [img[2], img[3]],
+    psi' in [img[4], img[5]], phi' + psi' in [img[6], img[7]], angles modulo 2*pi) be a blue
+    win? A win needs rho' < range, |wrap(psi' - pi)| < half (blue can fire) and
+    |wrap(phi')| >= half (red cannot, being in range). With psi' = sum - phi', blue's
+    condition puts phi' in [sum0 - pi - half, sum1 - pi + half]; that part of phi''s range
+    must reach |wrap(phi')| >= half."""
+    s = TABLE_SLACK
+    if img[0] >= rng + s:
+        return False
+    if not _near_multiple(img[4] - math.pi, img[5] - math.pi, half + s):
+        return False
+    p0 = img[2]
+    p1 = img[3]
+    if p1 - p0 >= kernel.TWO_PI:
+        p0, p1 = -math.pi, math.pi
+    c0 = img[6] - math.pi - half - s
+    c1 = img[7] - math.pi + half + s
+    if (p1 - p0) + (c1 - c0) >= kernel.TWO_PI:
+        p0, p1 = c0, c1  # the intervals could meet twice: keep the superset [c0, c1]
+    else:
+        ok, p0, p1 = _meets(p0, p1, c0, c1)
+        if not ok:
+            return False
+    if p1 - p0 < kernel.TWO_PI:
+        n = math.floor(0.5 * (p0 + p1) / kernel.TWO_PI + 0.5)
+        if p0 - kernel.TWO_PI * n > -half + s and p1 - kernel.TWO_PI * n < half - s:
+            return False
+    return True
+
+
+@_njit
+def _polar_images(r0, r1, p0, p1, s0, s1, bt, v, red_speed, red_limit, out):
+    """Boxes (rho0', rho1', phi0', phi1', psi0', psi1') covering the relative state after one
+    step by blue's controls (bt, v) from every state with rho in [r0, r1], phi in [p0, p1],
+    psi in [s0, s1] (phi: red's angle-off, the bearing of blue in red's frame; psi = blue's
+    heading in red's frame minus phi), red flying pure pursuit: one box per regime of red's
+    turn rt, with alpha = phi - rt red's new heading off the old line of sight: unsaturated
+    (|phi| <= R, alpha = 0), +R and -R (alpha = phi -+ R; a bearing within 1e-9 of pi turns
+    -R, the kernel's reversal tie-break). In the frame of the line at alpha,
+    q = (rho + v cos u - v_red cos alpha, v sin u + v_red sin alpha), u = psi + bt, and
+    rho' = |q|, phi' = alpha + angle(q), psi' = u - angle(q); columns 6, 7 bound
+    phi' + psi' = alpha + u. Returns the number of boxes."""
+    s = TABLE_SLACK
+    R = red_limit
+    m = 0
+    u0 = s0 + bt
+    u1 = s1 + bt
+    cul, cuh = _cos_range(u0, u1)
+    sul, suh = _cos_range(u0 - 0.5 * math.pi, u1 - 0.5 * math.pi)
+    for regime in range(3):
+        if regime == 0:
+            ok, a0, a1 = _meets(p0, p1, -R - s, R + s)
+            a0, a1 = -s, s
+        elif regime == 1:
+            ok, a0, a1 = _meets(p0, p1, R - s, math.pi + s)
+            a0 -= R
+            a1 -= R
+        else:
+            ok, a0, a1 = _meets(p0, p1, -math.pi - 1e-8, -R + s)
+            a0 += R
+            a1 += R
+        if not ok:
+            continue
+        cal, cah = _cos_range(a0, a1)
+        sal, sah = _cos_range(a0 - 0.5 * math.pi, a1 - 0.5 * math.pi)
+        qx0 = r0 + v * cul - red_speed * cah - s
+        qx1 = r1 + v * cuh - red_speed * cal + s
+        qy0 = v * sul + red_speed * sal - s
+        qy1 = v * suh + red_speed * sah + s
+        dx = qx0 if qx0 > 0.0 else (-qx1 if qx1 < 0.0 else 0.0)
+        dy = qy0 if qy0 > 0.0 else (-qy1 if qy1 < 0.0 else 0.0)
+        ax = max(abs(qx0), abs(qx1))
+        ay = max(abs(qy0), abs(qy1))
+        out[m, 0] = math.sqrt(dx * dx + dy * dy) - s
+        out[m, 1] = math.sqrt(ax * ax + ay * ay) + s
+        bl, bh, full = _box_bearing(qx0, qx1, qy0, qy1)
+        if full:
+            out[m, 2] = -math.pi
+            out[m, 3] = 3.0 * math.pi
+            out[m, 4] = 0.0
+            out[m, 5] = 4.0 * math.pi
+        else:
+            out[m, 2] = a0 + bl - s
+            out[m, 3] = a1 + bh + s
+            out[m, 4] = u0 - bh - s
+            out[m, 5] = u1 - bl + s
+        # phi' + psi' = alpha + u (blue's new heading in red's new frame): no angle(q) in it
+        out[m, 6] = a0 + u0 - s
+        out[m, 7] = a1 + u1 + s
+        m += 1
+    return m
+
+
+@_njit
+def _ring_ranges(a0, a1, w, nc, out):
+    """Cell index ranges (first, last) of the angle interval [a0, a1] on a ring of nc cells of
+    width w starting at angle ``start`` = 0: one range, two (wrapping) or all."""
+    i0 = int(math.floor(a0 / w))
+    i1 = int(math.floor(a1 / w))
+    if i1 - i0 + 1 >= nc:
+        out[0, 0] = 0
+        out[0, 1] = nc - 1
+        return 1
+    i0 = i0 % nc
+    i1 = i1 % nc
+    if i0 <= i1:
+        out[0, 0] = i0
+        out[0, 1] = i1
+        return 1
+    out[0, 0] = i0
+    out[0, 1] = nc - 1
+    out[1, 0] = 0
+    out[1, 1] = i1
+    return 2
+
+
+@_njit
+def _rho_edge(i, wr, rho0):
+    """Inner edge of separation cell i: i*wr (rho0 = 0), else rho0*(exp(i*wr) - 1) (cells
+    of width about (rho0 + rho)*wr, finer near red)."""
+    if rho0 > 0.0:
+        return rho0 * math.expm1(i * wr)
+    return i * wr
+
+
+@_njit
+def _rho_index(rho, wr, rho0):
+    """The separation cell of rho (floor; may be out of range)."""
+    if rho < 0.0:
+        return -1
+    if rho0 > 0.0:
+        return int(math.floor(math.log1p(rho / rho0) / wr))
+    return int(math.floor(rho / wr))
+
+
+@_njit
+def _polar_hits(Q, img, nr, nphi, npsi, wr, wphi, wpsi, rp, rs, rho0):
+    """True iff the image ``img`` meets a cell counted in the prefix sums Q: per phi' cell
+    of its range, the psi' cells of [img[4], img[5]] and of [sum0 - phi'_hi, sum1 - phi'_lo]
+    (rho beyond the table: no cell)."""
+    if img[0] > _rho_edge(nr, wr, rho0):
+        return False
+    i0 = max(0, _rho_index(img[0], wr, rho0))
+    i1 = min(nr - 1, _rho_index(img[1], wr, rho0))
+    if i1 < i0:
+        return False
+    x0 = i0
+    x1 = i1 + 1
+    j0 = int(math.floor((img[2] + math.pi) / wphi))
+    j1 = int(math.floor((img[3] + math.pi) / wphi))
+    if j1 - j0 + 1 > nphi:
+        j1 = j0 + nphi - 1
+    for j in range(j0, j1 + 1):
+        lo = -math.pi + j * wphi
+        hi = lo + wphi
+        a = max(img[4], img[6] - hi)
+        b = min(img[5], img[7] - lo)
+        if b < a:
+            continue
+        y0 = j % nphi
+        y1 = y0 + 1
+        n2 = _ring_ranges(a, b, wpsi, npsi, rs)
+        for c in range(n2):
+            z0 = rs[c, 0]
+            z1 = rs[c, 1] + 1
+            cnt = (Q[x1, y1, z1] - Q[x0, y1, z1] - Q[x1, y0, z1] + Q[x0, y0, z1]
+                   - Q[x1, y1, z0] + Q[x0, y1, z0] + Q[x1, y0, z0] - Q[x0, y0, z0])
+            if cnt > 0:
+                return True
+    return False
+
+
+@_njit
+def _table_sweep(B, Q, k, wr, wphi, wpsi, params, closing, rho0):
+    """One level of the leaf table: every cell not yet in P_{k-1} whose image under some
+    action may hold a win (k = 1) or meets a cell of P_{k-1} (prefix sums Q, k > 1) gets
+    B = k."""
+    turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
+    s = TABLE_SLACK
+    nr, nphi, npsi = B.shape
+    out = np.empty((3, 8))
+    rp = np.empty((2, 2), np.int64)
+    rs = np.empty((2, 2), np.int64)
+    added = 0
+    for ir in range(nr):
+        r0 = _rho_edge(ir, wr, rho0) - s
+        r1 = _rho_edge(ir + 1, wr, rho0) + s
+        if r0 >= rng + k * closing + s:
+            break  # the distance bound: no win within k steps
+        for ip in range(nphi):
+            p0 = -math.pi + ip * wphi - s
+            p1 = -math.pi + (ip + 1) * wphi + s
+            if k == 1:
+                # the final-step lemma: a win in the next step needs rho < Rmax(BU), BU = red's
+                # new heading off the old line of sight, max(0, |phi| - R) <= bu over the cell
+                bu = max(abs(p0), abs(p1)) - red_limit
+                if bu < 0.0:
+                    bu = 0.0
+                if r0 >= _final_step_reach(bu, rng, half, red_speed, fast) + s:
+                    continue
+            for iq in range(npsi):
+                if B[ir, ip, iq] < k:
+                    continue
+                s0 = iq * wpsi - s
+                s1 = (iq + 1) * wpsi + s
+                hit = False
+                for a in range(10):
+                    bt, v = kernel._blue_controls(a, turn_step, slow, fast)
+                    m = _polar_images(r0, r1, p0, p1, s0, s1, bt, v, red_speed, red_limit, out)
+                    for q in range(m):
+                        if k == 1:
+                            hit = _polar_may_win(out[q], rng, half)
+                        else:
+                            hit = _polar_hits(Q, out[q], nr, nphi, npsi, wr, wphi, wpsi, rp, rs,
+                                              rho0)
+                        if hit:
+                            break
+                    if hit:
+                        break
+                if hit:
+                    B[ir, ip, iq] = k
+                    added += 1
+    return added
+
+
+@dataclass
+class LeafTable:
+    """Lower bounds on the steps to a blue win over cells of the relative state in polar
+    form (the leaf table).
+
+    A cell (ir, ip, iq) holds the states with separation rho in [ir*cell, (ir+1)*cell], red's
+    angle-off phi (blue's bearing in red's frame) in [-pi + ip*cell_phi, ...+cell_phi] and
+    psi = (blue's heading in red's frame - phi) mod 2*pi in [iq*cell_psi, ...+cell_psi].
+    ``values`` = k <= ``K``: some state of the cell may win within k steps (over-approximated);
+    ``K + 1``: no state of the cell (or within the slack of it) wins within ``K`` steps.
+    Proof: docs/planner.md, "Leaf table".
+    """
+
+    values: np.ndarray
+    K: int
+    cell: float
+    cell_phi: float
+    cell_psi: float
+    seconds: float = 0.0
+    rho0: float = 0.0  #: 0: separation cells of width ``cell``; else of about (rho0 + rho)*cell
+
+    def geometry(self) -> np.ndarray:
+        return np.array([self.cell, self.cell_phi, self.cell_psi, self.rho0])
+
+    def save(self, path) -> None:
+        np.savez_compressed(path, values=self.values, K=self.K, cell=self.cell,
+                            cell_phi=self.cell_phi, cell_psi=self.cell_psi, seconds=self.seconds,
+                            rho0=self.rho0)
+
+    @classmethod
+    def load(cls, path) -> "LeafTable":
+        z = np.load(path)
+        return cls(z["values"], int(z["K"]), float(z["cell"]), float(z["cell_phi"]),
+                   float(z["cell_psi"]), float(z["seconds"]),
+                   float(z["rho0"]) if "rho0" in z else 0.0)
+
+
+def leaf_table(config: EngagementConfig | str = "reference", K: int = 4, cell: float = 0.01,
+               cell_angle: float = math.radians(1.0), log=None, rho0: float = 0.0) -> LeafTable:
+    """Build the leaf table up to ``K`` steps (docs/planner.md, "Leaf table"): P_1 = cells
+    whose one-step image may hold a win, P_k = P_{k-1} + cells whose image meets P_{k-1}.
+    ``rho0`` > 0: separation cells of relative width ``cell`` about rho0 + rho (finer near
+    red, where the bearing of a short separation is most sensitive)."""
+    cfg = make_config(config) if isinstance(config, str) else config
+    t0 = time.perf_counter()
+    closing = max(cfg.blue_speeds) + cfg.red_speed
+    reach = cfg.targeting_range + K * closing
+    if rho0 > 0.0:
+        nr = int(math.ceil(math.log1p(reach / rho0) / cell)) + 2
+    else:
+        nr = int(math.ceil(reach / cell)) + 2
+    na = int(math.ceil(kernel.TWO_PI / cell_angle))
+    wa = kernel.TWO_PI / na
+    B = np.full((nr, na, na), K + 1, np.uint8)
+    Q = np.zeros((1, 1, 1), np.int32)
+    params = _params(cfg)
+    for k in range(1, K + 1):
+        if k > 1:
+            Q = np.zeros((nr + 1, na + 1, na + 1), np.int32)
+            Q[1:, 1:, 1:] = (B < k).astype(np.int32).cumsum(0).cumsum(1).cumsum(2)
+        added = _table_sweep(B, Q, k, cell, wa, wa, params, closing, rho0)
+        if log:
+            log(f"leaf table k={k}: {added} cells added ({time.perf_counter() - t0:.1f} s)")
+    return LeafTable(B, K, cell, wa, wa, time.perf_counter() - t0, rho0)
+
+
+@_njit
+def _table_value(tab, geom, bx, by, bh):
+    """The leaf table's lower bound at relative state (bx, by, bh) (blue in red's frame);
+    0 (no information) beyond the table or within 1e-5 of red."""
+    rho = math.sqrt(bx * bx + by * by)
+    ir = _rho_index(rho, geom[0], geom[3])
+    if ir >= tab.shape[0] or rho < 1e-5:
+        return 0
+    phi = math.atan2(by, bx)
+    ip = int(math.floor((phi + math.pi) / geom[1]))
+    if ip >= tab.shape[1]:
+        ip = 0  # phi = pi is -pi
+    if ip < 0:
+        ip = 0
+    psi = (bh - phi) % kernel.TWO_PI
+    iq = int(math.floor(psi / geom[2]))
+    if iq >= tab.shape[2]:
+        iq = tab.shape[2] - 1
+    return tab[ir, ip, iq]
+
 #: Bounds the exhaustive search can use, weakest first: the distance bound alone; with the
 #: joint bound; with the pursuit-and-fire bound (the default; each includes the previous).
 BOUNDS = ("distance", "joint", "fire")
@@ -462,11 +840,13 @@ def _bound(bx, by, bh, closing, turn_max, rng, half, mode, red_speed, slow, fast
 
 @_njit
 def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, mode,
-         budget):
+         budget, tab, geom, tab_k):
     """Every action sequence of at most ``limit`` steps from row 0, admissible pruning only.
 
     Returns (code, nodes, win depth): code 0 = no win within ``limit`` (proof), 1 = a win
     (its actions are ``nxt[1..depth] - 1``), 2 = the node budget ran out (no conclusion).
+    ``tab``/``geom``/``tab_k``: a leaf table (:class:`LeafTable`) pruning nodes with at most
+    ``tab_k`` steps left (``tab_k`` = 0: none).
     """
     turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
     nodes = 0
@@ -494,6 +874,8 @@ def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, mode,
             continue
         left = limit - d
         if _distance_steps(BO[d, 0], BO[d, 1], closing, rng) > left:
+            continue
+        if left <= tab_k and _table_value(tab, geom, BO[d, 0], BO[d, 1], BO[d, 2]) > left:
             continue
         if mode == 1 and _joint_steps(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng,
                                       half, red_speed, slow, fast, red_limit, left) > left:
@@ -536,7 +918,8 @@ def root_bound(start, config: EngagementConfig | str = "reference", bound: str =
 
 
 def certify(start, target: int, config: EngagementConfig | str = "reference",
-            budget: int = 10**8, bound: str = "fire", proven: int = 0) -> Certificate:
+            budget: int = 10**8, bound: str = "fire", proven: int = 0,
+            table: LeafTable | None = None) -> Certificate:
     """Prove that no win exists in fewer than ``target`` steps, by iterative deepening.
 
     Pass ``limit`` (from the root bound up to ``target - 1``) searches every sequence of at
@@ -545,6 +928,8 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     and ends the search. ``budget`` caps the nodes of the whole call. ``proven``: a lower
     bound already proven (an earlier run's), so the passes below it are skipped. ``bound``:
     which admissible bounds prune (one of :data:`BOUNDS`; "distance" is the plain search).
+    ``table``: a :class:`LeafTable` of this configuration (:func:`leaf_table`) that also prunes
+    every node with at most ``table.K`` steps left whose cell cannot win within them.
     """
     cfg = make_config(config) if isinstance(config, str) else config
     t0 = time.perf_counter()
@@ -566,13 +951,17 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     BF = np.zeros(n, np.bool_)
     RF = np.zeros(n, np.bool_)
     nxt = np.zeros(n + 1, np.int64)
+    if table is None:
+        tab, geom, tab_k = np.full((1, 1, 1), 0, np.uint8), np.array([1.0, 1.0, 1.0, 0.0]), 0
+    else:
+        tab, geom, tab_k = table.values, table.geometry(), int(table.K)
     nodes = 0
     limits = []
     win = None
     for limit in range(lb, target):
         cp = time.process_time()
         code, used, depth = _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing,
-                                 turn_max, mode, max(1, budget - nodes))
+                                 turn_max, mode, max(1, budget - nodes), tab, geom, tab_k)
         nodes += int(used)
         limits.append((limit, int(code), int(used), time.process_time() - cp))
         if code == 0:
@@ -686,15 +1075,21 @@ def merge_tables(old, new):
     return pd.DataFrame(rows, columns=list(CSV_COLUMNS))
 
 
+def _load_table(table):
+    return LeafTable.load(table) if isinstance(table, str) else table
+
+
 def _certify_task(task, split_workers: int = 0):
-    preset, case, found, proven, budget, bound = task
+    preset, case, found, proven, budget, bound, table = task
     starts = canonical_starts()
     cfg = make_config(preset)
     if split_workers:
         c = certify_split(starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven,
-                          workers=split_workers, log=lambda m: print(f"{preset} case {case}:{m}", flush=True))
+                          workers=split_workers, log=lambda m: print(f"{preset} case {case}:{m}", flush=True),
+                          table=table)
     else:
-        c = certify(starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven)
+        c = certify(starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven,
+                    table=_load_table(table))
     win = None
     if c.win is not None:
         if replay(starts[case - 1], c.win.actions, cfg) != (_BLUE, c.win.steps):
@@ -707,7 +1102,7 @@ def _certify_task(task, split_workers: int = 0):
 
 
 def _certify_child(task):
-    start, action, target, cfg, budget, bound, proven = task
+    start, action, target, cfg, budget, bound, proven, table = task
     S = _start(start).copy()
     t = np.zeros(1, np.int64)
     oc = np.zeros(1, np.int8)
@@ -716,12 +1111,13 @@ def _certify_child(task):
         return action, Certificate(1, Plan(0, [], 0, 0.0), True)
     if oc[0] != _NONE:
         return action, None  # red wins or the game is drawn: no win through this child
-    return action, certify(S[0], target, cfg, budget=budget, bound=bound, proven=proven)
+    return action, certify(S[0], target, cfg, budget=budget, bound=bound, proven=proven,
+                           table=_load_table(table))
 
 
 def certify_split(start, target: int, config: EngagementConfig | str = "reference",
                   budget: int = 10**8, bound: str = "fire", proven: int = 0,
-                  workers: int = 2, log=None) -> Certificate:
+                  workers: int = 2, log=None, table=None) -> Certificate:
     """:func:`certify`, split at the root over blue's 10 first actions (``workers`` processes).
 
     Every sequence from ``start`` begins with one of the 10 actions, so if no win exists in
@@ -730,13 +1126,16 @@ def certify_split(start, target: int, config: EngagementConfig | str = "referenc
     ends the game without a blue win contributes nothing). ``proven`` (the root's) gives each
     child ``proven - 1``. ``budget`` is per child. The same passes as :func:`certify`'s last
     ones, spread over processes (``workers`` <= 1: one after another in this process).
+    ``table``: a :class:`LeafTable` or the path of one saved by :meth:`LeafTable.save` (each
+    process loads it).
     """
     import multiprocessing as mp
 
     cfg = make_config(config) if isinstance(config, str) else config
     t0 = time.perf_counter()
     S0 = _start(start)
-    tasks = [(S0[0], a, target - 1, cfg, budget, bound, max(0, int(proven) - 1)) for a in range(10)]
+    tasks = [(S0[0], a, target - 1, cfg, budget, bound, max(0, int(proven) - 1), table)
+             for a in range(10)]
     child_lb, wins, nodes, cpu, limits = [], [], 0, 0.0, []
     pool = mp.get_context("spawn").Pool(workers) if workers > 1 else None
     results = pool.imap_unordered(_certify_child, tasks) if pool else map(_certify_child, tasks)
@@ -770,11 +1169,12 @@ def certify_split(start, target: int, config: EngagementConfig | str = "referenc
 
 
 def certify_table(table, budget: int, workers: int = 2, cases=None, log=print,
-                  bound: str = "fire", split_root: bool = False):
+                  bound: str = "fire", split_root: bool = False, leaf=None):
     """Run :func:`certify` on the uncertified rows of ``table`` (in ``workers`` processes,
     easiest first: smallest gap, then fewest steps); returns the updated table. With
     ``split_root``, the cases run one after another, each split at the root over ``workers``
-    processes (:func:`certify_split`; ``budget`` is then per first action)."""
+    processes (:func:`certify_split`; ``budget`` is then per first action). ``leaf``: the
+    path of a saved :class:`LeafTable` of the rows' preset (see :func:`certify`)."""
     import multiprocessing as mp
 
     t = table.copy()
@@ -784,7 +1184,7 @@ def certify_table(table, budget: int, workers: int = 2, cases=None, log=print,
             continue
         if int(r.lower_bound) < int(r.found_steps):
             todo.append((r.preset, int(r.case), int(r.found_steps), int(r.lower_bound), budget,
-                         bound))
+                         bound, leaf))
     todo.sort(key=lambda x: (x[2] - x[3], x[2], x[0], x[1]))
     ctx = mp.get_context("spawn")
     if split_root:
@@ -831,6 +1231,10 @@ def main(argv=None) -> int:
                     help="with --certify-only: one case at a time, its search split over --workers processes by blue's first action")
     ap.add_argument("--bound", choices=list(BOUNDS), default="fire",
                     help="admissible bounds of the certification search (default fire)")
+    ap.add_argument("--leaf-table", type=str, default=None, metavar="NPZ",
+                    help="with --certify-only: also prune by this saved leaf table (its preset's rows only: give --preset)")
+    ap.add_argument("--build-leaf-table", type=str, default=None, metavar="K,CELL_M,CELL_DEG,NPZ",
+                    help="build a leaf table for --preset (one) and save it, e.g. 8,0.01,1.5,runs/leaf.npz")
     args = ap.parse_args(argv)
     cases = None
     if args.cases:
@@ -838,6 +1242,15 @@ def main(argv=None) -> int:
         for part in args.cases.split(","):
             a, _, b = part.partition("-")
             cases += list(range(int(a), int(b or a) + 1))
+    if args.build_leaf_table:
+        k, cell, deg, path = args.build_leaf_table.split(",")
+        preset = (args.preset or ["reference"])[0]
+        t = leaf_table(preset, int(k), float(cell), math.radians(float(deg)), log=print)
+        t.save(path)
+        print(f"{preset} leaf table {t.values.shape} K={t.K} saved to {path} ({t.seconds:.1f} s)")
+        return 0
+    if args.leaf_table and (not args.preset or len(args.preset) != 1):
+        ap.error("--leaf-table needs one --preset (a table is built for one configuration)")
     if args.certify_only:
         table = pd.read_csv(args.out, keep_default_na=False)
         if args.preset:
@@ -849,7 +1262,7 @@ def main(argv=None) -> int:
             print(msg, flush=True)
 
         done = certify_table(keep, args.budget, args.workers, set(cases) if cases else None, save,
-                             args.bound, args.split_root)
+                             args.bound, args.split_root, args.leaf_table)
         table = merge_tables(table, done)
     else:
         table = build_table(tuple(args.preset or ("reference", "paper")), cases, budget=args.budget)
