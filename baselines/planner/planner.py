@@ -1233,8 +1233,9 @@ def main(argv=None) -> int:
                     help="admissible bounds of the certification search (default fire)")
     ap.add_argument("--leaf-table", type=str, default=None, metavar="NPZ",
                     help="with --certify-only: also prune by this saved leaf table (its preset's rows only: give --preset)")
-    ap.add_argument("--build-leaf-table", type=str, default=None, metavar="K,CELL_M,CELL_DEG,NPZ",
-                    help="build a leaf table for --preset (one) and save it, e.g. 8,0.01,1.5,runs/leaf.npz")
+    ap.add_argument("--build-leaf-table", type=str, default=None, metavar="K,CELL,CELL_DEG,NPZ[,RHO0]",
+                    help="build a leaf table for --preset (one) and save it, e.g. 8,0.01,1.5,runs/leaf.npz "
+                         "(separation cells of 0.01 m) or 8,0.01,1.5,runs/leaf.npz,0.05 (log cells: 1 %% of 0.05 m + rho)")
     args = ap.parse_args(argv)
     cases = None
     if args.cases:
@@ -1243,9 +1244,10 @@ def main(argv=None) -> int:
             a, _, b = part.partition("-")
             cases += list(range(int(a), int(b or a) + 1))
     if args.build_leaf_table:
-        k, cell, deg, path = args.build_leaf_table.split(",")
+        k, cell, deg, path, *rest = args.build_leaf_table.split(",")
         preset = (args.preset or ["reference"])[0]
-        t = leaf_table(preset, int(k), float(cell), math.radians(float(deg)), log=print)
+        t = leaf_table(preset, int(k), float(cell), math.radians(float(deg)), log=print,
+                       rho0=float(rest[0]) if rest else 0.0)
         t.save(path)
         print(f"{preset} leaf table {t.values.shape} K={t.K} saved to {path} ({t.seconds:.1f} s)")
         return 0
