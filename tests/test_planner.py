@@ -317,6 +317,26 @@ def _exact_tree_checker():
     return tree
 
 
+def _tree_roots(cfg, rng, count, K, d_min):
+    """``count`` random starts near red (separation U(d_min, 0.25 + 0.2 K), any bearing and
+    heading; neither side able to fire), each as the per-depth arrays of a K-step tree walk."""
+    roots = 0
+    while roots < count:
+        d, b = rng.uniform(d_min, 0.25 + 0.2 * K), rng.uniform(-math.pi, math.pi)
+        s = np.array([[d * math.cos(b), d * math.sin(b), rng.uniform(0, 2 * math.pi), 0, 0, 0]])
+        bf, rf = kernel.can_fire(s, cfg)
+        if bf[0] or rf[0]:
+            continue
+        roots += 1
+        S = np.zeros((K + 2, 6))
+        BO = np.zeros((K + 2, 3))
+        RO = np.zeros((K + 2, 3))
+        S[0] = s[0]
+        BO[0], RO[0] = (a[0] for a in kernel.observe(s))
+        yield (S, BO, RO, np.zeros(K + 2, np.int64), np.zeros(K + 2, np.int8),
+               np.zeros(K + 2, np.bool_), np.zeros(K + 2, np.bool_))
+
+
 @pytest.mark.parametrize("preset", PRESETS)
 def test_fire_bound_never_exceeds_the_exact_value_of_any_tree_node(preset):
     """Every node of exhaustive 4-step trees from random starts near red: where a win within
@@ -329,24 +349,8 @@ def test_fire_bound_never_exceeds_the_exact_value_of_any_tree_node(preset):
     K = 4
     rng = np.random.default_rng(5)
     stats = np.zeros(4, np.int64)
-    roots = 0
-    while roots < 250:
-        d, b = rng.uniform(0.1, 0.25 + 0.2 * K), rng.uniform(-math.pi, math.pi)
-        s = np.array([[d * math.cos(b), d * math.sin(b), rng.uniform(0, 2 * math.pi), 0, 0, 0]])
-        bf, rf = kernel.can_fire(s, cfg)
-        if bf[0] or rf[0]:
-            continue
-        roots += 1
-        S = np.zeros((K + 2, 6))
-        BO = np.zeros((K + 2, 3))
-        RO = np.zeros((K + 2, 3))
-        S[0] = s[0]
-        BO[0], RO[0] = (a[0] for a in kernel.observe(s))
-        T = np.zeros(K + 2, np.int64)
-        OC = np.zeros(K + 2, np.int8)
-        BF = np.zeros(K + 2, np.bool_)
-        RF = np.zeros(K + 2, np.bool_)
-        tree(S, BO, RO, T, OC, BF, RF, 0, K, params, closing, 2 * cfg.blue_turn_step, stats)
+    for arrays in _tree_roots(cfg, rng, 250, K, 0.1):
+        tree(*arrays, 0, K, params, closing, 2 * cfg.blue_turn_step, stats)
     assert stats[0] > 1000  # winnable nodes checked
     assert stats[1] == 0 and stats[2] == 0
     assert stats[3] > stats[0] // 2
@@ -422,24 +426,8 @@ def test_leaf_table_never_exceeds_the_exact_value_of_any_tree_node(preset, rho0)
     K = 3
     rng = np.random.default_rng(17)
     stats = np.zeros(4, np.int64)
-    roots = 0
-    while roots < 250:
-        d, b = rng.uniform(0.05, 0.25 + 0.2 * K), rng.uniform(-math.pi, math.pi)
-        s = np.array([[d * math.cos(b), d * math.sin(b), rng.uniform(0, 2 * math.pi), 0, 0, 0]])
-        bf, rf = kernel.can_fire(s, cfg)
-        if bf[0] or rf[0]:
-            continue
-        roots += 1
-        S = np.zeros((K + 2, 6))
-        BO = np.zeros((K + 2, 3))
-        RO = np.zeros((K + 2, 3))
-        S[0] = s[0]
-        BO[0], RO[0] = (a[0] for a in kernel.observe(s))
-        T = np.zeros(K + 2, np.int64)
-        OC = np.zeros(K + 2, np.int8)
-        BF = np.zeros(K + 2, np.bool_)
-        RF = np.zeros(K + 2, np.bool_)
-        tree(S, BO, RO, T, OC, BF, RF, 0, K, params, table.values, table.geometry(), stats)
+    for arrays in _tree_roots(cfg, rng, 250, K, 0.05):
+        tree(*arrays, 0, K, params, table.values, table.geometry(), stats)
     assert stats[0] > 500, stats  # winnable nodes checked
     assert stats[1] == 0, stats
     assert stats[2] > stats[0] // 4, stats
