@@ -58,12 +58,7 @@ def main(argv=None) -> int:
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args(argv)
     starts = planner.canonical_starts()
-    cases = list(range(1, 81))
-    if args.cases:
-        cases = []
-        for part in args.cases.split(","):
-            a, _, b = part.partition("-")
-            cases += list(range(int(a), int(b or a) + 1))
+    cases = planner.parse_cases(args.cases) if args.cases else list(range(1, 81))
     planner.solve(starts[0], make_config("reference"), max_depth=2)  # compile outside timing
     for bound in planner.BOUNDS:
         planner.certify(starts[10], 3, make_config("reference"), bound=bound)

@@ -1079,6 +1079,15 @@ def _load_table(table):
     return LeafTable.load(table) if isinstance(table, str) else table
 
 
+def parse_cases(text: str) -> list[int]:
+    """Case numbers from a ``--cases`` value such as ``"1-10,45"``."""
+    cases = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        cases += list(range(int(a), int(b or a) + 1))
+    return cases
+
+
 def _certify_task(task, split_workers: int = 0):
     preset, case, found, proven, budget, bound, table = task
     starts = canonical_starts()
@@ -1237,12 +1246,7 @@ def main(argv=None) -> int:
                     help="build a leaf table for --preset (one) and save it, e.g. 8,0.01,1.5,runs/leaf.npz "
                          "(separation cells of 0.01 m) or 8,0.01,1.5,runs/leaf.npz,0.05 (log cells: 1 %% of 0.05 m + rho)")
     args = ap.parse_args(argv)
-    cases = None
-    if args.cases:
-        cases = []
-        for part in args.cases.split(","):
-            a, _, b = part.partition("-")
-            cases += list(range(int(a), int(b or a) + 1))
+    cases = parse_cases(args.cases) if args.cases else None
     if args.build_leaf_table:
         k, cell, deg, path, *rest = args.build_leaf_table.split(",")
         preset = (args.preset or ["reference"])[0]
