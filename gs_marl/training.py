@@ -130,6 +130,8 @@ def parse_overrides(args_class, items) -> dict:
             raise SystemExit(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
         default = fields[key].default
         if isinstance(default, bool):
+            if text.lower() not in ("1", "true", "yes", "0", "false", "no"):
+                raise SystemExit(f"--set {item!r}: {key} is a bool, expected true or false, got {text!r}")
             value = text.lower() in ("1", "true", "yes")
         elif isinstance(default, tuple):
             value = tuple(int(v) for v in text.split(",") if v)

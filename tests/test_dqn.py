@@ -142,6 +142,40 @@ def test_replay_buffer_wraps_around():
     assert batch[0].shape == (7, 3) and batch[1].dtype == torch.int64
 
 
+def test_prioritized_replay_samples_in_proportion_and_weights_by_importance():
+    buf = dqn.PrioritizedReplayBuffer(capacity=6, alpha=1.0, eps=0.0)
+    z = np.zeros((5, 3), np.float32)
+    buf.add(z, np.arange(5), np.zeros(5), z, np.zeros(5))
+    assert buf.tree[1] == pytest.approx(5.0)  # every new transition at the top priority, 1
+    buf.update(np.arange(5), np.array([1.0, -2.0, 3.0, 4.0, 0.0]))  # |TD error| ** 1
+    assert buf.max_priority == 4.0 and buf.tree[1] == pytest.approx(10.0)
+    rng = np.random.default_rng(0)
+    counts = np.zeros(5)
+    for _ in range(500):
+        _, slots, weights = buf.sample(10, rng, beta=1.0)
+        np.add.at(counts, slots, 1)
+    # stratified: each tenth of the total is one draw, so the shares are exact
+    np.testing.assert_allclose(counts / counts.sum(), [0.1, 0.2, 0.3, 0.4, 0.0])
+    batch, slots, weights = buf.sample(10, rng, beta=1.0)
+    assert batch[0].shape == (10, 3)
+    # (N P(i)) ** -beta over its largest: P = p / 10, so the weights are 1 / p over 1 / min p
+    np.testing.assert_allclose(weights.numpy(), 1.0 / np.array([1.0, 2, 3, 4])[slots])
+    # a new transition enters at the highest priority seen, overwriting the oldest slot
+    buf.add(z[:2], np.array([7, 8]), np.zeros(2), z[:2], np.zeros(2))
+    assert buf.tree[buf.leaf0 + 5] == 4.0 and buf.tree[buf.leaf0 + 0] == 4.0
+    assert buf.tree[1] == pytest.approx(np.sum(buf.tree[buf.leaf0:]))
+
+
+def test_td_loss_weights_and_errors():
+    online, target = TableQ([[0.0], [1.0]]), TableQ([[0.0], [0.0]])
+    obs = torch.tensor([[0.0, 0, 0], [1.0, 0, 0]])
+    batch = (obs, torch.tensor([0, 0]), torch.tensor([0.5, 0.0]), obs, torch.tensor([0.0, 0.0]))
+    loss, errors = dqn.td_loss(online, target, batch, loss="mse",
+                               weights=torch.tensor([1.0, 0.5]), return_errors=True)
+    np.testing.assert_allclose(errors.numpy(), [0.5, -1.0])
+    assert float(loss) == pytest.approx((0.25 * 1.0 + 1.0 * 0.5) / 2)
+
+
 def test_mirror_commutes_with_the_kernel_off_the_tie_break():
     cfg = make_config("reference")
     rng = np.random.default_rng(1)
@@ -238,17 +272,28 @@ def test_shipped_model_scores_its_documented_canonical_wins(name, expected_wins)
     assert wins >= expected_wins
 
 
-def test_training_is_deterministic_from_its_seed_and_the_jitter_changes_it():
+def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
     small = dict(total_steps=2048, num_games=16, hidden=(16,), learning_starts=256, batch_size=32,
                  exploration_steps=1024, eval_every=1024, validation_size=20, validation_grid=False)
     def weights(**extra):
         res = dqn.train(dqn.Args(seed=3, **small, **extra))
         return [p.detach().clone() for p in res["final_network"].parameters()], res["log"]
-    jittered = dict(jitter_position=0.003, jitter_heading=0.01)
-    w1, log1 = weights(**jittered)
-    w2, log2 = weights(**jittered)
-    for a, b in zip(w1, w2):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
-    assert [r["test_wins"] for r in log1] == [r["test_wins"] for r in log2]
     w0, _ = weights()
-    assert any(not torch.equal(a, b) for a, b in zip(w0, w1))
+    for option in (dict(jitter_position=0.003, jitter_heading=0.01), dict(prioritized=True)):
+        w1, log1 = weights(**option)
+        w2, log2 = weights(**option)
+        for a, b in zip(w1, w2):
+            torch.testing.assert_close(a, b, rtol=0, atol=0)
+        assert [r["test_wins"] for r in log1] == [r["test_wins"] for r in log2]
+        assert any(not torch.equal(a, b) for a, b in zip(w0, w1)), option
+
+
+def test_set_overrides_parse_by_field_type_and_name_the_bad_one():
+    got = training.parse_overrides(dqn.Args, ["prioritized=true", "hidden=64,32", "gamma=0.8",
+                                              "batch_size=1e3", "mirror=no"])
+    assert got == {"prioritized": True, "hidden": (64, 32), "gamma": 0.8, "batch_size": 1000,
+                   "mirror": False}
+    with pytest.raises(SystemExit, match="prioritized.*'ture'"):
+        training.parse_overrides(dqn.Args, ["prioritized=ture"])
+    with pytest.raises(SystemExit, match="'gama=0.8'"):
+        training.parse_overrides(dqn.Args, ["gama=0.8"])

@@ -86,6 +86,16 @@ class Args:
     """one gradient update per this many env transitions"""
     learning_starts: int = 5_000
     """transitions collected before the first update"""
+    prioritized: bool = False
+    """prioritised replay (Schaul et al. 2016, proportional): sample transitions in proportion to (|TD error| + per_eps) ** per_alpha, new ones at the highest priority seen"""
+    per_alpha: float = 0.6
+    """prioritised replay: how strongly the TD error skews sampling (0: uniform)"""
+    per_beta: float = 0.4
+    """prioritised replay: importance-sampling exponent at the start, raised linearly to 1 ..."""
+    per_beta_steps: int = 300_000
+    """... over this many env transitions"""
+    per_eps: float = 1e-3
+    """prioritised replay: added to |TD error| so that no transition's priority is 0"""
     axis_starts: float = 0.0
     """share of training starts put exactly on red's axis, the canonical suite's form (red's heading uniform, blue dead ahead or dead astern at U(0.3, 1.0) m, blue's heading uniform); 0: the paper's starts only"""
     jitter_position: float = 0.0
@@ -263,6 +273,63 @@ class ReplayBuffer:
                 torch.from_numpy(self.discounts[idx]))
 
 
+class PrioritizedReplayBuffer(ReplayBuffer):
+    """:class:`ReplayBuffer` with proportional prioritisation (Schaul et al. 2016).
+
+    A sum tree over the slots (``tree[1]`` the total, node ``i``'s children ``2i`` and
+    ``2i + 1``, the leaves from ``leaf0``) holds each transition's priority
+    ``(|TD error| + eps) ** alpha``; a batch is drawn stratified, one uniform point in each of
+    ``batch_size`` equal slices of the total, and found by descending the tree. New
+    transitions enter at the highest priority seen so far, so each is replayed soon.
+    """
+
+    def __init__(self, capacity: int, alpha: float = 0.6, eps: float = 1e-3, obs_dim: int = 3):
+        super().__init__(capacity, obs_dim)
+        self.alpha, self.eps = alpha, eps
+        self.leaf0 = 1 << max(1, (capacity - 1).bit_length())
+        self.tree = np.zeros(2 * self.leaf0, np.float64)
+        self.max_priority = 1.0
+
+    def _set(self, idx: np.ndarray, priority: np.ndarray) -> None:
+        node = np.asarray(idx) + self.leaf0
+        self.tree[node] = priority
+        while node[0] > 1:
+            node = node // 2  # duplicates write the same sum
+            self.tree[node] = self.tree[2 * node] + self.tree[2 * node + 1]
+
+    def add(self, obs, actions, returns, next_obs, discounts) -> None:
+        idx = (self.pos + np.arange(len(actions))) % self.capacity
+        super().add(obs, actions, returns, next_obs, discounts)
+        if idx.size:
+            self._set(idx, np.full(idx.size, self.max_priority))
+
+    def sample(self, batch_size: int, rng: np.random.Generator, beta: float = 1.0):
+        """A batch, its slots, and its importance-sampling weights ``(N P(i)) ** -beta``
+        divided by their largest."""
+        total = self.tree[1]
+        u = (np.arange(batch_size) + rng.random(batch_size)) * (total / batch_size)
+        node = np.ones(batch_size, np.int64)
+        while node[0] < self.leaf0:
+            left = self.tree[2 * node]
+            right = u >= left
+            u = np.where(right, u - left, u)
+            node = 2 * node + right
+        idx = np.minimum(node - self.leaf0, self.size - 1)  # float round-off at the very end
+        prob = self.tree[idx + self.leaf0] / total
+        weights = (self.size * prob) ** -beta
+        weights = (weights / weights.max()).astype(np.float32)
+        batch = (torch.from_numpy(self.obs[idx]), torch.from_numpy(self.actions[idx]),
+                 torch.from_numpy(self.returns[idx]), torch.from_numpy(self.next_obs[idx]),
+                 torch.from_numpy(self.discounts[idx]))
+        return batch, idx, torch.from_numpy(weights)
+
+    def update(self, idx: np.ndarray, td_errors: np.ndarray) -> None:
+        """Set the priorities of the slots ``idx`` from their new TD errors."""
+        priority = (np.abs(td_errors) + self.eps) ** self.alpha
+        self.max_priority = max(self.max_priority, float(priority.max()))
+        self._set(idx, priority)
+
+
 class NStepCollector:
     """Turns the games' one-step transitions into n-step ones, game by game.
 
@@ -355,10 +422,14 @@ def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
 
 
 def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str = "huber",
-            advantage_alpha: float = 0.0):
+            advantage_alpha: float = 0.0, weights: torch.Tensor | None = None,
+            return_errors: bool = False):
     """TD loss of a batch of n-step transitions; the target is ``R + discount * Q'(s', a')``
     with ``a'`` from the online net (double DQN) or the target net, less
-    ``advantage_alpha * (max_b Q'(s, b) - Q'(s, a))`` (advantage learning) if that is > 0."""
+    ``advantage_alpha * (max_b Q'(s, b) - Q'(s, a))`` (advantage learning) if that is > 0.
+
+    ``weights`` (prioritised replay's importance weights) weight each transition's loss in
+    the mean; with ``return_errors`` the TD errors ``target - Q(s, a)`` come back too."""
     obs, actions, returns, next_obs, discounts = batch
     with torch.no_grad():
         next_q_target = target_network(next_obs)
@@ -373,10 +444,15 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
             target = target - advantage_alpha * gap
     q = q_network(obs).gather(1, actions[:, None]).squeeze(1)
     if loss == "huber":
-        return F.smooth_l1_loss(q, target)
-    if loss == "mse":
-        return F.mse_loss(q, target)
-    raise ValueError(f"loss must be 'huber' or 'mse', got {loss!r}")
+        each = F.smooth_l1_loss(q, target, reduction="none")
+    elif loss == "mse":
+        each = F.mse_loss(q, target, reduction="none")
+    else:
+        raise ValueError(f"loss must be 'huber' or 'mse', got {loss!r}")
+    value = each.mean() if weights is None else (each * weights).mean()
+    if return_errors:
+        return value, (target - q).detach()
+    return value
 
 
 @torch.no_grad()
@@ -471,7 +547,10 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
     optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
                                  weight_decay=args.weight_decay)
-    buffer = ReplayBuffer(args.buffer_size)
+    if args.prioritized:
+        buffer = PrioritizedReplayBuffer(args.buffer_size, args.per_alpha, args.per_eps)
+    else:
+        buffer = ReplayBuffer(args.buffer_size)
     collector = NStepCollector(args.num_games, args.n_step, args.gamma)
 
     # The games: world states, step counters and outcomes, advanced in place by the kernel.
@@ -537,8 +616,15 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                 group["lr"] = lr
             while update_debt >= 1.0:
                 update_debt -= 1.0
-                loss = td_loss(q_network, target_network, buffer.sample(args.batch_size, rng),
-                               args.double_q, args.loss, args.advantage_alpha)
+                if args.prioritized:
+                    beta = linear_schedule(args.per_beta, 1.0, args.per_beta_steps, steps)
+                    sample, slots, weights = buffer.sample(args.batch_size, rng, beta)
+                    loss, errors = td_loss(q_network, target_network, sample, args.double_q,
+                                           args.loss, args.advantage_alpha, weights, True)
+                    buffer.update(slots, errors.numpy())
+                else:
+                    loss = td_loss(q_network, target_network, buffer.sample(args.batch_size, rng),
+                                   args.double_q, args.loss, args.advantage_alpha)
                 optimizer.zero_grad()
                 loss.backward()
                 optimizer.step()
