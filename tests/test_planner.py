@@ -442,6 +442,52 @@ def test_certify_with_a_leaf_table_agrees():
     c = planner.certify(start, 7, cfg, proven=6, table=table)
     assert c.complete and c.lower_bound == 7 and c.win is None
     assert c.nodes <= plain.nodes
+    one = c.nodes
     c = planner.certify(start, 9, cfg, table=table)
     assert c.win is not None and c.win.steps == 7
     assert planner.replay(start, c.win.actions, cfg) == (1, 7)
+    # two tables (each a lower bound): both prune, the proof and the win are the same
+    log = planner.leaf_table(cfg, K=2, cell=0.06, cell_angle=math.radians(6.0), rho0=0.1)
+    alone = planner.certify(start, 7, cfg, proven=6, table=log)
+    both = planner.certify(start, 7, cfg, proven=6, table=[table, log])
+    assert both.complete and both.lower_bound == 7 and both.win is None
+    assert both.nodes <= min(alone.nodes, one)
+    c2 = planner.certify(start, 9, cfg, table=[table, log])
+    assert c2.win is not None and c2.win.steps == 7
+    assert planner.replay(start, c2.win.actions, cfg) == (1, 7)
+    # the BFS pruned by the fire bound and the table finds the same time, with fewer nodes
+    joint = planner.solve_deepening(start, cfg)
+    p = planner.solve_deepening(start, cfg, bound="fire", table=table)
+    assert p.steps == joint.steps == 7 and p.nodes <= joint.nodes
+    assert planner.replay(start, p.actions, cfg) == (1, 7)
+
+
+@pytest.mark.parametrize("preset, rho0", [("reference", 0.0), ("paper", 0.05)])
+def test_terminal_cells_hold_only_terminal_states(preset, rho0):
+    """The cells the leaf table's sweep does not count as continuations (in range and in red's
+    or in blue's sector): random world states whose relative state lies in one are, by the
+    kernel, states where red or blue can fire."""
+    cfg = make_config(preset)
+    na, wr = 240, 0.01 if rho0 else 0.005
+    wa = 2 * math.pi / na
+    nr = 80 if rho0 else 60
+    term = planner._terminal_cells(nr, na, wr, wa, rho0, cfg.targeting_range,
+                                   cfg.targeting_half_angle)
+    assert term.any() and not term.all()
+    rng = np.random.default_rng(3)
+    idx = np.argwhere(term)
+    pick = idx[rng.integers(0, len(idx), 4000)]
+    u = rng.uniform(0, 1, (len(pick), 3))
+    r0 = np.array([planner._rho_edge(int(i), wr, rho0) for i in pick[:, 0]])
+    r1 = np.array([planner._rho_edge(int(i) + 1, wr, rho0) for i in pick[:, 0]])
+    rho = r0 + u[:, 0] * (r1 - r0)
+    phi = -math.pi + (pick[:, 1] + u[:, 1]) * wa
+    psi = (pick[:, 2] + u[:, 2]) * wa
+    # red anywhere, any heading: the rule is frame-free
+    hr = rng.uniform(0, 2 * math.pi, len(pick))
+    xr, yr = rng.uniform(-1, 1, (2, len(pick)))
+    xb = xr + rho * np.cos(hr + phi)
+    yb = yr + rho * np.sin(hr + phi)
+    hb = np.mod(hr + phi + psi, 2 * math.pi)
+    bf, rf = kernel.can_fire(np.stack([xb, yb, hb, xr, yr, hr], 1), cfg)
+    assert (bf | rf).all()

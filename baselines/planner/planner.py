@@ -74,11 +74,14 @@ def _distance_steps(bx, by, closing, rng):
 
 @_njit
 def _bfs_layer(S, BO, RO, depth, params, inv_cell, inv_cell_h, limit_depth, closing,
-               nS, nBO, nRO, parent, act, T, OC, BF, RF, seen, half_n, n_h):
+               nS, nBO, nRO, parent, act, T, OC, BF, RF, seen, half_n, n_h, mode, tab, geom,
+               tab_k):
     """Expand every frontier row by the 10 actions; keep the first state of each grid cell.
 
     Returns (kept count, index of the first winning child or -1). Child rows are written
-    into nS/nBO/nRO; parent/act say where each came from.
+    into nS/nBO/nRO; parent/act say where each came from. With ``limit_depth``, children the
+    bound of index ``mode`` (1 joint, 2 fire) or the leaf table (``tab_k`` > 0) prove unable
+    to win by then are dropped.
     """
     turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
     m = 0
@@ -104,8 +107,16 @@ def _bfs_layer(S, BO, RO, depth, params, inv_cell, inv_cell_h, limit_depth, clos
                 left = limit_depth - depth
                 if _distance_steps(nBO[m, 0], nBO[m, 1], closing, rng) > left:
                     continue
-                if _joint_steps(nBO[m, 0], nBO[m, 1], nBO[m, 2], closing, 2.0 * turn_step, rng,
-                                half, red_speed, slow, fast, red_limit, left) > left:
+                if left <= tab_k and _table_value(tab, geom, nBO[m, 0], nBO[m, 1],
+                                                  nBO[m, 2]) > left:
+                    continue
+                if mode == 1 and _joint_steps(nBO[m, 0], nBO[m, 1], nBO[m, 2], closing,
+                                              2.0 * turn_step, rng, half, red_speed, slow, fast,
+                                              red_limit, left) > left:
+                    continue
+                if mode == 2 and _fire_steps(nBO[m, 0], nBO[m, 1], nBO[m, 2], closing,
+                                             2.0 * turn_step, rng, half, red_speed, slow, fast,
+                                             red_limit, left) > left:
                     continue
             ix = int(math.floor(nBO[m, 0] * inv_cell)) + half_n
             iy = int(math.floor(nBO[m, 1] * inv_cell)) + half_n
@@ -146,12 +157,12 @@ def _start(start) -> np.ndarray:
 def solve(start, config: EngagementConfig | str = "reference", cell: float = DEFAULT_CELL,
           cell_heading: float = DEFAULT_CELL_HEADING, max_depth: int | None = None,
           limit_depth: int = 0, closed: bool = True, radius: float = DEFAULT_RADIUS,
-          max_nodes: int | None = None) -> Plan:
+          max_nodes: int | None = None, bound: str = "joint", table=None) -> Plan:
     """Upper bound: BFS with grid de-duplication from world state ``start`` (6,).
 
     Returns the first depth at which some kept state wins, with its action sequence.
-    ``limit_depth`` > 0 drops states that the admissible bounds (distance, joint) prove
-    cannot win by then.
+    ``limit_depth`` > 0 drops states that the admissible bounds (distance, and ``bound``:
+    "joint" or "fire"; and the leaf table ``table`` if given) prove cannot win by then.
     ``closed``: a grid cell met at any earlier depth is not re-entered (else only within
     a layer). States farther than ``radius`` from red are not expanded. ``max_nodes``
     stops the search (no plan) once that many states were simulated.
@@ -169,6 +180,10 @@ def solve(start, config: EngagementConfig | str = "reference", cell: float = DEF
     half_n = int(math.ceil(radius / cell))
     n_h = int(math.ceil(kernel.TWO_PI / cell_heading))
     seen = np.zeros(((2 * half_n) ** 2 * n_h + 63) // 64, np.uint64)
+    mode = BOUNDS.index(bound)
+    if mode < 1:
+        raise ValueError("the BFS prunes by the joint or the fire bound")
+    tab, geom, tab_k = _table_args(table)
     parents: list[np.ndarray] = []
     acts: list[np.ndarray] = []
     nodes = 0
@@ -192,7 +207,7 @@ def solve(start, config: EngagementConfig | str = "reference", cell: float = DEF
             seen[:] = 0
         m, win = _bfs_layer(S, BO, RO, depth, params, 1.0 / cell, 1.0 / cell_heading,
                             limit_depth, closing, nS, nBO, nRO, parent, act, T, OC, BF, RF, seen,
-                            half_n, n_h)
+                            half_n, n_h, mode, tab, geom, tab_k)
         if win >= 0:
             nodes += int(win) + 1
             seq = [int(act[win])]
@@ -210,9 +225,11 @@ def solve(start, config: EngagementConfig | str = "reference", cell: float = DEF
 
 def solve_deepening(start, config: EngagementConfig | str = "reference",
                     cell: float = DEFAULT_CELL, cell_heading: float = DEFAULT_CELL_HEADING,
-                    max_depth: int | None = None, radius: float = DEFAULT_RADIUS) -> Plan:
+                    max_depth: int | None = None, radius: float = DEFAULT_RADIUS,
+                    bound: str = "joint", table=None, first_depth: int = 0) -> Plan:
     """Upper bound, faster: the BFS of :func:`solve` with a target depth D, every state that
-    the admissible bounds prove cannot win within D dropped; D = the root bound, +1, ...
+    the admissible bounds prove cannot win within D dropped; D = the root bound (or
+    ``first_depth`` if larger), +1, ... (``bound``, ``table``: as in :func:`solve`).
 
     Returns the first (smallest-D) win; nodes and seconds cover all passes.
     """
@@ -220,9 +237,9 @@ def solve_deepening(start, config: EngagementConfig | str = "reference",
     t0 = time.perf_counter()
     max_depth = cfg.max_steps if max_depth is None else min(max_depth, cfg.max_steps)
     nodes = 0
-    for D in range(root_bound(start, cfg, "joint"), max_depth + 1):
+    for D in range(max(root_bound(start, cfg, "joint"), first_depth), max_depth + 1):
         p = solve(start, cfg, cell=cell, cell_heading=cell_heading, max_depth=D,
-                  limit_depth=D, radius=radius)
+                  limit_depth=D, radius=radius, bound=bound, table=table)
         nodes += p.nodes
         if p.steps is not None:
             return Plan(p.steps, p.actions, nodes, time.perf_counter() - t0)
@@ -763,12 +780,28 @@ class LeafTable:
                    float(z["rho0"]) if "rho0" in z else 0.0)
 
 
+def _terminal_cells(nr, na, wr, wa, rho0, rng, half):
+    """Cells every state of which (within twice the slack) ends the game: in range and in
+    red's sector (red wins) or in blue's (blue can fire: a blue or a red win). A step into
+    such a cell is never a continuation (docs/planner.md, "Leaf table", terminal cells)."""
+    s = TABLE_SLACK
+    edges = np.array([_rho_edge(i + 1, wr, rho0) for i in range(nr)])
+    near = edges + 2 * s < rng
+    lo = -math.pi + np.arange(na) * wa
+    red = (lo - 2 * s > -half) & (lo + wa + 2 * s < half)
+    lo = np.arange(na) * wa
+    blue = (lo - 2 * s > math.pi - half) & (lo + wa + 2 * s < math.pi + half)
+    return near[:, None, None] & (red[None, :, None] | blue[None, None, :])
+
+
 def leaf_table(config: EngagementConfig | str = "reference", K: int = 4, cell: float = 0.01,
-               cell_angle: float = math.radians(1.0), log=None, rho0: float = 0.0) -> LeafTable:
+               cell_angle: float = math.radians(1.0), log=None, rho0: float = 0.0,
+               terminal: bool = True) -> LeafTable:
     """Build the leaf table up to ``K`` steps (docs/planner.md, "Leaf table"): P_1 = cells
-    whose one-step image may hold a win, P_k = P_{k-1} + cells whose image meets P_{k-1}.
-    ``rho0`` > 0: separation cells of relative width ``cell`` about rho0 + rho (finer near
-    red, where the bearing of a short separation is most sensitive)."""
+    whose one-step image may hold a win, P_k = P_{k-1} + cells whose image meets a cell of
+    P_{k-1} that is not terminal (``terminal`` = False: terminal cells count too, the first
+    version). ``rho0`` > 0: separation cells of relative width ``cell`` about rho0 + rho
+    (finer near red, where the bearing of a short separation is most sensitive)."""
     cfg = make_config(config) if isinstance(config, str) else config
     t0 = time.perf_counter()
     closing = max(cfg.blue_speeds) + cfg.red_speed
@@ -782,10 +815,13 @@ def leaf_table(config: EngagementConfig | str = "reference", K: int = 4, cell: f
     B = np.full((nr, na, na), K + 1, np.uint8)
     Q = np.zeros((1, 1, 1), np.int32)
     params = _params(cfg)
+    live = (~_terminal_cells(nr, na, cell, wa, rho0, cfg.targeting_range,
+                             cfg.targeting_half_angle) if terminal
+            else np.ones((nr, na, na), np.bool_))
     for k in range(1, K + 1):
         if k > 1:
             Q = np.zeros((nr + 1, na + 1, na + 1), np.int32)
-            Q[1:, 1:, 1:] = (B < k).astype(np.int32).cumsum(0).cumsum(1).cumsum(2)
+            Q[1:, 1:, 1:] = ((B < k) & live).astype(np.int32).cumsum(0).cumsum(1).cumsum(2)
         added = _table_sweep(B, Q, k, cell, wa, wa, params, closing, rho0)
         if log:
             log(f"leaf table k={k}: {added} cells added ({time.perf_counter() - t0:.1f} s)")
@@ -811,6 +847,13 @@ def _table_value(tab, geom, bx, by, bh):
     if iq >= tab.shape[2]:
         iq = tab.shape[2] - 1
     return tab[ir, ip, iq]
+
+def _table_args(table):
+    """(values, geometry, K) of a :class:`LeafTable` for the numba searches; K = 0: none."""
+    if table is None:
+        return np.full((1, 1, 1), 0, np.uint8), np.array([1.0, 1.0, 1.0, 0.0]), 0
+    return table.values, table.geometry(), int(table.K)
+
 
 #: Bounds the exhaustive search can use, weakest first: the distance bound alone; with the
 #: joint bound; with the pursuit-and-fire bound (the default; each includes the previous).
@@ -840,13 +883,14 @@ def _bound(bx, by, bh, closing, turn_max, rng, half, mode, red_speed, slow, fast
 
 @_njit
 def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, mode,
-         budget, tab, geom, tab_k):
+         budget, tab, geom, tab_k, tab2, geom2, tab2_k):
     """Every action sequence of at most ``limit`` steps from row 0, admissible pruning only.
 
     Returns (code, nodes, win depth): code 0 = no win within ``limit`` (proof), 1 = a win
     (its actions are ``nxt[1..depth] - 1``), 2 = the node budget ran out (no conclusion).
     ``tab``/``geom``/``tab_k``: a leaf table (:class:`LeafTable`) pruning nodes with at most
-    ``tab_k`` steps left (``tab_k`` = 0: none).
+    ``tab_k`` steps left (``tab_k`` = 0: none); ``tab2``/``geom2``/``tab2_k``: a second one
+    (each is a lower bound on its own, so a node either proves unable to win is dropped).
     """
     turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
     nodes = 0
@@ -876,6 +920,8 @@ def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, mode,
         if _distance_steps(BO[d, 0], BO[d, 1], closing, rng) > left:
             continue
         if left <= tab_k and _table_value(tab, geom, BO[d, 0], BO[d, 1], BO[d, 2]) > left:
+            continue
+        if left <= tab2_k and _table_value(tab2, geom2, BO[d, 0], BO[d, 1], BO[d, 2]) > left:
             continue
         if mode == 1 and _joint_steps(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng,
                                       half, red_speed, slow, fast, red_limit, left) > left:
@@ -929,7 +975,8 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     bound already proven (an earlier run's), so the passes below it are skipped. ``bound``:
     which admissible bounds prune (one of :data:`BOUNDS`; "distance" is the plain search).
     ``table``: a :class:`LeafTable` of this configuration (:func:`leaf_table`) that also prunes
-    every node with at most ``table.K`` steps left whose cell cannot win within them.
+    every node with at most ``table.K`` steps left whose cell cannot win within them; or a
+    list of two (e.g. a fine table of few steps beside a coarse deep one), each pruning alike.
     """
     cfg = make_config(config) if isinstance(config, str) else config
     t0 = time.perf_counter()
@@ -951,17 +998,20 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     BF = np.zeros(n, np.bool_)
     RF = np.zeros(n, np.bool_)
     nxt = np.zeros(n + 1, np.int64)
-    if table is None:
-        tab, geom, tab_k = np.full((1, 1, 1), 0, np.uint8), np.array([1.0, 1.0, 1.0, 0.0]), 0
-    else:
-        tab, geom, tab_k = table.values, table.geometry(), int(table.K)
+    tables = list(table) if isinstance(table, (list, tuple)) else [table]
+    if len(tables) > 2:
+        raise ValueError("at most two leaf tables")
+    tables += [None] * (2 - len(tables))
+    tab, geom, tab_k = _table_args(tables[0])
+    tab2, geom2, tab2_k = _table_args(tables[1])
     nodes = 0
     limits = []
     win = None
     for limit in range(lb, target):
         cp = time.process_time()
         code, used, depth = _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing,
-                                 turn_max, mode, max(1, budget - nodes), tab, geom, tab_k)
+                                 turn_max, mode, max(1, budget - nodes), tab, geom, tab_k,
+                                 tab2, geom2, tab2_k)
         nodes += int(used)
         limits.append((limit, int(code), int(used), time.process_time() - cp))
         if code == 0:
@@ -1076,7 +1126,11 @@ def merge_tables(old, new):
 
 
 def _load_table(table):
-    return LeafTable.load(table) if isinstance(table, str) else table
+    """A :class:`LeafTable` (or a list of them) from a path, or comma-separated paths."""
+    if isinstance(table, str):
+        tables = [LeafTable.load(p) for p in table.split(",")]
+        return tables[0] if len(tables) == 1 else tables
+    return table
 
 
 def parse_cases(text: str) -> list[int]:
@@ -1241,7 +1295,7 @@ def main(argv=None) -> int:
     ap.add_argument("--bound", choices=list(BOUNDS), default="fire",
                     help="admissible bounds of the certification search (default fire)")
     ap.add_argument("--leaf-table", type=str, default=None, metavar="NPZ",
-                    help="with --certify-only: also prune by this saved leaf table (its preset's rows only: give --preset)")
+                    help="with --certify-only: also prune by this saved leaf table, or two (comma-separated paths) (its preset's rows only: give --preset)")
     ap.add_argument("--build-leaf-table", type=str, default=None, metavar="K,CELL,CELL_DEG,NPZ[,RHO0]",
                     help="build a leaf table for --preset (one) and save it, e.g. 8,0.01,1.5,runs/leaf.npz "
                          "(separation cells of 0.01 m) or 8,0.01,1.5,runs/leaf.npz,0.05 (log cells: 1 %% of 0.05 m + rho)")
