@@ -462,6 +462,15 @@ def test_certify_with_a_leaf_table_agrees():
     assert planner.replay(start, p.actions, cfg) == (1, 7)
 
 
+def test_leaf_table_extended_from_a_base_equals_a_fresh_build():
+    cfg = make_config("paper")
+    args = dict(cell=0.06, cell_angle=math.radians(6.0), rho0=0.1)
+    base = planner.leaf_table(cfg, K=2, **args)
+    fresh = planner.leaf_table(cfg, K=4, **args)
+    grown = planner.leaf_table(cfg, K=4, base=base, **args)
+    assert grown.values.shape == fresh.values.shape and (grown.values == fresh.values).all()
+
+
 @pytest.mark.parametrize("preset, rho0", [("reference", 0.0), ("paper", 0.05)])
 def test_terminal_cells_hold_only_terminal_states(preset, rho0):
     """The cells the leaf table's sweep does not count as continuations (in range and in red's

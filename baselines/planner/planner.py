@@ -796,12 +796,16 @@ def _terminal_cells(nr, na, wr, wa, rho0, rng, half):
 
 def leaf_table(config: EngagementConfig | str = "reference", K: int = 4, cell: float = 0.01,
                cell_angle: float = math.radians(1.0), log=None, rho0: float = 0.0,
-               terminal: bool = True) -> LeafTable:
+               terminal: bool = True, base: LeafTable | None = None) -> LeafTable:
     """Build the leaf table up to ``K`` steps (docs/planner.md, "Leaf table"): P_1 = cells
     whose one-step image may hold a win, P_k = P_{k-1} + cells whose image meets a cell of
     P_{k-1} that is not terminal (``terminal`` = False: terminal cells count too, the first
     version). ``rho0`` > 0: separation cells of relative width ``cell`` about rho0 + rho
-    (finer near red, where the bearing of a short separation is most sensitive)."""
+    (finer near red, where the bearing of a short separation is most sensitive).
+    ``base``: a table of the same configuration, geometry and ``terminal`` built to fewer
+    steps; its levels are kept and only levels ``base.K + 1`` to ``K`` are swept (the result
+    equals a fresh build: level k only touches cells within range + k * closing, all inside
+    ``base`` for k <= base.K)."""
     cfg = make_config(config) if isinstance(config, str) else config
     t0 = time.perf_counter()
     closing = max(cfg.blue_speeds) + cfg.red_speed
@@ -813,12 +817,20 @@ def leaf_table(config: EngagementConfig | str = "reference", K: int = 4, cell: f
     na = int(math.ceil(kernel.TWO_PI / cell_angle))
     wa = kernel.TWO_PI / na
     B = np.full((nr, na, na), K + 1, np.uint8)
+    first = 1
+    if base is not None:
+        if (base.values.shape[1:] != (na, na) or base.cell != cell or base.rho0 != rho0
+                or base.K >= K or base.values.shape[0] > nr):
+            raise ValueError("base: another geometry, or not fewer steps")
+        v = base.values
+        B[:v.shape[0]] = np.where(v <= base.K, v, K + 1)
+        first = base.K + 1
     Q = np.zeros((1, 1, 1), np.int32)
     params = _params(cfg)
     live = (~_terminal_cells(nr, na, cell, wa, rho0, cfg.targeting_range,
                              cfg.targeting_half_angle) if terminal
             else np.ones((nr, na, na), np.bool_))
-    for k in range(1, K + 1):
+    for k in range(first, K + 1):
         if k > 1:
             Q = np.zeros((nr + 1, na + 1, na + 1), np.int32)
             Q[1:, 1:, 1:] = ((B < k) & live).astype(np.int32).cumsum(0).cumsum(1).cumsum(2)
@@ -1299,13 +1311,16 @@ def main(argv=None) -> int:
     ap.add_argument("--build-leaf-table", type=str, default=None, metavar="K,CELL,CELL_DEG,NPZ[,RHO0]",
                     help="build a leaf table for --preset (one) and save it, e.g. 8,0.01,1.5,runs/leaf.npz "
                          "(separation cells of 0.01 m) or 8,0.01,1.5,runs/leaf.npz,0.05 (log cells: 1 %% of 0.05 m + rho)")
+    ap.add_argument("--base-leaf-table", type=str, default=None, metavar="NPZ",
+                    help="with --build-leaf-table: keep this saved table's levels (same geometry, fewer steps) and sweep only the rest")
     args = ap.parse_args(argv)
     cases = parse_cases(args.cases) if args.cases else None
     if args.build_leaf_table:
         k, cell, deg, path, *rest = args.build_leaf_table.split(",")
         preset = (args.preset or ["reference"])[0]
         t = leaf_table(preset, int(k), float(cell), math.radians(float(deg)), log=print,
-                       rho0=float(rest[0]) if rest else 0.0)
+                       rho0=float(rest[0]) if rest else 0.0,
+                       base=LeafTable.load(args.base_leaf_table) if args.base_leaf_table else None)
         t.save(path)
         print(f"{preset} leaf table {t.values.shape} K={t.K} saved to {path} ({t.seconds:.1f} s)")
         return 0
