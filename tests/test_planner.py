@@ -1,7 +1,7 @@
 """The optimal planner (baselines/planner): its published table, its search and its policy.
 
 - every sequence of ``leaderboard/optimal_capture.csv`` replays as a win in exactly
-  ``found_steps`` steps through ``rollout.play`` (all 160) and the ParallelEnv (a sample);
+  ``found_steps`` steps through ``rollout.play`` and through the ParallelEnv (all 160);
 - ``lower_bound <= found_steps`` and ``certified`` iff they are equal;
 - no shipped blue policy (every ``baselines/*/submission.toml``, played here) and no board row
   of ``leaderboard/results.csv`` wins a canonical case in fewer steps than the planner: a policy
@@ -100,12 +100,12 @@ def test_every_sequence_replays_as_a_win_through_play(table, preset):
 
 
 @pytest.mark.parametrize("preset", PRESETS)
-def test_sample_replays_as_wins_through_the_parallel_env(table, preset):
+def test_every_sequence_replays_as_a_win_through_the_parallel_env(table, preset):
     import gs_marl
 
     t = _found(table, preset)
     suite = suites.canonical().set_index("case")
-    for case in (1, 13, 29, 41, 45, 56, 71, 76):
+    for case in suite.index:
         env = gs_marl.parallel_env(preset=preset)
         red = GreedyShooter("red", config=env.config if hasattr(env, "config") else make_config(preset))
         row = suite.loc[case]
