@@ -274,10 +274,33 @@ def test_joint_bound_never_exceeds_the_exact_optimum(preset):
         checked += 1
 
 
+def _child_stepper():
+    """A numba function that puts row d's child by blue's action a in row d + 1: the row
+    copied, then stepped by the kernel's own greedy-shooter step (the planner's)."""
+    import numba
+
+    step = planner._step_greedy
+
+    @numba.njit
+    def child(S, BO, RO, T, OC, BF, RF, d, a, params):
+        turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
+        for k in range(6):
+            S[d + 1, k] = S[d, k]
+        for k in range(3):
+            BO[d + 1, k] = BO[d, k]
+            RO[d + 1, k] = RO[d, k]
+        T[d + 1] = 0
+        OC[d + 1] = 0
+        step(S, BO, RO, T, OC, BF, RF, d + 1, a, turn_step, slow, fast, red_speed,
+             red_limit, rng, half, max_steps)
+
+    return child
+
+
 def _exact_tree_checker():
     import numba
 
-    step, fire, joint = planner._step_greedy, planner._fire_steps, planner._joint_steps
+    child, fire, joint = _child_stepper(), planner._fire_steps, planner._joint_steps
 
     @numba.njit
     def tree(S, BO, RO, T, OC, BF, RF, d, K, params, closing, turn_max, stats):
@@ -288,15 +311,7 @@ def _exact_tree_checker():
         if d >= K:
             return best
         for a in range(10):
-            for k in range(6):
-                S[d + 1, k] = S[d, k]
-            for k in range(3):
-                BO[d + 1, k] = BO[d, k]
-                RO[d + 1, k] = RO[d, k]
-            T[d + 1] = 0
-            OC[d + 1] = 0
-            step(S, BO, RO, T, OC, BF, RF, d + 1, a, turn_step, slow, fast, red_speed,
-                 red_limit, rng, half, max_steps)
+            child(S, BO, RO, T, OC, BF, RF, d, a, params)
             if OC[d + 1] == 1:
                 v = 1
             elif OC[d + 1] != 0:
@@ -371,27 +386,18 @@ def test_value_iteration_builds_and_wins():
 def _table_tree_checker():
     import numba
 
-    step, value = planner._step_greedy, planner._table_value
+    child, value = _child_stepper(), planner._table_value
 
     @numba.njit
     def tree(S, BO, RO, T, OC, BF, RF, d, K, params, tab, geom, stats):
         """Exact fewest steps to a win (1000: none within K - d) from row d; at every node
         with a win within the steps left, counts the leaf table exceeding it (stats[1]) and
         its being tight (stats[2]); stats[3] counts nodes it prunes (no win: nothing lost)."""
-        turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps = params
         best = 1000
         if d >= K:
             return best
         for a in range(10):
-            for k in range(6):
-                S[d + 1, k] = S[d, k]
-            for k in range(3):
-                BO[d + 1, k] = BO[d, k]
-                RO[d + 1, k] = RO[d, k]
-            T[d + 1] = 0
-            OC[d + 1] = 0
-            step(S, BO, RO, T, OC, BF, RF, d + 1, a, turn_step, slow, fast, red_speed,
-                 red_limit, rng, half, max_steps)
+            child(S, BO, RO, T, OC, BF, RF, d, a, params)
             if OC[d + 1] == 1:
                 v = 1
             elif OC[d + 1] != 0:
