@@ -267,7 +267,10 @@ class ReplayBuffer:
         self.size = min(self.size + k, self.capacity)
 
     def sample(self, batch_size: int, rng: np.random.Generator):
-        idx = rng.integers(0, self.size, batch_size)
+        return self.batch(rng.integers(0, self.size, batch_size))
+
+    def batch(self, idx: np.ndarray):
+        """The transitions in slots ``idx`` as tensors (obs, action, return, next obs, discount)."""
         return (torch.from_numpy(self.obs[idx]), torch.from_numpy(self.actions[idx]),
                 torch.from_numpy(self.returns[idx]), torch.from_numpy(self.next_obs[idx]),
                 torch.from_numpy(self.discounts[idx]))
@@ -318,10 +321,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         prob = self.tree[idx + self.leaf0] / total
         weights = (self.size * prob) ** -beta
         weights = (weights / weights.max()).astype(np.float32)
-        batch = (torch.from_numpy(self.obs[idx]), torch.from_numpy(self.actions[idx]),
-                 torch.from_numpy(self.returns[idx]), torch.from_numpy(self.next_obs[idx]),
-                 torch.from_numpy(self.discounts[idx]))
-        return batch, idx, torch.from_numpy(weights)
+        return self.batch(idx), idx, torch.from_numpy(weights)
 
     def update(self, idx: np.ndarray, td_errors: np.ndarray) -> None:
         """Set the priorities of the slots ``idx`` from their new TD errors."""

@@ -23,6 +23,7 @@ that writes ``leaderboard/optimal_capture.csv``.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -654,7 +655,7 @@ def _rho_index(rho, wr, rho0):
 
 
 @_njit
-def _polar_hits(Q, img, nr, nphi, npsi, wr, wphi, wpsi, rp, rs, rho0):
+def _polar_hits(Q, img, nr, nphi, npsi, wr, wphi, wpsi, rs, rho0):
     """True iff the image ``img`` meets a cell counted in the prefix sums Q: per phi' cell
     of its range, the psi' cells of [img[4], img[5]] and of [sum0 - phi'_hi, sum1 - phi'_lo]
     (rho beyond the table: no cell)."""
@@ -699,7 +700,6 @@ def _table_sweep(B, Q, k, wr, wphi, wpsi, params, closing, rho0):
     s = TABLE_SLACK
     nr, nphi, npsi = B.shape
     out = np.empty((3, 8))
-    rp = np.empty((2, 2), np.int64)
     rs = np.empty((2, 2), np.int64)
     added = 0
     for ir in range(nr):
@@ -731,8 +731,7 @@ def _table_sweep(B, Q, k, wr, wphi, wpsi, params, closing, rho0):
                         if k == 1:
                             hit = _polar_may_win(out[q], rng, half)
                         else:
-                            hit = _polar_hits(Q, out[q], nr, nphi, npsi, wr, wphi, wpsi, rp, rs,
-                                              rho0)
+                            hit = _polar_hits(Q, out[q], nr, nphi, npsi, wr, wphi, wpsi, rs, rho0)
                         if hit:
                             break
                     if hit:
@@ -1138,11 +1137,17 @@ def merge_tables(old, new):
 
 
 def _load_table(table):
-    """A :class:`LeafTable` (or a list of them) from a path, or comma-separated paths."""
+    """A :class:`LeafTable` (or a list of them) from a path, or comma-separated paths; each
+    path is read once per process (the split certification asks for it once per child)."""
     if isinstance(table, str):
-        tables = [LeafTable.load(p) for p in table.split(",")]
+        tables = [_load_table_file(p) for p in table.split(",")]
         return tables[0] if len(tables) == 1 else tables
     return table
+
+
+@functools.lru_cache(maxsize=4)
+def _load_table_file(path: str) -> "LeafTable":
+    return LeafTable.load(path)
 
 
 def parse_cases(text: str) -> list[int]:
