@@ -226,6 +226,11 @@ def _can_fire_loop(state, targeting_range, half_angle, blue_fires, red_fires):
                                   targeting_range, half_angle)
 
 
+def _outcome_loop(blue_fires, red_fires, t, max_steps, outcome):
+    for i in numba.prange(t.shape[0]):
+        outcome[i] = _outcome(red_fires[i], blue_fires[i], t[i], max_steps)
+
+
 def _pursuit_loop(obs, limit, out):
     for i in numba.prange(obs.shape[0]):
         out[i] = _pursuit_turn(obs[i, 0], obs[i, 1], obs[i, 2], limit)
@@ -245,8 +250,8 @@ def _compile(fn):
 
 
 _LOOPS = {fn.__name__: _compile(fn) for fn in (
-    _step_turns_loop, _step_actions_loop, _observe_loop, _can_fire_loop, _pursuit_loop,
-    _blue_controls_loop)}
+    _step_turns_loop, _step_actions_loop, _observe_loop, _can_fire_loop, _outcome_loop,
+    _pursuit_loop, _blue_controls_loop)}
 
 
 def _loop(name: str, n: int):
@@ -342,6 +347,25 @@ def can_fire(state, config: EngagementConfig) -> tuple[np.ndarray, np.ndarray]:
     rf = np.zeros(n, np.bool_)
     _loop("_can_fire_loop", n)(s, config.targeting_range, config.targeting_half_angle, bf, rf)
     return bf, rf
+
+
+def outcomes(blue_fires, red_fires, t, config: EngagementConfig) -> np.ndarray:
+    """The spec's outcome rule per game, as ``Outcome`` codes (int8): red wins if it can fire
+    (ties included), else blue if it can, else a draw once ``t >= max_steps``, else running.
+
+    The rule :func:`step` applies; public so that a trainer can judge the same poses with the
+    firing tests of other configurations (e.g. a margin: ``can_fire`` under a narrower sector
+    for blue and a wider one for red).
+    """
+    bf = np.ascontiguousarray(blue_fires, np.bool_)
+    rf = np.ascontiguousarray(red_fires, np.bool_)
+    tt = np.ascontiguousarray(t, np.int64)
+    if not bf.shape == rf.shape == tt.shape or bf.ndim != 1:
+        raise ValueError(f"blue_fires, red_fires and t must be 1-D of one length, got shapes "
+                         f"{bf.shape}, {rf.shape} and {tt.shape}")
+    out = np.zeros(tt.shape[0], np.int8)
+    _loop("_outcome_loop", tt.shape[0])(bf, rf, tt, config.max_steps, out)
+    return out
 
 
 def pursuit_turn(obs, limit: float) -> np.ndarray:

@@ -194,6 +194,33 @@ def test_mirror_commutes_with_the_kernel_off_the_tie_break():
     assert np.abs(d).max() < 1e-9 and (o == o2).all()
 
 
+def test_margin_configs_make_every_training_win_a_true_win_no_later():
+    cfg = make_config("reference")
+    assert dqn.training_margin_configs(cfg, 0.0, 0.0) is None
+    blue, red = dqn.training_margin_configs(cfg, 0.01, 0.005)
+    assert blue.targeting_half_angle == cfg.targeting_half_angle - 0.01
+    assert red.targeting_range == cfg.targeting_range + 0.005
+    assert (blue.blue_speeds, red.red_turn_limit) == (cfg.blue_speeds, cfg.red_turn_limit)
+    # poses near the firing boundary: blue's margin test implies the true one, the true red
+    # test implies red's margin one; so a margin win (red never, then blue) is a true win
+    rng = np.random.default_rng(9)
+    s = np.zeros((20000, 6))
+    d = rng.uniform(0.15, 0.3, 20000)
+    bearing = rng.uniform(-math.pi, math.pi, 20000)
+    s[:, 0], s[:, 1] = d * np.cos(bearing), d * np.sin(bearing)
+    s[:, 2] = bearing + math.pi + rng.normal(0, 0.15, 20000)  # blue roughly facing red
+    s[:, 5] = bearing + rng.normal(0, 0.15, 20000)  # red roughly facing blue
+    bf, rf = kernel.can_fire(s, cfg)
+    bf_margin, _ = kernel.can_fire(s, blue)
+    _, rf_margin = kernel.can_fire(s, red)
+    assert not (bf_margin & ~bf).any() and not (rf & ~rf_margin).any()
+    assert (bf & ~bf_margin).sum() > 100 and (rf_margin & ~rf).sum() > 100  # the margin bites
+    for bad, field in (((-0.01, 0.0), "margin_angle"), ((0.0, math.nan), "margin_range"),
+                       ((0.2, 0.0), "margin_angle")):
+        with pytest.raises(ValueError, match=field):
+            dqn.training_margin_configs(cfg, *bad)
+
+
 def test_rewards_paper_and_zero_sum():
     o = np.array([kernel.Outcome.BLUE_WIN, kernel.Outcome.RED_WIN, kernel.Outcome.DRAW, 0], np.int8)
     np.testing.assert_array_equal(dqn.blue_rewards(o), [1, 0, 0, 0])
@@ -279,7 +306,8 @@ def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
         res = dqn.train(dqn.Args(seed=3, **small, **extra))
         return [p.detach().clone() for p in res["final_network"].parameters()], res["log"]
     w0, _ = weights()
-    for option in (dict(jitter_position=0.003, jitter_heading=0.01), dict(prioritized=True)):
+    for option in (dict(jitter_position=0.003, jitter_heading=0.01), dict(prioritized=True),
+                   dict(margin_angle=0.01, margin_range=0.005)):
         w1, log1 = weights(**option)
         w2, log2 = weights(**option)
         for a, b in zip(w1, w2):

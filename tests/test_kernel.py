@@ -93,3 +93,29 @@ def test_pursuit_reversal_tie_turns_clockwise_from_any_frame():
 def test_as_states_rejects_bad_shapes():
     with pytest.raises(ValueError, match="shape"):
         kernel.as_states(np.zeros((3, 5)))
+
+
+def test_outcomes_is_the_rule_step_applies():
+    # spec, "Rules" 3-4: red wins if it can fire (ties too), else blue, else a draw at the limit
+    cfg, s0 = _batch(2000, seed=5)
+    actions = np.random.default_rng(6).integers(0, 10, 2000)
+    s, t, oc = s0.copy(), np.full(2000, 95, np.int64), np.zeros(2000, np.int8)
+    bo, ro = kernel.observe(s)
+    seen = set()
+    for _ in range(6):
+        running = oc == 0
+        bf, rf, bo, ro = kernel.step_actions_inplace(s, t, oc, actions, cfg, blue_obs=bo, red_obs=ro)
+        again = kernel.outcomes(bf, rf, t, cfg)
+        np.testing.assert_array_equal(again[running], oc[running])
+        seen |= set(oc[running].tolist())
+    assert seen == {0, 1, 2, 3}
+    np.testing.assert_array_equal(kernel.outcomes([True, True, False, False], [True, False, True, False],
+                                                  [1, 1, 1, 100], cfg),
+                                  [kernel.Outcome.RED_WIN, kernel.Outcome.BLUE_WIN,
+                                   kernel.Outcome.RED_WIN, kernel.Outcome.DRAW])
+
+
+def test_outcomes_rejects_mismatched_shapes():
+    cfg = make_config("reference")
+    with pytest.raises(ValueError, match="shapes"):
+        kernel.outcomes(np.zeros(3, bool), np.zeros(2, bool), np.zeros(3, np.int64), cfg)

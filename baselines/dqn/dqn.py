@@ -102,6 +102,10 @@ class Args:
     """training only: std (m) of a Gaussian jitter of blue's position before each step, so that knife-edge lines (a win by a millimetre) are worth less than safe ones"""
     jitter_heading: float = 0.0
     """training only: std (rad) of the same jitter of blue's heading"""
+    margin_angle: float = 0.0
+    """training only: the games are judged with blue's targeting half-angle narrowed and red's widened by this (rad), so a training win is a win by that margin"""
+    margin_range: float = 0.0
+    """training only: the same margin on the targeting range (m): blue's shorter, red's longer"""
     mirror: bool = True
     """also store each transition's mirror image (y -> -y, heading -> -heading, turn k -> 4 - k): the game is symmetric but for red's tie-break at an exact reversal"""
     tau: float = 0.01
@@ -406,6 +410,29 @@ def mirror_actions(actions: np.ndarray) -> np.ndarray:
     return (actions // 5) * 5 + 4 - actions % 5
 
 
+def training_margin_configs(config: EngagementConfig, angle: float, distance: float):
+    """``(blue's, red's)`` configurations whose firing tests judge training games with a
+    margin: blue fires only with ``half_angle - angle`` and ``range - distance``, red
+    already with ``half_angle + angle`` and ``range + distance``; ``None`` if both are 0.
+
+    A line that wins under them wins under the true rules, no later: at each earlier step red
+    could not fire even with the wider sector, and at the last blue can fire with the narrower.
+    """
+    for name, value in (("margin_angle", angle), ("margin_range", distance)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+    if angle == 0 and distance == 0:
+        return None
+    half, reach = config.targeting_half_angle, config.targeting_range
+    if not (angle < half and distance < reach):
+        raise ValueError(f"margin_angle and margin_range must be below the targeting half-angle "
+                         f"({half}) and range ({reach}), got {angle!r} and {distance!r}")
+    blue = dataclasses.replace(config, targeting_half_angle=half - angle, targeting_range=reach - distance)
+    red = dataclasses.replace(config, targeting_half_angle=min(half + angle, math.pi),
+                              targeting_range=reach + distance)
+    return blue, red
+
+
 def blue_rewards(outcome: np.ndarray, loss_reward: float = 0.0) -> np.ndarray:
     """Blue's terminal reward per game from the kernel's outcomes: 1 for a blue win,
     ``loss_reward`` for a red win (0: the paper's scheme; -1: zero-sum), 0 otherwise."""
@@ -559,6 +586,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     t = np.zeros(n, np.int64)
     outcome = np.zeros(n, np.int8)
     blue_obs, red_obs = kernel.observe(state)
+    margin_configs = training_margin_configs(cfg, args.margin_angle, args.margin_range)
 
     warm_up_seconds = warm_up(args, cfg)
 
@@ -585,6 +613,11 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
 
         # --- step every game through the kernel (red: greedy shooter)
         kernel.step_actions_inplace(state, t, outcome, actions, cfg, blue_obs=blue_obs, red_obs=red_obs)
+        if margin_configs is not None:
+            # every game was running before this step: re-judge the new poses with the margin
+            blue_fires, _ = kernel.can_fire(state, margin_configs[0])
+            _, red_fires = kernel.can_fire(state, margin_configs[1])
+            outcome[:] = kernel.outcomes(blue_fires, red_fires, t, cfg)
         terminated = (outcome == kernel.Outcome.BLUE_WIN) | (outcome == kernel.Outcome.RED_WIN)
         truncated = outcome == kernel.Outcome.DRAW
         won = outcome == kernel.Outcome.BLUE_WIN
