@@ -221,6 +221,20 @@ def test_margin_configs_make_every_training_win_a_true_win_no_later():
             dqn.training_margin_configs(cfg, *bad)
 
 
+def test_paper_mode_is_the_companion_dqn_and_none_of_the_recipes_levers():
+    # shared/spec/engagement.md, "Known facts": the companion DQN (replay capacity: Table 2's 1e5)
+    a = dqn.paper_args()
+    assert (a.features, a.hidden, a.learning_rate, a.weight_decay, a.gamma, a.batch_size,
+            a.target_sync_every, a.tau, a.start_epsilon, a.end_epsilon, a.exploration_steps,
+            a.learning_starts, a.buffer_size, a.eval_every, a.stop_at_test) == (
+        "raw", (64, 64, 64, 64), 1e-4, 1e-5, 0.99, 32, 1000, 1.0, 1.0, 0.02, 100_000, 10_000,
+        100_000, 25_000, True)
+    assert (a.num_games, a.train_frequency, a.n_step, a.double_q, a.loss_reward) == (1, 1, 1, False, 0.0)
+    assert not (a.mirror or a.prioritized or a.dueling or a.eval_ema or a.axis_starts
+                or a.margin_angle or a.margin_range or a.jitter_position or a.advantage_alpha)
+    assert dqn.Args().loss_reward < 0 and dqn.paper_args(seed=3).seed == 3
+
+
 def test_rewards_paper_and_zero_sum():
     o = np.array([kernel.Outcome.BLUE_WIN, kernel.Outcome.RED_WIN, kernel.Outcome.DRAW, 0], np.int8)
     np.testing.assert_array_equal(dqn.blue_rewards(o), [1, 0, 0, 0])

@@ -16,8 +16,9 @@ What this trainer uses that the paper's did not:
   used to choose a checkpoint (the paper's protocol, testing every 25k steps on the 80
   cases and stopping at the first 80/80, selects on the test; ``stop_at_test`` reproduces it).
 
-Rewards are the paper's: 1 when blue wins, 0 otherwise, at the end only. A draw (the time
-limit) is a truncation: the observation holds no clock, so its value is bootstrapped.
+Rewards, at the end only: 1 when blue wins, ``loss_reward`` (-0.5; the paper's is 0) when red
+wins; evaluation counts wins alone. A draw (the time limit) is a truncation: the observation
+holds no clock, so its value is bootstrapped.
 """
 
 from __future__ import annotations
@@ -66,8 +67,8 @@ class Args:
     """... over this many env transitions, then stays there"""
     weight_decay: float = 0.0
     """L2 weight decay of Adam (the paper: 1e-5)"""
-    loss_reward: float = 0.0
-    """blue's reward when red wins (the paper: 0; the zero-sum scheme of the spec: -1)"""
+    loss_reward: float = -0.5
+    """blue's training reward when red wins (the paper: 0; the zero-sum scheme of the spec: -1); below 0, a sure win is worth more than a faster, riskier one"""
     gamma: float = 0.9
     """discount factor; with a terminal-only reward, Q(s, a) ~ gamma ** (steps to win - 1)"""
     n_step: int = 3
@@ -78,8 +79,8 @@ class Args:
     """TD loss: 'huber' (smooth L1) or 'mse'"""
     advantage_alpha: float = 0.0
     """advantage learning (Bellemare et al. 2016): subtract alpha * (max_b Q'(s, b) - Q'(s, a)) from the target, widening the action gap"""
-    buffer_size: int = 200_000
-    """replay capacity in transitions"""
+    buffer_size: int = 1_000_000
+    """replay capacity in transitions (each env step stores two with the mirror: 1M holds the last 500k steps)"""
     batch_size: int = 512
     """minibatch size of one update"""
     train_frequency: int = 8
@@ -143,7 +144,8 @@ def paper_args(**overrides) -> Args:
     stated in the facts; Huber is DQN's usual one."""
     base = dict(
         num_games=1, features="raw", hidden=(64, 64, 64, 64), dueling=False,
-        learning_rate=1e-4, lr_final_fraction=1.0, weight_decay=1e-5, gamma=0.99, n_step=1,
+        learning_rate=1e-4, lr_final_fraction=1.0, weight_decay=1e-5, loss_reward=0.0,
+        gamma=0.99, n_step=1,
         double_q=False, loss="huber", buffer_size=100_000, batch_size=32, train_frequency=1,
         learning_starts=10_000, tau=1.0, target_sync_every=1000, start_epsilon=1.0,
         end_epsilon=0.02, exploration_steps=100_000, eval_ema=0.0, eval_every=25_000,
