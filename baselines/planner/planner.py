@@ -818,9 +818,13 @@ def leaf_table(config: EngagementConfig | str = "reference", K: int = 4, cell: f
     B = np.full((nr, na, na), K + 1, np.uint8)
     first = 1
     if base is not None:
-        if (base.values.shape[1:] != (na, na) or base.cell != cell or base.rho0 != rho0
-                or base.K >= K or base.values.shape[0] > nr):
-            raise ValueError("base: another geometry, or not fewer steps")
+        for name, got, want in (("cell", base.cell, cell), ("rho0", base.rho0, rho0),
+                                ("angle cells", base.values.shape[1:], (na, na))):
+            if got != want:
+                raise ValueError(f"base: its {name} is {got!r}, this table's {want!r}")
+        if base.K >= K or base.values.shape[0] > nr:
+            raise ValueError(f"base: K={base.K} with {base.values.shape[0]} separation cells, "
+                             f"not fewer steps than K={K} ({nr} cells)")
         v = base.values
         B[:v.shape[0]] = np.where(v <= base.K, v, K + 1)
         first = base.K + 1
