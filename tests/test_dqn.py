@@ -176,6 +176,79 @@ def test_td_loss_weights_and_errors():
     assert float(loss) == pytest.approx((0.25 * 1.0 + 1.0 * 0.5) / 2)
 
 
+def test_munchausen_target_adds_the_clipped_log_policy_and_the_soft_value():
+    # Munchausen DQN: y = R + alpha * clip(tau * log pi'(a|s), l0, 0)
+    #                    + discount * sum_b pi'(b|s') (Q'(s', b) - tau * log pi'(b|s'))
+    online = TableQ([[0.0, 0.0], [0.0, 0.0]])
+    target = TableQ([[1.0, 3.0], [10.0, 20.0]])
+    obs = torch.tensor([[0.0, 0, 0], [0.0, 0, 0]])
+    next_obs = torch.tensor([[1.0, 0, 0], [1.0, 0, 0]])
+    batch = (obs, torch.tensor([0, 1]), torch.tensor([0.5, 1.0]), next_obs, torch.tensor([0.5, 0.0]))
+    alpha, tau, clip = 0.9, 2.0, -1.0
+    log_pi_here = np.log(np.exp(np.array([1.0, 3.0]) / tau) / np.exp(np.array([1.0, 3.0]) / tau).sum())
+    pi_next = np.exp(np.array([10.0, 20.0]) / tau) / np.exp(np.array([10.0, 20.0]) / tau).sum()
+    soft_value = float((pi_next * (np.array([10.0, 20.0]) - tau * np.log(pi_next))).sum())
+    bonus = alpha * np.clip(tau * log_pi_here, clip, 0.0)  # action 0: clipped to -1; action 1: not
+    assert bonus[0] == pytest.approx(-0.9) and -0.9 < bonus[1] < 0
+    y = np.array([0.5 + bonus[0] + 0.5 * soft_value, 1.0 + bonus[1]])  # the second ended: no bootstrap
+    loss, errors = dqn.td_loss(online, target, batch, loss="mse", return_errors=True,
+                               munchausen=(alpha, tau, clip))
+    np.testing.assert_allclose(errors.numpy(), y, rtol=1e-5)
+    assert float(loss) == pytest.approx(float(np.mean(y ** 2)), rel=1e-5)
+    # as tau -> 0 the soft value is the target net's max and the bonus of the greedy action is 0
+    _, errors = dqn.td_loss(online, target, batch, loss="mse", return_errors=True,
+                            munchausen=(alpha, 1e-4, clip))
+    np.testing.assert_allclose(errors.numpy(), [0.5 - 0.9 + 0.5 * 20.0, 1.0], rtol=1e-4)
+
+
+def test_munchausen_settings_are_checked_by_name():
+    for field, value in (("munchausen_alpha", -0.5), ("munchausen_alpha", math.nan), ("munchausen_tau", 0.0)):
+        args = dqn.Args(total_steps=64, num_games=8, **{"munchausen_alpha": 0.9, field: value})
+        with pytest.raises(ValueError, match=field):
+            dqn.train(args)
+
+
+def test_hl_gauss_targets_are_distributions_centred_on_the_target():
+    support = torch.linspace(-0.6, 1.1, 35)
+    target = torch.tensor([-0.6, 0.0, 0.3333, 0.81, 1.1])
+    probs = dqn.hl_gauss_probs(target, support, 0.75)
+    assert probs.shape == (5, 35) and bool((probs >= 0).all())
+    torch.testing.assert_close(probs.sum(1), torch.ones(5))
+    mean = (probs * support).sum(1)
+    # away from the ends the smeared histogram's mean is the target itself
+    torch.testing.assert_close(mean[1:4], target[1:4], atol=1e-3, rtol=0)
+    assert int(probs[2].argmax()) == int((support - 0.3333).abs().argmin())
+
+
+def test_hl_gauss_network_values_and_loss_are_the_histograms():
+    torch.manual_seed(0)
+    net = dqn.QNetwork("signed", (16,), value_bins=11, value_min=-0.5, value_max=1.0)
+    obs = torch.tensor([[0.6, 0.1, 1.0], [-0.4, 0.3, 2.0]])
+    logits = net.logits(obs)
+    assert logits.shape == (2, 10, 11)
+    torch.testing.assert_close(net(obs), (logits.softmax(-1) * torch.linspace(-0.5, 1.0, 11)).sum(-1))
+    target = TableQ([[0.0] * 10])
+    batch = (obs, torch.tensor([3, 7]), torch.tensor([0.4, 1.0]), obs, torch.tensor([0.0, 0.0]))
+    loss, errors = dqn.td_loss(net, target, batch, return_errors=True, value_sigma=0.75)
+    probs = dqn.hl_gauss_probs(torch.tensor([0.4, 1.0]), net.support, 0.75)
+    picked = logits[torch.arange(2), torch.tensor([3, 7])]
+    expect = -(probs * picked.log_softmax(-1)).sum(1).mean()
+    assert float(loss.detach()) == pytest.approx(float(expect.detach()), rel=1e-5)
+    np.testing.assert_allclose(errors.numpy(), [0.4, 1.0] - net(obs)[[0, 1], [3, 7]].detach().numpy(), rtol=1e-5)
+    with pytest.raises(ValueError, match="value_bins"):
+        dqn.QNetwork("signed", (16,), dueling=True, value_bins=11)
+
+
+def test_hl_gauss_checkpoint_round_trips(tmp_path):
+    torch.manual_seed(1)
+    net = dqn.QNetwork("signed", (16, 16), value_bins=21, value_min=-0.6, value_max=1.1)
+    dqn.save_checkpoint(tmp_path / "n.pt", net)
+    back = dqn.load_q_network(tmp_path / "n.pt")
+    obs = torch.tensor(suites.to_states(suites.canonical())[:, :3], dtype=torch.float32)
+    torch.testing.assert_close(back(obs), net(obs))
+    assert back.spec() == net.spec() and back.spec()["value_bins"] == 21
+
+
 def test_mirror_commutes_with_the_kernel_off_the_tie_break():
     cfg = make_config("reference")
     rng = np.random.default_rng(1)

@@ -79,6 +79,20 @@ class Args:
     """TD loss: 'huber' (smooth L1) or 'mse'"""
     advantage_alpha: float = 0.0
     """advantage learning (Bellemare et al. 2016): subtract alpha * (max_b Q'(s, b) - Q'(s, a)) from the target, widening the action gap"""
+    munchausen_alpha: float = 0.0
+    """Munchausen DQN (Vieillard et al. 2020) if > 0: add alpha * clip(tau * log pi'(a|s), munchausen_clip, 0) to the target and bootstrap the soft value of pi' = softmax(Q' / tau) (replaces double DQN)"""
+    munchausen_tau: float = 0.01
+    """Munchausen DQN: softmax temperature of the target policy pi' (Q-values here are at most 1)"""
+    munchausen_clip: float = -1.0
+    """Munchausen DQN: lower clip of the scaled log-policy bonus"""
+    value_bins: int = 0
+    """if > 0, learn Q by classification (HL-Gauss, Farebrother et al. 2024): a softmax over this many bins per action on [value_min, value_max], trained by cross-entropy against the TD target smeared by a Gaussian; Q is its mean"""
+    value_min: float = -0.6
+    """HL-Gauss: the lowest bin centre (a loss is loss_reward)"""
+    value_max: float = 1.1
+    """HL-Gauss: the highest bin centre (a win is 1)"""
+    value_sigma: float = 0.75
+    """HL-Gauss: the Gaussian's std in bin widths"""
     buffer_size: int = 1_000_000
     """replay capacity in transitions (each env step stores two with the mirror: 1M holds the last 500k steps)"""
     batch_size: int = 512
@@ -196,18 +210,32 @@ class QNetwork(nn.Module):
     """Observation (N, 3) -> Q-values (N, 10) through an MLP on :func:`features`."""
 
     def __init__(self, kind: str = "polar", hidden=(128, 128, 128), dueling: bool = False,
-                 n_actions: int = 10):
+                 n_actions: int = 10, value_bins: int = 0, value_min: float = -0.6,
+                 value_max: float = 1.1):
         super().__init__()
         self.kind, self.hidden, self.dueling = kind, tuple(hidden), dueling
+        self.n_actions, self.value_bins = n_actions, value_bins
+        self.value_min, self.value_max = value_min, value_max
+        if value_bins and (dueling or value_bins < 2 or not value_min < value_max):
+            raise ValueError(f"value_bins needs >= 2 bins, value_min < value_max and no dueling head, "
+                             f"got {value_bins!r} bins on [{value_min!r}, {value_max!r}], dueling={dueling!r}")
         layers, width = [], FEATURE_SIZES[kind]
         for h in hidden:
             layers += [nn.Linear(width, h), nn.ReLU()]
             width = h
         self.body = nn.Sequential(*layers)
-        self.head = nn.Linear(width, n_actions)
+        self.head = nn.Linear(width, n_actions * max(value_bins, 1))
         self.value = nn.Linear(width, 1) if dueling else None
+        if value_bins:
+            self.register_buffer("support", torch.linspace(value_min, value_max, value_bins))
+
+    def logits(self, obs: torch.Tensor) -> torch.Tensor:
+        """HL-Gauss only: the value logits, (N, n_actions, value_bins)."""
+        return self.head(self.body(features(obs, self.kind))).view(-1, self.n_actions, self.value_bins)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.value_bins:
+            return (self.logits(obs).softmax(-1) * self.support).sum(-1)
         z = self.body(features(obs, self.kind))
         q = self.head(z)
         if self.value is not None:
@@ -215,7 +243,21 @@ class QNetwork(nn.Module):
         return q
 
     def spec(self) -> dict:
-        return {"kind": self.kind, "hidden": list(self.hidden), "dueling": self.dueling}
+        out = {"kind": self.kind, "hidden": list(self.hidden), "dueling": self.dueling}
+        if self.value_bins:
+            out.update(value_bins=self.value_bins, value_min=self.value_min, value_max=self.value_max)
+        return out
+
+
+def hl_gauss_probs(target: torch.Tensor, support: torch.Tensor, sigma_bins: float) -> torch.Tensor:
+    """HL-Gauss targets: the mass of N(target, (sigma_bins * bin width)^2) over each bin
+    (edges halfway between the centres ``support``, the outer ones open), summing to 1."""
+    width = float(support[1] - support[0])
+    inner = (support[:-1] + support[1:]) / 2
+    cdf = torch.special.ndtr((inner[None, :] - target[:, None]) / (sigma_bins * width))
+    zeros, ones = torch.zeros_like(target)[:, None], torch.ones_like(target)[:, None]
+    cdf = torch.cat([zeros, cdf, ones], 1)
+    return cdf[:, 1:] - cdf[:, :-1]
 
 
 class GreedyPolicy:
@@ -452,25 +494,53 @@ def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
 
 def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str = "huber",
             advantage_alpha: float = 0.0, weights: torch.Tensor | None = None,
-            return_errors: bool = False):
+            return_errors: bool = False, munchausen: tuple[float, float, float] | None = None,
+            value_sigma: float = 0.75):
     """TD loss of a batch of n-step transitions; the target is ``R + discount * Q'(s', a')``
     with ``a'`` from the online net (double DQN) or the target net, less
     ``advantage_alpha * (max_b Q'(s, b) - Q'(s, a))`` (advantage learning) if that is > 0.
+
+    ``munchausen = (alpha, tau, clip)`` makes it Munchausen DQN's target instead:
+    ``R + alpha * clip(tau * log pi'(a|s), clip, 0) + discount * sum_b pi'(b|s') (Q'(s', b)
+    - tau * log pi'(b|s'))`` with ``pi' = softmax(Q' / tau)`` of the target net (for an
+    n-step return the bonus is the first action's only).
+
+    A network with ``value_bins`` (HL-Gauss) is trained by the cross-entropy of its bins for
+    ``a`` against :func:`hl_gauss_probs` of the target (``value_sigma`` bin widths), not by
+    ``loss``.
 
     ``weights`` (prioritised replay's importance weights) weight each transition's loss in
     the mean; with ``return_errors`` the TD errors ``target - Q(s, a)`` come back too."""
     obs, actions, returns, next_obs, discounts = batch
     with torch.no_grad():
         next_q_target = target_network(next_obs)
-        if double_q:
-            next_a = q_network(next_obs).argmax(1, keepdim=True)
+        if munchausen is not None:
+            m_alpha, m_tau, m_clip = munchausen
+            log_pi_next = F.log_softmax(next_q_target / m_tau, 1)
+            soft_value = (log_pi_next.exp() * (next_q_target - m_tau * log_pi_next)).sum(1)
+            log_pi = F.log_softmax(target_network(obs) / m_tau, 1).gather(1, actions[:, None]).squeeze(1)
+            bonus = m_alpha * torch.clamp(m_tau * log_pi, min=m_clip, max=0.0)
+            target = returns + bonus + discounts * soft_value
         else:
-            next_a = next_q_target.argmax(1, keepdim=True)
-        target = returns + discounts * next_q_target.gather(1, next_a).squeeze(1)
+            if double_q:
+                next_a = q_network(next_obs).argmax(1, keepdim=True)
+            else:
+                next_a = next_q_target.argmax(1, keepdim=True)
+            target = returns + discounts * next_q_target.gather(1, next_a).squeeze(1)
         if advantage_alpha > 0:
             q_target_here = target_network(obs)
             gap = q_target_here.max(1).values - q_target_here.gather(1, actions[:, None]).squeeze(1)
             target = target - advantage_alpha * gap
+    if getattr(q_network, "value_bins", 0):
+        logits = q_network.logits(obs)[torch.arange(len(actions)), actions]
+        support = q_network.support
+        probs = hl_gauss_probs(target.clamp(float(support[0]), float(support[-1])), support, value_sigma)
+        each = -(probs * F.log_softmax(logits, -1)).sum(1)
+        q = (logits.softmax(-1) * support).sum(1)
+        value = each.mean() if weights is None else (each * weights).mean()
+        if return_errors:
+            return value, (target - q).detach()
+        return value
     q = q_network(obs).gather(1, actions[:, None]).squeeze(1)
     if loss == "huber":
         each = F.smooth_l1_loss(q, target, reduction="none")
@@ -571,7 +641,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     test_starts = suites.to_states(suites.canonical())
     validation_starts = validation_suite(args, cfg)
 
-    q_network = QNetwork(args.features, args.hidden, args.dueling)
+    q_network = QNetwork(args.features, args.hidden, args.dueling, value_bins=args.value_bins,
+                         value_min=args.value_min, value_max=args.value_max)
     target_network = copy.deepcopy(q_network)
     eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
     optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
@@ -581,6 +652,12 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     else:
         buffer = ReplayBuffer(args.buffer_size)
     collector = NStepCollector(args.num_games, args.n_step, args.gamma)
+    if not (math.isfinite(args.munchausen_alpha) and args.munchausen_alpha >= 0):
+        raise ValueError(f"munchausen_alpha must be finite and >= 0, got {args.munchausen_alpha!r}")
+    if args.munchausen_alpha > 0 and not args.munchausen_tau > 0:
+        raise ValueError(f"munchausen_tau must be > 0, got {args.munchausen_tau!r}")
+    munchausen = ((args.munchausen_alpha, args.munchausen_tau, args.munchausen_clip)
+                  if args.munchausen_alpha > 0 else None)
 
     # The games: world states, step counters and outcomes, advanced in place by the kernel.
     n = args.num_games
@@ -655,11 +732,13 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                     beta = linear_schedule(args.per_beta, 1.0, args.per_beta_steps, steps)
                     sample, slots, weights = buffer.sample(args.batch_size, rng, beta)
                     loss, errors = td_loss(q_network, target_network, sample, args.double_q,
-                                           args.loss, args.advantage_alpha, weights, True)
+                                           args.loss, args.advantage_alpha, weights, True,
+                                           munchausen=munchausen, value_sigma=args.value_sigma)
                     buffer.update(slots, errors.numpy())
                 else:
                     loss = td_loss(q_network, target_network, buffer.sample(args.batch_size, rng),
-                                   args.double_q, args.loss, args.advantage_alpha)
+                                   args.double_q, args.loss, args.advantage_alpha,
+                                   munchausen=munchausen, value_sigma=args.value_sigma)
                 optimizer.zero_grad()
                 loss.backward()
                 optimizer.step()
