@@ -249,6 +249,29 @@ def test_hl_gauss_checkpoint_round_trips(tmp_path):
     assert back.spec() == net.spec() and back.spec()["value_bins"] == 21
 
 
+def test_fourier_features_are_a_fixed_projection_kept_in_the_checkpoint(tmp_path):
+    torch.manual_seed(0)
+    a = dqn.QNetwork("signed", (16,), fourier_features=8, fourier_scale=1.0)
+    torch.manual_seed(1)
+    b = dqn.QNetwork("signed", (16,), fourier_features=8, fourier_scale=1.0)
+    # the projection is its own fixed draw: the same whatever torch's seed, scaled by the scale
+    torch.testing.assert_close(a.projection, b.projection)
+    c = dqn.QNetwork("signed", (16,), fourier_features=8, fourier_scale=3.0)
+    torch.testing.assert_close(c.projection, 3.0 * a.projection)
+    obs = torch.tensor([[0.6, 0.1, 1.0], [-0.4, 0.3, 2.0]])
+    f = dqn.features(obs, "signed")
+    x = a.inputs(obs)
+    assert x.shape == (2, dqn.FEATURE_SIZES["signed"] + 16)
+    torch.testing.assert_close(x, torch.cat([f, torch.sin(f @ a.projection), torch.cos(f @ a.projection)], 1))
+    assert a.body[0].in_features == x.shape[1]
+    dqn.save_checkpoint(tmp_path / "f.pt", a)
+    back = dqn.load_q_network(tmp_path / "f.pt")
+    assert back.spec() == a.spec() and back.spec()["fourier_features"] == 8
+    torch.testing.assert_close(back(obs), a(obs))
+    # without them, the input is the features alone
+    torch.testing.assert_close(dqn.QNetwork("signed", (16,)).inputs(obs), f)
+
+
 def test_mirror_commutes_with_the_kernel_off_the_tie_break():
     cfg = make_config("reference")
     rng = np.random.default_rng(1)
@@ -304,7 +327,8 @@ def test_paper_mode_is_the_companion_dqn_and_none_of_the_recipes_levers():
         100_000, 25_000, True)
     assert (a.num_games, a.train_frequency, a.n_step, a.double_q, a.loss_reward) == (1, 1, 1, False, 0.0)
     assert not (a.mirror or a.prioritized or a.dueling or a.eval_ema or a.axis_starts
-                or a.margin_angle or a.margin_range or a.jitter_position or a.advantage_alpha)
+                or a.margin_angle or a.margin_range or a.jitter_position or a.advantage_alpha
+                or a.munchausen_alpha or a.value_bins or a.fourier_features)
     assert dqn.Args().loss_reward < 0 and dqn.paper_args(seed=3).seed == 3
 
 

@@ -93,6 +93,10 @@ class Args:
     """HL-Gauss: the highest bin centre (a win is 1)"""
     value_sigma: float = 0.75
     """HL-Gauss: the Gaussian's std in bin widths"""
+    fourier_features: int = 0
+    """if > 0, add sin and cos of this many random projections of the input features (Fourier features, Tancik et al. 2020; against the MLP's bias to smooth functions, Yang et al. 2022)"""
+    fourier_scale: float = 1.0
+    """Fourier features: std of the random projection's entries (higher: sharper functions; 1 was the best of 1, 3 and 10)"""
     buffer_size: int = 1_000_000
     """replay capacity in transitions (each env step stores two with the mirror: 1M holds the last 500k steps)"""
     batch_size: int = 512
@@ -211,15 +215,21 @@ class QNetwork(nn.Module):
 
     def __init__(self, kind: str = "polar", hidden=(128, 128, 128), dueling: bool = False,
                  n_actions: int = 10, value_bins: int = 0, value_min: float = -0.6,
-                 value_max: float = 1.1):
+                 value_max: float = 1.1, fourier_features: int = 0, fourier_scale: float = 1.0):
         super().__init__()
         self.kind, self.hidden, self.dueling = kind, tuple(hidden), dueling
+        self.fourier_features, self.fourier_scale = fourier_features, fourier_scale
         self.n_actions, self.value_bins = n_actions, value_bins
         self.value_min, self.value_max = value_min, value_max
         if value_bins and (dueling or value_bins < 2 or not value_min < value_max):
             raise ValueError(f"value_bins needs >= 2 bins, value_min < value_max and no dueling head, "
                              f"got {value_bins!r} bins on [{value_min!r}, {value_max!r}], dueling={dueling!r}")
         layers, width = [], FEATURE_SIZES[kind]
+        if fourier_features:
+            # a fixed draw (its own generator), kept in the state dict: the same in every run
+            g = torch.Generator().manual_seed(0)
+            self.register_buffer("projection", fourier_scale * torch.randn(width, fourier_features, generator=g))
+            width += 2 * fourier_features
         for h in hidden:
             layers += [nn.Linear(width, h), nn.ReLU()]
             width = h
@@ -229,14 +239,22 @@ class QNetwork(nn.Module):
         if value_bins:
             self.register_buffer("support", torch.linspace(value_min, value_max, value_bins))
 
+    def inputs(self, obs: torch.Tensor) -> torch.Tensor:
+        """The body's input: :func:`features`, and their Fourier features if any."""
+        f = features(obs, self.kind)
+        if self.fourier_features:
+            p = f @ self.projection
+            f = torch.cat([f, torch.sin(p), torch.cos(p)], 1)
+        return f
+
     def logits(self, obs: torch.Tensor) -> torch.Tensor:
         """HL-Gauss only: the value logits, (N, n_actions, value_bins)."""
-        return self.head(self.body(features(obs, self.kind))).view(-1, self.n_actions, self.value_bins)
+        return self.head(self.body(self.inputs(obs))).view(-1, self.n_actions, self.value_bins)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         if self.value_bins:
             return (self.logits(obs).softmax(-1) * self.support).sum(-1)
-        z = self.body(features(obs, self.kind))
+        z = self.body(self.inputs(obs))
         q = self.head(z)
         if self.value is not None:
             q = self.value(z) + q - q.mean(1, keepdim=True)
@@ -246,6 +264,8 @@ class QNetwork(nn.Module):
         out = {"kind": self.kind, "hidden": list(self.hidden), "dueling": self.dueling}
         if self.value_bins:
             out.update(value_bins=self.value_bins, value_min=self.value_min, value_max=self.value_max)
+        if self.fourier_features:
+            out.update(fourier_features=self.fourier_features, fourier_scale=self.fourier_scale)
         return out
 
 
@@ -642,7 +662,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     validation_starts = validation_suite(args, cfg)
 
     q_network = QNetwork(args.features, args.hidden, args.dueling, value_bins=args.value_bins,
-                         value_min=args.value_min, value_max=args.value_max)
+                         value_min=args.value_min, value_max=args.value_max,
+                         fourier_features=args.fourier_features, fourier_scale=args.fourier_scale)
     target_network = copy.deepcopy(q_network)
     eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
     optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
