@@ -201,11 +201,15 @@ def test_munchausen_target_adds_the_clipped_log_policy_and_the_soft_value():
     np.testing.assert_allclose(errors.numpy(), [0.5 - 0.9 + 0.5 * 20.0, 1.0], rtol=1e-4)
 
 
-def test_munchausen_settings_are_checked_by_name():
+def test_munchausen_hl_gauss_and_fourier_settings_are_checked_by_name():
     for field, value in (("munchausen_alpha", -0.5), ("munchausen_alpha", math.nan), ("munchausen_tau", 0.0)):
         args = dqn.Args(total_steps=64, num_games=8, **{"munchausen_alpha": 0.9, field: value})
         with pytest.raises(ValueError, match=field):
             dqn.train(args)
+    for fields, name in (({"value_bins": 11, "value_sigma": 0.0}, "value_sigma"),
+                         ({"value_bins": 1}, "value_bins"), ({"fourier_features": -2}, "fourier_features")):
+        with pytest.raises(ValueError, match=name):
+            dqn.train(dqn.Args(total_steps=64, num_games=8, **fields))
 
 
 def test_hl_gauss_targets_are_distributions_centred_on_the_target():

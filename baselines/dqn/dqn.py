@@ -661,6 +661,16 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     test_starts = suites.to_states(suites.canonical())
     validation_starts = validation_suite(args, cfg)
 
+    if not (math.isfinite(args.munchausen_alpha) and args.munchausen_alpha >= 0):
+        raise ValueError(f"munchausen_alpha must be finite and >= 0, got {args.munchausen_alpha!r}")
+    if args.munchausen_alpha > 0 and not args.munchausen_tau > 0:
+        raise ValueError(f"munchausen_tau must be > 0, got {args.munchausen_tau!r}")
+    if args.value_bins and not (math.isfinite(args.value_sigma) and args.value_sigma > 0):
+        raise ValueError(f"value_sigma must be finite and > 0, got {args.value_sigma!r}")
+    if args.fourier_features < 0:
+        raise ValueError(f"fourier_features must be >= 0, got {args.fourier_features!r}")
+    munchausen = ((args.munchausen_alpha, args.munchausen_tau, args.munchausen_clip)
+                  if args.munchausen_alpha > 0 else None)
     q_network = QNetwork(args.features, args.hidden, args.dueling, value_bins=args.value_bins,
                          value_min=args.value_min, value_max=args.value_max,
                          fourier_features=args.fourier_features, fourier_scale=args.fourier_scale)
@@ -673,12 +683,6 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     else:
         buffer = ReplayBuffer(args.buffer_size)
     collector = NStepCollector(args.num_games, args.n_step, args.gamma)
-    if not (math.isfinite(args.munchausen_alpha) and args.munchausen_alpha >= 0):
-        raise ValueError(f"munchausen_alpha must be finite and >= 0, got {args.munchausen_alpha!r}")
-    if args.munchausen_alpha > 0 and not args.munchausen_tau > 0:
-        raise ValueError(f"munchausen_tau must be > 0, got {args.munchausen_tau!r}")
-    munchausen = ((args.munchausen_alpha, args.munchausen_tau, args.munchausen_clip)
-                  if args.munchausen_alpha > 0 else None)
 
     # The games: world states, step counters and outcomes, advanced in place by the kernel.
     n = args.num_games
