@@ -534,11 +534,13 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
     obs, actions, returns, next_obs, discounts = batch
     with torch.no_grad():
         next_q_target = target_network(next_obs)
+        # the target net's values here: for Munchausen's log-policy and advantage learning's gap
+        q_target_here = target_network(obs) if munchausen is not None or advantage_alpha > 0 else None
         if munchausen is not None:
             m_alpha, m_tau, m_clip = munchausen
             log_pi_next = F.log_softmax(next_q_target / m_tau, 1)
             soft_value = (log_pi_next.exp() * (next_q_target - m_tau * log_pi_next)).sum(1)
-            log_pi = F.log_softmax(target_network(obs) / m_tau, 1).gather(1, actions[:, None]).squeeze(1)
+            log_pi = F.log_softmax(q_target_here / m_tau, 1).gather(1, actions[:, None]).squeeze(1)
             bonus = m_alpha * torch.clamp(m_tau * log_pi, min=m_clip, max=0.0)
             target = returns + bonus + discounts * soft_value
         else:
@@ -548,7 +550,6 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
                 next_a = next_q_target.argmax(1, keepdim=True)
             target = returns + discounts * next_q_target.gather(1, next_a).squeeze(1)
         if advantage_alpha > 0:
-            q_target_here = target_network(obs)
             gap = q_target_here.max(1).values - q_target_here.gather(1, actions[:, None]).squeeze(1)
             target = target - advantage_alpha * gap
     if getattr(q_network, "value_bins", 0):
@@ -557,17 +558,14 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
         probs = hl_gauss_probs(target.clamp(float(support[0]), float(support[-1])), support, value_sigma)
         each = -(probs * F.log_softmax(logits, -1)).sum(1)
         q = (logits.softmax(-1) * support).sum(1)
-        value = each.mean() if weights is None else (each * weights).mean()
-        if return_errors:
-            return value, (target - q).detach()
-        return value
-    q = q_network(obs).gather(1, actions[:, None]).squeeze(1)
-    if loss == "huber":
-        each = F.smooth_l1_loss(q, target, reduction="none")
-    elif loss == "mse":
-        each = F.mse_loss(q, target, reduction="none")
     else:
-        raise ValueError(f"loss must be 'huber' or 'mse', got {loss!r}")
+        q = q_network(obs).gather(1, actions[:, None]).squeeze(1)
+        if loss == "huber":
+            each = F.smooth_l1_loss(q, target, reduction="none")
+        elif loss == "mse":
+            each = F.mse_loss(q, target, reduction="none")
+        else:
+            raise ValueError(f"loss must be 'huber' or 'mse', got {loss!r}")
     value = each.mean() if weights is None else (each * weights).mean()
     if return_errors:
         return value, (target - q).detach()
