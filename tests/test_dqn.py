@@ -132,6 +132,59 @@ def test_n_step_collector_returns_and_discounts():
     assert list(c.length) == [0, 0]
 
 
+def test_return_bounds_are_each_transitions_discounted_return_to_its_games_end():
+    gamma, n = 0.5, 2
+    c = dqn.NStepCollector(num_games=2, n=n, gamma=gamma)
+    buf = dqn.ReplayBuffer(capacity=100, bounds=True)
+    bounds = dqn.ReturnBounds(gamma)
+    obs = lambda k: np.full((2, 3), float(k), np.float32)  # noqa: E731
+    # game 0 wins at its 4th step (reward 1); game 1 draws (the time limit) at its 5th
+    for k in range(5):
+        term, trunc = np.array([k == 3, False]), np.array([False, k == 4])
+        rewards = np.array([float(k == 3), 0.0], np.float32)
+        out = c.push(obs(k), np.array([k, k]), rewards, obs(k + 1), term, trunc)
+        np.testing.assert_array_equal(out[0][:, 0], c.first_steps)  # obs k is taken at step k
+        bounds.record(buf.add(*out), c.games, c.first_steps)
+        bounds.finish(buf, term | trunc, np.full(2, k + 1), rewards, term)
+        if k == 2:  # nothing has ended: every bound is still -inf
+            assert np.isneginf(buf.bounds[:buf.size]).all()
+    held = slice(0, buf.size)
+    b, first = buf.bounds[held], buf.obs[held, 0]
+    assert np.isfinite(b).sum() == 4  # game 0's four transitions; a draw gives no bound
+    for slot in np.flatnonzero(np.isfinite(b)):
+        assert b[slot] == pytest.approx(gamma ** (3 - first[slot]))  # ends at step 3 (0-based)
+    ends = np.isfinite(b) & (buf.discounts[held] == 0.0)
+    assert ends.sum() == 2  # the two whose n-step return reaches the win: bound == return
+    np.testing.assert_allclose(b[ends], buf.returns[held][ends])
+    assert not bounds.added.size  # both games ended: nothing is pending
+
+
+def test_return_bounds_skip_transitions_overwritten_since():
+    buf = dqn.ReplayBuffer(capacity=3, bounds=True)
+    z = np.zeros((2, 3))
+    first = buf.add(z, np.arange(2), np.zeros(2), z, np.zeros(2))
+    buf.add(z, np.arange(2), np.zeros(2), z, np.zeros(2))  # overwrites slot 0 (the first one)
+    buf.set_bounds(first, np.array([5.0, 6.0], np.float32))
+    np.testing.assert_array_equal(buf.bounds, [-np.inf, 6.0, -np.inf])
+
+
+def test_td_loss_target_is_at_least_the_bound():
+    class TableQ(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1, 2))
+
+        def forward(self, x):
+            return self.w.expand(len(x), 2)
+
+    net = TableQ()
+    obs = torch.zeros(2, 3)
+    batch = (obs, torch.tensor([0, 0]), torch.tensor([0.0, 0.0]), obs, torch.tensor([0.0, 0.0]),
+             torch.tensor([0.8, -np.inf]))
+    _, errors = dqn.td_loss(net, net, batch, loss="mse", return_errors=True)
+    np.testing.assert_allclose(errors.numpy(), [0.8, 0.0])  # max(0, 0.8) and max(0, -inf)
+
+
 def test_replay_buffer_wraps_around():
     buf = dqn.ReplayBuffer(capacity=5)
     for k in range(3):
@@ -210,6 +263,8 @@ def test_munchausen_hl_gauss_and_fourier_settings_are_checked_by_name():
                          ({"value_bins": 1}, "value_bins"), ({"fourier_features": -2}, "fourier_features")):
         with pytest.raises(ValueError, match=name):
             dqn.train(dqn.Args(total_steps=64, num_games=8, **fields))
+    with pytest.raises(ValueError, match="return_bound.*jitter_position=0.003"):
+        dqn.train(dqn.Args(total_steps=64, num_games=8, return_bound=True, jitter_position=0.003))
 
 
 def test_hl_gauss_targets_are_distributions_centred_on_the_target():
@@ -422,7 +477,7 @@ def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
         return [p.detach().clone() for p in res["final_network"].parameters()], res["log"]
     w0, _ = weights()
     for option in (dict(jitter_position=0.003, jitter_heading=0.01), dict(prioritized=True),
-                   dict(margin_angle=0.01, margin_range=0.005)):
+                   dict(margin_angle=0.01, margin_range=0.005), dict(return_bound=True)):
         w1, log1 = weights(**option)
         w2, log2 = weights(**option)
         for a, b in zip(w1, w2):

@@ -97,6 +97,8 @@ class Args:
     """if > 0, add sin and cos of this many random projections of the input features (Fourier features, Tancik et al. 2020; against the MLP's bias to smooth functions, Yang et al. 2022)"""
     fourier_scale: float = 1.0
     """Fourier features: std of the random projection's entries (higher: sharper functions; 1 was the best of 1, 3 and 10)"""
+    return_bound: bool = False
+    """each replayed target is at least the transition's own discounted return to the end of its game (a Monte-Carlo lower bound on Q*, exact because the games are deterministic: "lower-bound" or optimality-tightening targets); training games without jitter only"""
     buffer_size: int = 1_000_000
     """replay capacity in transitions (each env step stores two with the mirror: 1M holds the last 500k steps)"""
     batch_size: int = 512
@@ -314,34 +316,51 @@ class ReplayBuffer:
 
     ``discount`` is ``gamma ** k`` for a return over k steps that bootstraps from
     ``next_obs``, and 0 where the game ended in a win or a loss within those k steps.
+    With ``bounds``, each slot also holds a lower bound on its target (-inf until
+    :meth:`set_bounds` writes one), and a batch has it as a sixth tensor.
     """
 
-    def __init__(self, capacity: int, obs_dim: int = 3):
+    def __init__(self, capacity: int, obs_dim: int = 3, bounds: bool = False):
         self.capacity = capacity
         self.obs = np.zeros((capacity, obs_dim), np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), np.float32)
         self.actions = np.zeros(capacity, np.int64)
         self.returns = np.zeros(capacity, np.float32)
         self.discounts = np.zeros(capacity, np.float32)
+        self.bounds = np.full(capacity, -np.inf, np.float32) if bounds else None
         self.pos = 0
         self.size = 0
+        self.added = 0  # transitions ever added: slot pos holds the added-th
 
-    def add(self, obs, actions, returns, next_obs, discounts) -> None:
+    def add(self, obs, actions, returns, next_obs, discounts) -> np.ndarray:
+        """Store the transitions; return the ever-added index of each (see :meth:`set_bounds`)."""
         k = len(actions)
         idx = (self.pos + np.arange(k)) % self.capacity
         self.obs[idx], self.actions[idx], self.returns[idx] = obs, actions, returns
         self.next_obs[idx], self.discounts[idx] = next_obs, discounts
+        if self.bounds is not None:
+            self.bounds[idx] = -np.inf
         self.pos = (self.pos + k) % self.capacity
         self.size = min(self.size + k, self.capacity)
+        self.added += k
+        return self.added - k + np.arange(k)
+
+    def set_bounds(self, added: np.ndarray, bounds: np.ndarray) -> None:
+        """Set the bounds of the transitions with ever-added indices ``added`` that are still
+        held (those overwritten since are skipped)."""
+        held = added >= self.added - self.size
+        self.bounds[added[held] % self.capacity] = bounds[held]
 
     def sample(self, batch_size: int, rng: np.random.Generator):
         return self.batch(rng.integers(0, self.size, batch_size))
 
     def batch(self, idx: np.ndarray):
-        """The transitions in slots ``idx`` as tensors (obs, action, return, next obs, discount)."""
-        return (torch.from_numpy(self.obs[idx]), torch.from_numpy(self.actions[idx]),
-                torch.from_numpy(self.returns[idx]), torch.from_numpy(self.next_obs[idx]),
-                torch.from_numpy(self.discounts[idx]))
+        """The transitions in slots ``idx`` as tensors (obs, action, return, next obs, discount
+        [, bound])."""
+        out = (torch.from_numpy(self.obs[idx]), torch.from_numpy(self.actions[idx]),
+               torch.from_numpy(self.returns[idx]), torch.from_numpy(self.next_obs[idx]),
+               torch.from_numpy(self.discounts[idx]))
+        return out if self.bounds is None else out + (torch.from_numpy(self.bounds[idx]),)
 
 
 class PrioritizedReplayBuffer(ReplayBuffer):
@@ -354,8 +373,9 @@ class PrioritizedReplayBuffer(ReplayBuffer):
     transitions enter at the highest priority seen so far, so each is replayed soon.
     """
 
-    def __init__(self, capacity: int, alpha: float = 0.6, eps: float = 1e-3, obs_dim: int = 3):
-        super().__init__(capacity, obs_dim)
+    def __init__(self, capacity: int, alpha: float = 0.6, eps: float = 1e-3, obs_dim: int = 3,
+                 bounds: bool = False):
+        super().__init__(capacity, obs_dim, bounds)
         self.alpha, self.eps = alpha, eps
         self.leaf0 = 1 << max(1, (capacity - 1).bit_length())
         self.tree = np.zeros(2 * self.leaf0, np.float64)
@@ -368,11 +388,12 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             node = node // 2  # duplicates write the same sum
             self.tree[node] = self.tree[2 * node] + self.tree[2 * node + 1]
 
-    def add(self, obs, actions, returns, next_obs, discounts) -> None:
+    def add(self, obs, actions, returns, next_obs, discounts) -> np.ndarray:
         idx = (self.pos + np.arange(len(actions))) % self.capacity
-        super().add(obs, actions, returns, next_obs, discounts)
+        added = super().add(obs, actions, returns, next_obs, discounts)
         if idx.size:
             self._set(idx, np.full(idx.size, self.max_priority))
+        return added
 
     def sample(self, batch_size: int, rng: np.random.Generator, beta: float = 1.0):
         """A batch, its slots, and its importance-sampling weights ``(N P(i)) ** -beta``
@@ -403,7 +424,9 @@ class NStepCollector:
 
     Holds each game's last ``n`` (obs, action, reward). A running game with n of them emits
     its oldest as an n-step transition bootstrapping from the new observation; a finished game
-    emits all it holds, each with the rest of its rewards, and starts empty.
+    emits all it holds, each with the rest of its rewards, and starts empty. After each push,
+    ``games`` and ``first_steps`` say, per emitted transition, its game and the step of that
+    game's episode (0-based) it starts at; ``episode_steps`` counts each game's steps so far.
     """
 
     def __init__(self, num_games: int, n: int, gamma: float):
@@ -412,7 +435,9 @@ class NStepCollector:
         self.actions = np.zeros((num_games, n), np.int64)
         self.rewards = np.zeros((num_games, n), np.float32)
         self.length = np.zeros(num_games, np.int64)
+        self.episode_steps = np.zeros(num_games, np.int64)
         self.weights = gamma ** np.arange(n, dtype=np.float32)
+        self.games = self.first_steps = np.zeros(0, np.int64)
 
     def push(self, obs, actions, rewards, next_obs, terminated, truncated):
         """Append one step of every game; return the n-step transitions now complete."""
@@ -420,10 +445,12 @@ class NStepCollector:
             a[:, :-1] = a[:, 1:]
         self.obs[:, -1], self.actions[:, -1], self.rewards[:, -1] = obs, actions, rewards
         self.length = np.minimum(self.length + 1, self.n)
+        self.episode_steps += 1
         done = terminated | truncated
-        full = (self.length == self.n) & ~done
+        full = np.flatnonzero((self.length == self.n) & ~done)
         out = [(self.obs[full, 0], self.actions[full, 0], self.rewards[full] @ self.weights,
-                next_obs[full], np.full(full.sum(), self.gamma ** self.n, np.float32))]
+                next_obs[full], np.full(full.size, self.gamma ** self.n, np.float32))]
+        games, first_steps = [full], [self.episode_steps[full] - self.n]
         for g in np.flatnonzero(done):
             for i in range(self.n - self.length[g], self.n):
                 k = self.n - i
@@ -431,8 +458,43 @@ class NStepCollector:
                 disc = 0.0 if terminated[g] else self.gamma ** k
                 out.append((self.obs[g, i][None], self.actions[g, i][None], np.array([ret]),
                             next_obs[g][None], np.array([disc], np.float32)))
+            held = np.arange(self.n - self.length[g], self.n)
+            games.append(np.full(held.size, g))
+            first_steps.append(self.episode_steps[g] - self.n + held)
             self.length[g] = 0
+            self.episode_steps[g] = 0
+        self.games, self.first_steps = np.concatenate(games), np.concatenate(first_steps)
         return tuple(np.concatenate(parts) for parts in zip(*out))
+
+
+class ReturnBounds:
+    """Monte-Carlo lower bounds on Q* for replayed transitions, written when their game ends.
+
+    The games are deterministic (red is scripted), so a game that ends at its T-th step with
+    a win or a loss worth r gives the transition from its step i (0-based) the bound
+    ``r * gamma ** (T - 1 - i)``: the return of the actions actually played, which the best
+    play from there can only beat. A draw (the time limit) gives none.
+    """
+
+    def __init__(self, gamma: float):
+        self.gamma = gamma
+        self.added = self.games = self.steps = np.zeros(0, np.int64)
+
+    def record(self, added: np.ndarray, games: np.ndarray, steps: np.ndarray) -> None:
+        """Transitions just stored (ever-added indices) and their game and starting step."""
+        self.added = np.concatenate([self.added, added])
+        self.games = np.concatenate([self.games, games])
+        self.steps = np.concatenate([self.steps, steps])
+
+    def finish(self, buffer: ReplayBuffer, done: np.ndarray, lengths: np.ndarray,
+               rewards: np.ndarray, terminated: np.ndarray) -> None:
+        """Games ``done`` (a mask) ended at step ``lengths`` with ``rewards``: write the
+        bounds of their transitions and forget them."""
+        hit = done[self.games]
+        g, i = self.games[hit], self.steps[hit]
+        bound = np.where(terminated[g], rewards[g] * self.gamma ** (lengths[g] - 1 - i), -np.inf)
+        buffer.set_bounds(self.added[hit], bound.astype(np.float32))
+        self.added, self.games, self.steps = self.added[~hit], self.games[~hit], self.steps[~hit]
 
 
 def starts(rng: np.random.Generator, n: int, config: EngagementConfig, axis_share: float = 0.0) -> np.ndarray:
@@ -529,9 +591,12 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
     ``a`` against :func:`hl_gauss_probs` of the target (``value_sigma`` bin widths), not by
     ``loss``.
 
+    A sixth tensor in ``batch`` is a lower bound on each target (:class:`ReturnBounds`): the
+    target is the larger of the two.
+
     ``weights`` (prioritised replay's importance weights) weight each transition's loss in
     the mean; with ``return_errors`` the TD errors ``target - Q(s, a)`` come back too."""
-    obs, actions, returns, next_obs, discounts = batch
+    obs, actions, returns, next_obs, discounts = batch[:5]
     with torch.no_grad():
         next_q_target = target_network(next_obs)
         # the target net's values here: for Munchausen's log-policy and advantage learning's gap
@@ -552,6 +617,8 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
         if advantage_alpha > 0:
             gap = q_target_here.max(1).values - q_target_here.gather(1, actions[:, None]).squeeze(1)
             target = target - advantage_alpha * gap
+        if len(batch) > 5:  # a lower bound on the target (ReturnBounds)
+            target = torch.maximum(target, batch[5])
     if getattr(q_network, "value_bins", 0):
         logits = q_network.logits(obs)[torch.arange(len(actions)), actions]
         support = q_network.support
@@ -676,11 +743,16 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
     optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
                                  weight_decay=args.weight_decay)
+    if args.return_bound and (args.jitter_position > 0 or args.jitter_heading > 0):
+        raise ValueError("return_bound needs deterministic training games: it cannot be used with "
+                         f"jitter_position={args.jitter_position!r}, jitter_heading={args.jitter_heading!r}")
     if args.prioritized:
-        buffer = PrioritizedReplayBuffer(args.buffer_size, args.per_alpha, args.per_eps)
+        buffer = PrioritizedReplayBuffer(args.buffer_size, args.per_alpha, args.per_eps,
+                                         bounds=args.return_bound)
     else:
-        buffer = ReplayBuffer(args.buffer_size)
+        buffer = ReplayBuffer(args.buffer_size, bounds=args.return_bound)
     collector = NStepCollector(args.num_games, args.n_step, args.gamma)
+    bounds = ReturnBounds(args.gamma) if args.return_bound else None
 
     # The games: world states, step counters and outcomes, advanced in place by the kernel.
     n = args.num_games
@@ -725,11 +797,17 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         won = outcome == kernel.Outcome.BLUE_WIN
         rewards = blue_rewards(outcome, args.loss_reward)
         batch = collector.push(obs, actions, rewards, blue_obs, terminated, truncated)
-        buffer.add(*batch)
+        added = buffer.add(*batch)
+        if bounds is not None:
+            bounds.record(added, collector.games, collector.first_steps)
         if args.mirror:
             keep = off_the_tail(batch[0])
             o, a, ret, o2, disc = (x[keep] for x in batch)
-            buffer.add(mirror_obs(o), mirror_actions(a), ret, mirror_obs(o2), disc)
+            added = buffer.add(mirror_obs(o), mirror_actions(a), ret, mirror_obs(o2), disc)
+            if bounds is not None:
+                bounds.record(added, collector.games[keep], collector.first_steps[keep])
+        if bounds is not None:
+            bounds.finish(buffer, terminated | truncated, t, rewards, terminated)
         steps += n
 
         # --- autoreset finished games from the paper's training distribution
