@@ -267,6 +267,40 @@ def test_munchausen_hl_gauss_and_fourier_settings_are_checked_by_name():
         dqn.train(dqn.Args(total_steps=64, num_games=8, return_bound=True, jitter_position=0.003))
 
 
+def test_symmetric_network_is_mirror_equivariant_and_ties_a_symmetric_start(tmp_path):
+    torch.manual_seed(0)
+    net = dqn.QNetwork("signed", (16, 16), symmetric=True)
+    rng = np.random.default_rng(1)
+    obs = np.c_[rng.uniform(-1, 1, (200, 2)), rng.uniform(0, 2 * np.pi, 200)].astype(np.float32)
+    obs = obs[dqn.off_the_tail(obs)]
+    with torch.no_grad():
+        q = net(torch.from_numpy(obs))
+        q_mirror = net(torch.from_numpy(dqn.mirror_obs(obs)))
+    torch.testing.assert_close(q, q_mirror[:, dqn.mirror_actions(np.arange(10))], rtol=0, atol=1e-6)
+    # red dead ahead of blue, the same heading, or facing it: turning left and right tie (to the
+    # float32 round-off of sin(pi) in the features)
+    turns_swapped = dqn.mirror_actions(np.arange(10))
+    with torch.no_grad():
+        q0 = net(torch.tensor([[0.5, 0.0, 0.0], [0.5, 0.0, math.pi]]))
+    torch.testing.assert_close(q0, q0[:, turns_swapped], rtol=0, atol=1e-6)
+    # blue dead astern of red: red's tie-break makes the start asymmetric, and so are the values
+    f = dqn.features(torch.tensor([[-0.6, 0.0, math.pi]]), "signed")
+    assert f[0, -1] == -1.0
+    with torch.no_grad():
+        q1 = net(torch.tensor([[-0.6, 0.0, math.pi]]))[0]
+    assert (q1 - q1[turns_swapped]).abs().max() > 1e-3
+    path = tmp_path / "s.pt"
+    dqn.save_checkpoint(path, net)
+    back = dqn.load_q_network(path)
+    assert back.symmetric
+    with torch.no_grad():
+        torch.testing.assert_close(back(torch.from_numpy(obs)), q, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="symmetric.*raw"):
+        dqn.QNetwork("raw", (8,), symmetric=True)
+    with pytest.raises(ValueError, match="symmetric.*value_bins=11"):
+        dqn.QNetwork("signed", (8,), value_bins=11, symmetric=True)
+
+
 def test_hl_gauss_targets_are_distributions_centred_on_the_target():
     support = torch.linspace(-0.6, 1.1, 35)
     target = torch.tensor([-0.6, 0.0, 0.3333, 0.81, 1.1])
@@ -477,7 +511,8 @@ def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
         return [p.detach().clone() for p in res["final_network"].parameters()], res["log"]
     w0, _ = weights()
     for option in (dict(jitter_position=0.003, jitter_heading=0.01), dict(prioritized=True),
-                   dict(margin_angle=0.01, margin_range=0.005), dict(return_bound=True)):
+                   dict(margin_angle=0.01, margin_range=0.005), dict(return_bound=True),
+                   dict(symmetric=True, mirror=False)):
         w1, log1 = weights(**option)
         w2, log2 = weights(**option)
         for a, b in zip(w1, w2):

@@ -99,6 +99,8 @@ class Args:
     """Fourier features: std of the random projection's entries (higher: sharper functions; 1 was the best of 1, 3 and 10)"""
     return_bound: bool = False
     """each replayed target is at least the transition's own discounted return to the end of its game (a Monte-Carlo lower bound on Q*, exact because the games are deterministic: "lower-bound" or optimality-tightening targets); training games without jitter only"""
+    symmetric: bool = False
+    """a mirror-equivariant Q-network: Q(s, a) is the mean of the MLP's value at s and at s's mirror image with the turn swapped, so mirror-image states get exactly mirror-image values and a mirror-symmetric start an exact tie (use with mirror=false and half the batch)"""
     buffer_size: int = 1_000_000
     """replay capacity in transitions (each env step stores two with the mirror: 1M holds the last 500k steps)"""
     batch_size: int = 512
@@ -178,6 +180,12 @@ def paper_args(**overrides) -> Args:
 FEATURE_SIZES = {"raw": 3, "cartesian": 4, "polar": 9, "signed": 10, "aims": 11}
 #: float32 stand-in for the kernel's reversal tolerance (float32 resolves about 2.4e-7 rad at pi).
 SIGNED_BEARING_TOLERANCE = 1e-6
+# The reflection y -> -y acts on each feature by a sign: x, cos th, the range and the cosines
+# keep theirs; y, sin th, the sines and red's signed bearing flip. On the signed bearing that
+# includes the tie-break: dead astern with red turning clockwise (-1) reflects to dead astern
+# with red turning counter-clockwise (+1), the limit of the bearings just inside +pi.
+MIRROR_SIGNS = {"cartesian": (1, -1, 1, -1), "polar": (1, -1, 1, -1, 1, 1, -1, 1, -1),
+                "signed": (1, -1, 1, -1, 1, 1, -1, 1, -1, -1)}
 
 
 def features(obs: torch.Tensor, kind: str) -> torch.Tensor:
@@ -217,9 +225,14 @@ class QNetwork(nn.Module):
 
     def __init__(self, kind: str = "polar", hidden=(128, 128, 128), dueling: bool = False,
                  n_actions: int = 10, value_bins: int = 0, value_min: float = -0.6,
-                 value_max: float = 1.1, fourier_features: int = 0, fourier_scale: float = 1.0):
+                 value_max: float = 1.1, fourier_features: int = 0, fourier_scale: float = 1.0,
+                 symmetric: bool = False):
         super().__init__()
         self.kind, self.hidden, self.dueling = kind, tuple(hidden), dueling
+        self.symmetric = symmetric
+        if symmetric and (kind not in MIRROR_SIGNS or value_bins):
+            raise ValueError(f"symmetric needs features in {sorted(MIRROR_SIGNS)} and no value_bins, "
+                             f"got features={kind!r}, value_bins={value_bins!r}")
         self.fourier_features, self.fourier_scale = fourier_features, fourier_scale
         self.n_actions, self.value_bins = n_actions, value_bins
         self.value_min, self.value_max = value_min, value_max
@@ -240,10 +253,17 @@ class QNetwork(nn.Module):
         self.value = nn.Linear(width, 1) if dueling else None
         if value_bins:
             self.register_buffer("support", torch.linspace(value_min, value_max, value_bins))
+        if symmetric:
+            self.register_buffer("mirror_signs", torch.tensor(MIRROR_SIGNS[kind], dtype=torch.float32))
+            a = torch.arange(n_actions)
+            self.register_buffer("mirror_actions", (a // 5) * 5 + 4 - a % 5)
 
-    def inputs(self, obs: torch.Tensor) -> torch.Tensor:
-        """The body's input: :func:`features`, and their Fourier features if any."""
+    def inputs(self, obs: torch.Tensor, mirrored: bool = False) -> torch.Tensor:
+        """The body's input: :func:`features` (reflected with ``mirrored``), and their Fourier
+        features if any."""
         f = features(obs, self.kind)
+        if mirrored:
+            f = f * self.mirror_signs
         if self.fourier_features:
             p = f @ self.projection
             f = torch.cat([f, torch.sin(p), torch.cos(p)], 1)
@@ -254,12 +274,21 @@ class QNetwork(nn.Module):
         return self.head(self.body(self.inputs(obs))).view(-1, self.n_actions, self.value_bins)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Q-values (N, n_actions). ``symmetric``: the mean of the MLP's values of the state and
+        of its mirror image, the latter's turns swapped back (k -> 4 - k), so that
+        ``Q(mirror s, mirror a) == Q(s, a)`` exactly (group averaging over the reflection)."""
         if self.value_bins:
             return (self.logits(obs).softmax(-1) * self.support).sum(-1)
-        z = self.body(self.inputs(obs))
+        f = self.inputs(obs)
+        if self.symmetric:
+            f = torch.cat([f, self.inputs(obs, mirrored=True)])
+        z = self.body(f)
         q = self.head(z)
         if self.value is not None:
             q = self.value(z) + q - q.mean(1, keepdim=True)
+        if self.symmetric:
+            n = len(obs)
+            q = 0.5 * (q[:n] + q[n:, self.mirror_actions])
         return q
 
     def spec(self) -> dict:
@@ -268,6 +297,8 @@ class QNetwork(nn.Module):
             out.update(value_bins=self.value_bins, value_min=self.value_min, value_max=self.value_max)
         if self.fourier_features:
             out.update(fourier_features=self.fourier_features, fourier_scale=self.fourier_scale)
+        if self.symmetric:
+            out.update(symmetric=True)
         return out
 
 
@@ -738,7 +769,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                   if args.munchausen_alpha > 0 else None)
     q_network = QNetwork(args.features, args.hidden, args.dueling, value_bins=args.value_bins,
                          value_min=args.value_min, value_max=args.value_max,
-                         fourier_features=args.fourier_features, fourier_scale=args.fourier_scale)
+                         fourier_features=args.fourier_features, fourier_scale=args.fourier_scale,
+                         symmetric=args.symmetric)
     target_network = copy.deepcopy(q_network)
     eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
     optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
