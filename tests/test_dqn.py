@@ -421,7 +421,8 @@ def test_paper_mode_is_the_companion_dqn_and_none_of_the_recipes_levers():
     assert (a.num_games, a.train_frequency, a.n_step, a.double_q, a.loss_reward) == (1, 1, 1, False, 0.0)
     assert not (a.mirror or a.prioritized or a.dueling or a.eval_ema or a.axis_starts
                 or a.margin_angle or a.margin_range or a.jitter_position or a.advantage_alpha
-                or a.munchausen_alpha or a.value_bins or a.fourier_features)
+                or a.munchausen_alpha or a.value_bins or a.fourier_features or a.symmetric
+                or a.return_bound)
     assert dqn.Args().loss_reward < 0 and dqn.paper_args(seed=3).seed == 3
 
 

@@ -171,7 +171,7 @@ def paper_args(**overrides) -> Args:
         double_q=False, loss="huber", buffer_size=100_000, batch_size=32, train_frequency=1,
         learning_starts=10_000, tau=1.0, target_sync_every=1000, start_epsilon=1.0,
         end_epsilon=0.02, exploration_steps=100_000, eval_ema=0.0, eval_every=25_000,
-        mirror=False, stop_at_test=True)
+        mirror=False, symmetric=False, return_bound=False, stop_at_test=True)
     base.update(overrides)
     return Args(**base)
 
