@@ -100,7 +100,7 @@ class Args:
     return_bound: bool = False
     """each replayed target is at least the transition's own discounted return to the end of its game (a Monte-Carlo lower bound on Q*, exact because the games are deterministic: "lower-bound" or optimality-tightening targets); training games without jitter only"""
     symmetric: bool = False
-    """a mirror-equivariant Q-network: Q(s, a) is the mean of the MLP's value at s and at s's mirror image with the turn swapped, so mirror-image states get exactly mirror-image values and a mirror-symmetric start an exact tie (use with mirror=false and half the batch)"""
+    """a mirror-equivariant Q-network: Q(s, a) is the mean of the MLP's value at s and at s's mirror image with the turn swapped, so mirror-image states get mirror-image values and a mirror-symmetric start ties its two turns, to float32 round-off (use with mirror=false and half the batch)"""
     buffer_size: int = 1_000_000
     """replay capacity in transitions (each env step stores two with the mirror: 1M holds the last 500k steps)"""
     batch_size: int = 512
