@@ -255,15 +255,14 @@ class QNetwork(nn.Module):
             self.register_buffer("support", torch.linspace(value_min, value_max, value_bins))
         if symmetric:
             self.register_buffer("mirror_signs", torch.tensor(MIRROR_SIGNS[kind], dtype=torch.float32))
-            a = torch.arange(n_actions)
-            self.register_buffer("mirror_actions", (a // 5) * 5 + 4 - a % 5)
+            self.register_buffer("mirror_actions", torch.from_numpy(mirror_actions(np.arange(n_actions))))
 
-    def inputs(self, obs: torch.Tensor, mirrored: bool = False) -> torch.Tensor:
-        """The body's input: :func:`features` (reflected with ``mirrored``), and their Fourier
-        features if any."""
-        f = features(obs, self.kind)
-        if mirrored:
-            f = f * self.mirror_signs
+    def inputs(self, obs: torch.Tensor) -> torch.Tensor:
+        """The body's input: :func:`features`, and their Fourier features if any."""
+        return self._lift(features(obs, self.kind))
+
+    def _lift(self, f: torch.Tensor) -> torch.Tensor:
+        """Features -> the body's input: with their Fourier features, if any."""
         if self.fourier_features:
             p = f @ self.projection
             f = torch.cat([f, torch.sin(p), torch.cos(p)], 1)
@@ -279,10 +278,10 @@ class QNetwork(nn.Module):
         ``Q(mirror s, mirror a) == Q(s, a)`` exactly (group averaging over the reflection)."""
         if self.value_bins:
             return (self.logits(obs).softmax(-1) * self.support).sum(-1)
-        f = self.inputs(obs)
+        f = features(obs, self.kind)
         if self.symmetric:
-            f = torch.cat([f, self.inputs(obs, mirrored=True)])
-        z = self.body(f)
+            f = torch.cat([f, f * self.mirror_signs])  # the features once, and their reflection
+        z = self.body(self._lift(f))
         q = self.head(z)
         if self.value is not None:
             q = self.value(z) + q - q.mean(1, keepdim=True)
@@ -420,10 +419,9 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             self.tree[node] = self.tree[2 * node] + self.tree[2 * node + 1]
 
     def add(self, obs, actions, returns, next_obs, discounts) -> np.ndarray:
-        idx = (self.pos + np.arange(len(actions))) % self.capacity
         added = super().add(obs, actions, returns, next_obs, discounts)
-        if idx.size:
-            self._set(idx, np.full(idx.size, self.max_priority))
+        if added.size:
+            self._set(added % self.capacity, np.full(added.size, self.max_priority))
         return added
 
     def sample(self, batch_size: int, rng: np.random.Generator, beta: float = 1.0):
@@ -483,13 +481,13 @@ class NStepCollector:
                 next_obs[full], np.full(full.size, self.gamma ** self.n, np.float32))]
         games, first_steps = [full], [self.episode_steps[full] - self.n]
         for g in np.flatnonzero(done):
-            for i in range(self.n - self.length[g], self.n):
+            held = np.arange(self.n - self.length[g], self.n)
+            for i in held.tolist():
                 k = self.n - i
                 ret = self.rewards[g, i:] @ self.weights[:k]
                 disc = 0.0 if terminated[g] else self.gamma ** k
                 out.append((self.obs[g, i][None], self.actions[g, i][None], np.array([ret]),
                             next_obs[g][None], np.array([disc], np.float32)))
-            held = np.arange(self.n - self.length[g], self.n)
             games.append(np.full(held.size, g))
             first_steps.append(self.episode_steps[g] - self.n + held)
             self.length[g] = 0
@@ -521,6 +519,8 @@ class ReturnBounds:
                rewards: np.ndarray, terminated: np.ndarray) -> None:
         """Games ``done`` (a mask) ended at step ``lengths`` with ``rewards``: write the
         bounds of their transitions and forget them."""
+        if not done.any():
+            return
         hit = done[self.games]
         g, i = self.games[hit], self.steps[hit]
         bound = np.where(terminated[g], rewards[g] * self.gamma ** (lengths[g] - 1 - i), -np.inf)
@@ -765,6 +765,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         raise ValueError(f"value_sigma must be finite and > 0, got {args.value_sigma!r}")
     if args.fourier_features < 0:
         raise ValueError(f"fourier_features must be >= 0, got {args.fourier_features!r}")
+    if args.return_bound and (args.jitter_position > 0 or args.jitter_heading > 0):
+        raise ValueError("return_bound needs deterministic training games: it cannot be used with "
+                         f"jitter_position={args.jitter_position!r}, jitter_heading={args.jitter_heading!r}")
     munchausen = ((args.munchausen_alpha, args.munchausen_tau, args.munchausen_clip)
                   if args.munchausen_alpha > 0 else None)
     q_network = QNetwork(args.features, args.hidden, args.dueling, value_bins=args.value_bins,
@@ -775,9 +778,6 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
     optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
                                  weight_decay=args.weight_decay)
-    if args.return_bound and (args.jitter_position > 0 or args.jitter_heading > 0):
-        raise ValueError("return_bound needs deterministic training games: it cannot be used with "
-                         f"jitter_position={args.jitter_position!r}, jitter_heading={args.jitter_heading!r}")
     if args.prioritized:
         buffer = PrioritizedReplayBuffer(args.buffer_size, args.per_alpha, args.per_eps,
                                          bounds=args.return_bound)
