@@ -301,6 +301,46 @@ def test_symmetric_network_is_mirror_equivariant_and_ties_a_symmetric_start(tmp_
         dqn.QNetwork("signed", (8,), value_bins=11, symmetric=True)
 
 
+def test_ensemble_acts_on_the_mean_and_trains_each_member_on_the_ensembles_next_action(tmp_path):
+    torch.manual_seed(0)
+    net = dqn.make_q_network(3, kind="signed", hidden=(16,))
+    target = dqn.make_q_network(3, kind="signed", hidden=(16,))
+    rng = np.random.default_rng(2)
+    def obs(n):
+        return torch.from_numpy(np.c_[rng.uniform(-1, 1, (n, 2)), rng.uniform(0, 2 * np.pi, n)].astype(np.float32))
+    o, o2 = obs(64), obs(64)
+    with torch.no_grad():
+        each = torch.stack([m(o) for m in net.members])
+        torch.testing.assert_close(net(o), each.mean(0))
+    assert not torch.equal(each[0], each[1])  # independently initialised
+    batch = (o, torch.from_numpy(rng.integers(0, 10, 64)), torch.rand(64), o2, torch.full((64,), 0.9 ** 3))
+    # double DQN: a' is the ensemble's greedy action, valued by each member's own target net
+    with torch.no_grad():
+        shared = net(o2).argmax(1)
+    expect = torch.stack([dqn.td_loss(m, t, batch, next_actions=shared)
+                          for m, t in zip(net.members, target.members)]).mean()
+    loss = dqn.td_loss(net, target, batch)
+    torch.testing.assert_close(loss, expect)
+    with torch.no_grad():  # which differs from each member picking its own a'
+        own = torch.stack([dqn.td_loss(m, t, batch) for m, t in zip(net.members, target.members)]).mean()
+    assert not torch.isclose(own, expect)
+    loss.backward()
+    assert all(m.head.weight.grad.abs().sum() > 0 for m in net.members)
+    path = tmp_path / "e.pt"
+    dqn.save_checkpoint(path, net)
+    back = dqn.load_q_network(path)
+    assert isinstance(back, dqn.QEnsemble) and len(back.members) == 3
+    with torch.no_grad():
+        torch.testing.assert_close(back(o), net(o), rtol=0, atol=0)
+    assert dqn.GreedyPolicy(back).act(o.numpy()).tolist() == net(o).argmax(1).tolist()
+    assert isinstance(dqn.make_q_network(1, kind="signed", hidden=(8,)), dqn.QNetwork)
+    for bad in (0, 2.5):
+        with pytest.raises(ValueError, match=f"ensemble.*{bad!r}"):
+            dqn.make_q_network(bad, kind="signed", hidden=(8,))
+    with pytest.raises(ValueError, match="ensemble.*-1"):
+        dqn.train(dqn.Args(total_steps=64, num_games=8, ensemble=-1))
+
+
 def test_hl_gauss_targets_are_distributions_centred_on_the_target():
     support = torch.linspace(-0.6, 1.1, 35)
     target = torch.tensor([-0.6, 0.0, 0.3333, 0.81, 1.1])
@@ -423,6 +463,7 @@ def test_paper_mode_is_the_companion_dqn_and_none_of_the_recipes_levers():
                 or a.margin_angle or a.margin_range or a.jitter_position or a.advantage_alpha
                 or a.munchausen_alpha or a.value_bins or a.fourier_features or a.symmetric
                 or a.return_bound)
+    assert a.ensemble == 1
     assert dqn.Args().loss_reward < 0 and dqn.paper_args(seed=3).seed == 3
 
 
@@ -513,7 +554,7 @@ def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
     w0, _ = weights()
     for option in (dict(jitter_position=0.003, jitter_heading=0.01), dict(prioritized=True),
                    dict(margin_angle=0.01, margin_range=0.005), dict(return_bound=True),
-                   dict(symmetric=True, mirror=False)):
+                   dict(symmetric=True, mirror=False), dict(ensemble=2)):
         w1, log1 = weights(**option)
         w2, log2 = weights(**option)
         for a, b in zip(w1, w2):

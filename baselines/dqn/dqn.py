@@ -99,6 +99,8 @@ class Args:
     """Fourier features: std of the random projection's entries (higher: sharper functions; 1 was the best of 1, 3 and 10)"""
     return_bound: bool = False
     """each replayed target is at least the transition's own discounted return to the end of its game (a Monte-Carlo lower bound on Q*, exact because the games are deterministic: "lower-bound" or optimality-tightening targets); training games without jitter only"""
+    ensemble: int = 1
+    """if > 1, this many independently initialised Q-networks trained on the same batches; acting, evaluation and the shipped policy use the mean of their Q-values, and each member's double-DQN target values the ensemble's greedy next action with that member's own target net"""
     symmetric: bool = False
     """a mirror-equivariant Q-network: Q(s, a) is the mean of the MLP's value at s and at s's mirror image with the turn swapped, so mirror-image states get mirror-image values and a mirror-symmetric start ties its two turns, to float32 round-off (use with mirror=false and half the batch)"""
     buffer_size: int = 1_000_000
@@ -171,7 +173,7 @@ def paper_args(**overrides) -> Args:
         double_q=False, loss="huber", buffer_size=100_000, batch_size=32, train_frequency=1,
         learning_starts=10_000, tau=1.0, target_sync_every=1000, start_epsilon=1.0,
         end_epsilon=0.02, exploration_steps=100_000, eval_ema=0.0, eval_every=25_000,
-        mirror=False, symmetric=False, return_bound=False, stop_at_test=True)
+        mirror=False, symmetric=False, return_bound=False, ensemble=1, stop_at_test=True)
     base.update(overrides)
     return Args(**base)
 
@@ -301,6 +303,32 @@ class QNetwork(nn.Module):
         return out
 
 
+class QEnsemble(nn.Module):
+    """K independently initialised :class:`QNetwork` members; Q-values (N, n_actions) are the
+    mean of theirs, so the greedy action is the ensemble's (Anschel et al. 2017 average
+    *snapshots* of one network; these are independent networks, as in an ensemble of DQNs).
+    :func:`td_loss` trains each member on the same batch."""
+
+    def __init__(self, k: int, **member):
+        super().__init__()
+        if not (isinstance(k, int) and k >= 2):
+            raise ValueError(f"ensemble must be an int >= 2 for QEnsemble, got {k!r}")
+        self.members = nn.ModuleList(QNetwork(**member) for _ in range(k))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.stack([m(obs) for m in self.members]).mean(0)
+
+    def spec(self) -> dict:
+        return {"ensemble": len(self.members), "member": self.members[0].spec()}
+
+
+def make_q_network(ensemble: int = 1, **member) -> nn.Module:
+    """A :class:`QNetwork`, or a :class:`QEnsemble` of ``ensemble`` of them if that is > 1."""
+    if not (isinstance(ensemble, int) and ensemble >= 1):
+        raise ValueError(f"ensemble must be an int >= 1, got {ensemble!r}")
+    return QEnsemble(ensemble, **member) if ensemble > 1 else QNetwork(**member)
+
+
 def hl_gauss_probs(target: torch.Tensor, support: torch.Tensor, sigma_bins: float) -> torch.Tensor:
     """HL-Gauss targets: the mass of N(target, (sigma_bins * bin width)^2) over each bin
     (edges halfway between the centres ``support``, the outer ones open), summing to 1."""
@@ -335,7 +363,8 @@ def save_checkpoint(path, q_network: QNetwork, **extra) -> None:
 
 def load_q_network(path) -> QNetwork:
     ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    net = QNetwork(**ckpt["spec"])
+    spec = ckpt["spec"]
+    net = QEnsemble(spec["ensemble"], **spec["member"]) if "ensemble" in spec else QNetwork(**spec)
     net.load_state_dict(ckpt["state_dict"])
     return net.eval()
 
@@ -608,7 +637,7 @@ def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
 def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str = "huber",
             advantage_alpha: float = 0.0, weights: torch.Tensor | None = None,
             return_errors: bool = False, munchausen: tuple[float, float, float] | None = None,
-            value_sigma: float = 0.75):
+            value_sigma: float = 0.75, next_actions: torch.Tensor | None = None):
     """TD loss of a batch of n-step transitions; the target is ``R + discount * Q'(s', a')``
     with ``a'`` from the online net (double DQN) or the target net, less
     ``advantage_alpha * (max_b Q'(s, b) - Q'(s, a))`` (advantage learning) if that is > 0.
@@ -626,8 +655,24 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
     target is the larger of the two.
 
     ``weights`` (prioritised replay's importance weights) weight each transition's loss in
-    the mean; with ``return_errors`` the TD errors ``target - Q(s, a)`` come back too."""
+    the mean; with ``return_errors`` the TD errors ``target - Q(s, a)`` come back too.
+
+    A :class:`QEnsemble` is trained member by member on the whole batch, each against its own
+    target net, with ``a'`` the ensemble's choice (its mean online values with double DQN, its
+    mean target values without): the members all value the one policy that acts. The loss is
+    the members' mean, the errors too. ``next_actions`` (N,) imposes ``a'`` on a single net."""
     obs, actions, returns, next_obs, discounts = batch[:5]
+    if isinstance(q_network, QEnsemble):
+        with torch.no_grad():
+            chooser = q_network if double_q else target_network
+            shared = chooser(next_obs).argmax(1)
+        parts = [td_loss(m, t, batch, double_q, loss, advantage_alpha, weights, True, munchausen,
+                         value_sigma, next_actions=shared)
+                 for m, t in zip(q_network.members, target_network.members)]
+        value = torch.stack([v for v, _ in parts]).mean()
+        if return_errors:
+            return value, torch.stack([e for _, e in parts]).mean(0)
+        return value
     with torch.no_grad():
         next_q_target = target_network(next_obs)
         # the target net's values here: for Munchausen's log-policy and advantage learning's gap
@@ -640,7 +685,9 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
             bonus = m_alpha * torch.clamp(m_tau * log_pi, min=m_clip, max=0.0)
             target = returns + bonus + discounts * soft_value
         else:
-            if double_q:
+            if next_actions is not None:
+                next_a = next_actions[:, None]
+            elif double_q:
                 next_a = q_network(next_obs).argmax(1, keepdim=True)
             else:
                 next_a = next_q_target.argmax(1, keepdim=True)
@@ -770,10 +817,11 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                          f"jitter_position={args.jitter_position!r}, jitter_heading={args.jitter_heading!r}")
     munchausen = ((args.munchausen_alpha, args.munchausen_tau, args.munchausen_clip)
                   if args.munchausen_alpha > 0 else None)
-    q_network = QNetwork(args.features, args.hidden, args.dueling, value_bins=args.value_bins,
-                         value_min=args.value_min, value_max=args.value_max,
-                         fourier_features=args.fourier_features, fourier_scale=args.fourier_scale,
-                         symmetric=args.symmetric)
+    q_network = make_q_network(args.ensemble, kind=args.features, hidden=args.hidden,
+                               dueling=args.dueling, value_bins=args.value_bins,
+                               value_min=args.value_min, value_max=args.value_max,
+                               fourier_features=args.fourier_features,
+                               fourier_scale=args.fourier_scale, symmetric=args.symmetric)
     target_network = copy.deepcopy(q_network)
     eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
     optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
