@@ -572,3 +572,29 @@ def test_set_overrides_parse_by_field_type_and_name_the_bad_one():
         training.parse_overrides(dqn.Args, ["prioritized=ture"])
     with pytest.raises(SystemExit, match="'gama=0.8'"):
         training.parse_overrides(dqn.Args, ["gama=0.8"])
+
+
+def test_form_losses_benchmark_plays_the_canonical_form_and_names_the_losing_spans(tmp_path):
+    # benchmarks/dqn_form_losses.py: at the test's own distances its grid is the canonical suite
+    # (shared/spec/engagement.md, "The canonical 80-initialization suite"), in the same order
+    spec = importlib.util.spec_from_file_location("_form_losses", ROOT / "benchmarks" / "dqn_form_losses.py")
+    form = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(form)
+    cfg = make_config("reference")
+    frame, states = form.form_starts(0.5, 0.9, 0.1, cfg)
+    np.testing.assert_array_equal(states, suites.to_states(suites.canonical()))
+    assert list(frame.iloc[42]) == [1, 0, 0.7]  # case 43
+    lost = np.zeros(len(frame), bool)
+    lost[[41, 42, 43, 79]] = True
+    assert form.losing_spans(frame, lost) == "1/0: 0.600-0.800 (3); 1/7: 0.900-0.900 (1)"
+    frame, states = form.form_starts(0.20, 0.30, 0.001, cfg)  # the targeting range is 0.25
+    assert 0 < len(states) < 16 * 101  # starts where either side can fire already are left out
+    assert not any(kernel.can_fire(states, cfg)[0]) and not any(kernel.can_fire(states, cfg)[1])
+    net = dqn.QNetwork("signed", (8,))
+    dqn.save_checkpoint(tmp_path / "n.pt", net)
+    assert form.main([str(tmp_path / "n.pt"), "--d-min", "0.5", "--d-max", "0.9", "--step", "0.1",
+                      "--out", str(tmp_path / "f.csv")]) == 0
+    table = pd.read_csv(tmp_path / "f.csv")
+    assert table.loc[0, "starts"] == 80 and 0 <= table.loc[0, "lost"] <= 80
+    with pytest.raises(SystemExit):
+        form.main([str(tmp_path / "n.pt"), "--step", "0"])
