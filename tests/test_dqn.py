@@ -598,3 +598,17 @@ def test_form_losses_benchmark_plays_the_canonical_form_and_names_the_losing_spa
     assert table.loc[0, "starts"] == 80 and 0 <= table.loc[0, "lost"] <= 80
     with pytest.raises(SystemExit):
         form.main([str(tmp_path / "n.pt"), "--step", "0"])
+
+
+def test_snapshots_keep_the_evaluated_network_of_every_evaluation(tmp_path):
+    small = dict(total_steps=2048, num_games=16, hidden=(16,), learning_starts=256, batch_size=32,
+                 exploration_steps=1024, eval_every=1024, validation_size=20, validation_grid=False)
+    res = dqn.train(dqn.Args(seed=3, **small), snapshot_dir=tmp_path / "snaps")
+    files = sorted((tmp_path / "snaps").glob("step_*.pt"))
+    assert [f.name for f in files] == [f"step_{r['steps']:07d}.pt" for r in res["log"]]
+    last = dqn.load_q_network(files[-1])
+    for a, b in zip(last.parameters(), res["final_network"].parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    # each snapshot plays the canonical suite as it did at its evaluation
+    for f, row in zip(files, res["log"]):
+        assert canonical_wins(dqn.GreedyPolicy(dqn.load_q_network(f)))[0] == row["test_wins"]

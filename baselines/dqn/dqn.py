@@ -29,6 +29,7 @@ import math
 import random
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -788,12 +789,13 @@ class _FixedAction:
 
 # ===================================================================== training loop
 def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = None,
-          checkpoint_path=None) -> dict:
+          checkpoint_path=None, snapshot_dir=None) -> dict:
     """Train from ``args``; return ``{"log": [eval rows], "best": row, "best_network": net}``.
 
     ``on_progress(steps, eval_row_or_None)`` is called after every batch of transitions.
     The best network is the one with the best validation result (:func:`selection_key`);
-    ``checkpoint_path``, if given, is rewritten each time it improves.
+    ``checkpoint_path``, if given, is rewritten each time it improves. ``snapshot_dir``, if
+    given, keeps the evaluated network of every evaluation there, as ``step_<steps>.pt``.
     """
     torch.set_num_threads(args.torch_threads)
     random.seed(args.seed)
@@ -945,6 +947,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                    "val_win_rate": val["win_rate"], "val_mean_steps": val["mean_steps"],
                    "test_wins": test["wins"], "test_win_rate": test["win_rate"],
                    "test_mean_steps": test["mean_steps"], "test_lost": test["lost"]}
+            if snapshot_dir is not None:
+                Path(snapshot_dir).mkdir(parents=True, exist_ok=True)
+                save_checkpoint(Path(snapshot_dir) / f"step_{steps:07d}.pt", eval_network, eval=row)
             val_key = selection_key(val)
             row["selected"] = best is None or val_key > best["_key"]
             if row["selected"]:

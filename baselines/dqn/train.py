@@ -27,6 +27,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="the paper's DQN and protocol (64x4 net, one game, stop at the first 80/80 test)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a field of dqn.Args (repeatable), e.g. --set gamma=0.9")
+    parser.add_argument("--snapshots", action="store_true",
+                        help="also keep the evaluated network of every evaluation, as OUT/snapshots/step_N.pt "
+                             "(for benchmarks/dqn_form_losses.py)")
 
 
 def build_args(ns: argparse.Namespace) -> dqn.Args:
@@ -42,7 +45,8 @@ def main(ns: argparse.Namespace) -> int:
     total = args.total_steps
     bar = training.progress_bar(total, disable=ns.no_progress, desc=f"dqn seed {args.seed}")
     on_progress = training.progress_callback(bar)
-    result = dqn.train(args, on_progress, checkpoint_path=out / "best.pt")
+    snapshots = out / "snapshots" if ns.snapshots else None
+    result = dqn.train(args, on_progress, checkpoint_path=out / "best.pt", snapshot_dir=snapshots)
     bar.close()
     dqn.save_checkpoint(out / "final.pt", result["final_network"], args=dataclasses.asdict(args))
     frame = training.save_log(result["log"], out / "log.csv")
