@@ -28,18 +28,21 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines" / "dqn"))
 import dqn  # noqa: E402
 
-from gs_marl import kernel, rollout  # noqa: E402
+from gs_marl import kernel, rollout, suites  # noqa: E402
 from gs_marl.config import make_config  # noqa: E402
 
 
-def form_starts(d_min: float, d_max: float, step: float, config) -> pd.DataFrame:
-    """The canonical suite's 16 families at every ``step`` of d in [d_min, d_max]."""
+def form_starts(d_min: float, d_max: float, step: float, config) -> tuple[pd.DataFrame, np.ndarray]:
+    """The canonical suite's 16 families at every ``step`` of d in [d_min, d_max], less the
+    starts where either side can already fire: their families and d, and their world states."""
     ds = np.round(np.arange(d_min, d_max + step / 2, step), 6)
-    rows = [(rh, k, d) for rh in (0, 1) for k in range(8) for d in ds]
-    frame = pd.DataFrame(rows, columns=["red_heading_pi", "blue_heading_k", "d"])
-    states = np.array([(d, 0.0, k * math.pi / 4, 0.0, 0.0, rh * math.pi) for rh, k, d in rows])
+    suite = suites.canonical(distances=ds)
+    states = suites.to_states(suite)
     blue_fires, red_fires = kernel.can_fire(states, config)
     keep = ~(blue_fires | red_fires)
+    frame = pd.DataFrame({"red_heading_pi": np.rint(suite.red_heading / math.pi).astype(int),
+                          "blue_heading_k": np.rint(suite.blue_heading / (math.pi / 4)).astype(int),
+                          "d": suite.blue_x})
     return frame[keep].reset_index(drop=True), states[keep]
 
 

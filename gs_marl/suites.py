@@ -24,17 +24,18 @@ CANONICAL_BLUE_HEADINGS = tuple(k * math.pi / 4 for k in range(8))
 CANONICAL_DISTANCES = (0.5, 0.6, 0.7, 0.8, 0.9)
 
 
-def canonical() -> pd.DataFrame:
+def canonical(distances=CANONICAL_DISTANCES) -> pd.DataFrame:
     """The 80-initialization suite of the spec ("The canonical 80-initialization suite").
 
     Red at the origin, blue at (d, 0); red heading outermost, then blue heading, then d.
     Case 1 is red heading 0, blue heading 0, d = 0.5; case 80 is red heading pi, blue heading
-    7*pi/4, d = 0.9.
+    7*pi/4, d = 0.9. Other ``distances`` give the suite's form at those d instead (16 cases
+    per distance, numbered in the same order); some of those may start in a firing state.
     """
     rows = []
     for red_heading in CANONICAL_RED_HEADINGS:
         for blue_heading in CANONICAL_BLUE_HEADINGS:
-            for d in CANONICAL_DISTANCES:
+            for d in distances:
                 rows.append((len(rows) + 1, d, 0.0, blue_heading, 0.0, 0.0, red_heading))
     return _frame(rows)
 

@@ -312,8 +312,6 @@ class QEnsemble(nn.Module):
 
     def __init__(self, k: int, **member):
         super().__init__()
-        if not (isinstance(k, int) and k >= 2):
-            raise ValueError(f"ensemble must be an int >= 2 for QEnsemble, got {k!r}")
         self.members = nn.ModuleList(QNetwork(**member) for _ in range(k))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
@@ -365,7 +363,7 @@ def save_checkpoint(path, q_network: QNetwork, **extra) -> None:
 def load_q_network(path) -> QNetwork:
     ckpt = torch.load(path, map_location="cpu", weights_only=True)
     spec = ckpt["spec"]
-    net = QEnsemble(spec["ensemble"], **spec["member"]) if "ensemble" in spec else QNetwork(**spec)
+    net = make_q_network(spec["ensemble"], **spec["member"]) if "ensemble" in spec else QNetwork(**spec)
     net.load_state_dict(ckpt["state_dict"])
     return net.eval()
 
@@ -664,9 +662,10 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
     the members' mean, the errors too. ``next_actions`` (N,) imposes ``a'`` on a single net."""
     obs, actions, returns, next_obs, discounts = batch[:5]
     if isinstance(q_network, QEnsemble):
-        with torch.no_grad():
-            chooser = q_network if double_q else target_network
-            shared = chooser(next_obs).argmax(1)
+        shared = None  # Munchausen's target uses no next action
+        if munchausen is None:
+            with torch.no_grad():
+                shared = (q_network if double_q else target_network)(next_obs).argmax(1)
         parts = [td_loss(m, t, batch, double_q, loss, advantage_alpha, weights, True, munchausen,
                          value_sigma, next_actions=shared)
                  for m, t in zip(q_network.members, target_network.members)]
@@ -745,9 +744,7 @@ def validation_suite(args: Args, config: EngagementConfig) -> np.ndarray:
     """
     starts = [suites.to_states(suites.fair(args.validation_size, args.validation_seed, config=config))]
     if args.validation_grid:
-        grid = np.array([(d, 0.0, k * math.pi / 4, 0.0, 0.0, red_heading)
-                         for red_heading in (0.0, math.pi) for k in range(8)
-                         for d in (0.55, 0.65, 0.75, 0.85)])
+        grid = suites.to_states(suites.canonical(distances=(0.55, 0.65, 0.75, 0.85)))
         blue_fires, red_fires = kernel.can_fire(grid, config)
         starts.append(grid[~(blue_fires | red_fires)])
     return np.concatenate(starts)
@@ -844,6 +841,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     blue_obs, red_obs = kernel.observe(state)
     margin_configs = training_margin_configs(cfg, args.margin_angle, args.margin_range)
 
+    if snapshot_dir is not None:
+        snapshot_dir = Path(snapshot_dir)
+        snapshot_dir.mkdir(parents=True, exist_ok=True)
     warm_up_seconds = warm_up(args, cfg)
 
     log, best, best_network = [], None, copy.deepcopy(eval_network)
@@ -948,8 +948,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                    "test_wins": test["wins"], "test_win_rate": test["win_rate"],
                    "test_mean_steps": test["mean_steps"], "test_lost": test["lost"]}
             if snapshot_dir is not None:
-                Path(snapshot_dir).mkdir(parents=True, exist_ok=True)
-                save_checkpoint(Path(snapshot_dir) / f"step_{steps:07d}.pt", eval_network, eval=row)
+                save_checkpoint(snapshot_dir / f"step_{steps:07d}.pt", eval_network, eval=row)
             val_key = selection_key(val)
             row["selected"] = best is None or val_key > best["_key"]
             if row["selected"]:
