@@ -263,6 +263,10 @@ def test_munchausen_hl_gauss_and_fourier_settings_are_checked_by_name():
                          ({"value_bins": 1}, "value_bins"), ({"fourier_features": -2}, "fourier_features")):
         with pytest.raises(ValueError, match=name):
             dqn.train(dqn.Args(total_steps=64, num_games=8, **fields))
+    with pytest.raises(ValueError, match="step_reward.*nan"):
+        dqn.train(dqn.Args(total_steps=64, num_games=8, step_reward=math.nan))
+    with pytest.raises(ValueError, match="return_bound.*step_reward=-0.02"):
+        dqn.train(dqn.Args(total_steps=64, num_games=8, return_bound=True, step_reward=-0.02))
     with pytest.raises(ValueError, match="return_bound.*jitter_position=0.003"):
         dqn.train(dqn.Args(total_steps=64, num_games=8, return_bound=True, jitter_position=0.003))
 
@@ -462,7 +466,7 @@ def test_paper_mode_is_the_companion_dqn_and_none_of_the_recipes_levers():
     assert not (a.mirror or a.prioritized or a.dueling or a.eval_ema or a.axis_starts
                 or a.margin_angle or a.margin_range or a.jitter_position or a.advantage_alpha
                 or a.munchausen_alpha or a.value_bins or a.fourier_features or a.symmetric
-                or a.return_bound)
+                or a.return_bound or a.step_reward)
     assert a.ensemble == 1
     assert dqn.Args().loss_reward < 0 and dqn.paper_args(seed=3).seed == 3
 
@@ -471,6 +475,7 @@ def test_rewards_paper_and_zero_sum():
     o = np.array([kernel.Outcome.BLUE_WIN, kernel.Outcome.RED_WIN, kernel.Outcome.DRAW, 0], np.int8)
     np.testing.assert_array_equal(dqn.blue_rewards(o), [1, 0, 0, 0])
     np.testing.assert_array_equal(dqn.blue_rewards(o, -1.0), [1, -1, 0, 0])
+    np.testing.assert_allclose(dqn.blue_rewards(o, -0.5, -0.02), [0.98, -0.52, -0.02, -0.02], rtol=1e-6)
 
 
 def test_signed_bearing_puts_dead_astern_on_reds_clockwise_side():

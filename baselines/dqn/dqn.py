@@ -70,6 +70,8 @@ class Args:
     """L2 weight decay of Adam (the paper: 1e-5)"""
     loss_reward: float = -0.5
     """blue's training reward when red wins (the paper: 0; the zero-sum scheme of the spec: -1); below 0, a sure win is worth more than a faster, riskier one"""
+    step_reward: float = 0.0
+    """training only: added to blue's reward at every step (below 0: a price on each step, on top of the discount's)"""
     gamma: float = 0.9
     """discount factor; with a terminal-only reward, Q(s, a) ~ gamma ** (steps to win - 1)"""
     n_step: int = 3
@@ -170,7 +172,7 @@ def paper_args(**overrides) -> Args:
     base = dict(
         num_games=1, features="raw", hidden=(64, 64, 64, 64), dueling=False,
         learning_rate=1e-4, lr_final_fraction=1.0, weight_decay=1e-5, loss_reward=0.0,
-        gamma=0.99, n_step=1,
+        step_reward=0.0, gamma=0.99, n_step=1,
         double_q=False, loss="huber", buffer_size=100_000, batch_size=32, train_frequency=1,
         learning_starts=10_000, tau=1.0, target_sync_every=1000, start_epsilon=1.0,
         end_epsilon=0.02, exploration_steps=100_000, eval_ema=0.0, eval_every=25_000,
@@ -618,11 +620,12 @@ def training_margin_configs(config: EngagementConfig, angle: float, distance: fl
     return blue, red
 
 
-def blue_rewards(outcome: np.ndarray, loss_reward: float = 0.0) -> np.ndarray:
-    """Blue's terminal reward per game from the kernel's outcomes: 1 for a blue win,
-    ``loss_reward`` for a red win (0: the paper's scheme; -1: zero-sum), 0 otherwise."""
+def blue_rewards(outcome: np.ndarray, loss_reward: float = 0.0, step_reward: float = 0.0) -> np.ndarray:
+    """Blue's reward per game for the step that ended in the kernel's ``outcome``: 1 for a blue
+    win, ``loss_reward`` for a red win (0: the paper's scheme; -1: zero-sum), 0 otherwise, plus
+    ``step_reward`` at every step, the last included."""
     won = outcome == kernel.Outcome.BLUE_WIN
-    return np.where(outcome == kernel.Outcome.RED_WIN, loss_reward, won).astype(np.float32)
+    return (np.where(outcome == kernel.Outcome.RED_WIN, loss_reward, won) + step_reward).astype(np.float32)
 
 
 # ===================================================================== schedules, loss, target
@@ -811,6 +814,11 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         raise ValueError(f"value_sigma must be finite and > 0, got {args.value_sigma!r}")
     if args.fourier_features < 0:
         raise ValueError(f"fourier_features must be >= 0, got {args.fourier_features!r}")
+    if not math.isfinite(args.step_reward):
+        raise ValueError(f"step_reward must be finite, got {args.step_reward!r}")
+    if args.return_bound and args.step_reward != 0:
+        raise ValueError("return_bound takes the reward at the end only: it cannot be used with "
+                         f"step_reward={args.step_reward!r}")
     if args.return_bound and (args.jitter_position > 0 or args.jitter_heading > 0):
         raise ValueError("return_bound needs deterministic training games: it cannot be used with "
                          f"jitter_position={args.jitter_position!r}, jitter_heading={args.jitter_heading!r}")
@@ -877,7 +885,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         terminated = (outcome == kernel.Outcome.BLUE_WIN) | (outcome == kernel.Outcome.RED_WIN)
         truncated = outcome == kernel.Outcome.DRAW
         won = outcome == kernel.Outcome.BLUE_WIN
-        rewards = blue_rewards(outcome, args.loss_reward)
+        rewards = blue_rewards(outcome, args.loss_reward, args.step_reward)
         batch = collector.push(obs, actions, rewards, blue_obs, terminated, truncated)
         added = buffer.add(*batch)
         if bounds is not None:
