@@ -9,6 +9,13 @@ the trainer selects its checkpoint on its validation suite only.
 
     python benchmarks/dqn_training.py --seeds 0 1 2 3 4 --budget-seconds 300
     python benchmarks/dqn_training.py --seeds 0 --paper --budget-seconds 600
+    python benchmarks/dqn_training.py --logs runs/m10/sp2_s*     # the same figures from finished runs
+
+``--logs DIR...`` trains nothing: it reads the ``log.csv`` and ``args.json`` of finished
+``gs-marl train dqn`` runs (the step-budgeted protocol of docs/dqn.md) and prints, per run, the
+first 80/80, the first 80/80 at <= 12, how many later evaluations held and the cases lost at the
+others; then, per recipe (the runs' ``dqn.Args`` less the seed), how many seeds held every later
+evaluation and the share of later evaluations below 80/80.
 
 The clock starts after the optimiser is built (its first construction imports torch._dynamo,
 about 4 s once per process) and after ``dqn.warm_up`` (reported as ``warm_up_s``).
@@ -20,6 +27,8 @@ training process (``time.process_time``) are recorded beside them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import math
 import os
 import sys
@@ -42,6 +51,55 @@ TARGET_STEPS_TO_WIN = 12.0
 def first(frame: pd.DataFrame, mask) -> pd.Series | None:
     hits = frame[mask]
     return None if hits.empty else hits.iloc[0]
+
+
+def milestones(log: pd.DataFrame) -> dict:
+    """From an evaluation log (``steps``, ``test_wins``, ``test_mean_steps``, ``test_lost``): the
+    first evaluation at 80/80, the first at 80/80 with a mean of at most 12 steps to win, and of
+    the evaluations from that one on, how many there are, how many score 80/80 and the cases
+    lost at the others."""
+    full = log["test_wins"] == 80
+    f80 = first(log, full)
+    f12 = first(log, full & (log["test_mean_steps"] <= TARGET_STEPS_TO_WIN))
+    out = {"f80": f80, "f12": f12, "later": 0, "later_80": 0, "dips": ""}
+    if f12 is not None:
+        later = log[log["steps"] >= f12["steps"]]
+        lost = later.loc[later["test_wins"] < 80, "test_lost"] if "test_lost" in later else []
+        out.update(later=len(later), later_80=int((later["test_wins"] == 80).sum()),
+                   dips=" | ".join(str(x) for x in lost))
+    return out
+
+
+def recipe_label(args: dict) -> str:
+    """The fields of a run's ``args.json`` that differ from ``dqn.Args()``, the seed left out."""
+    base = dataclasses.asdict(dqn.Args())
+    diff = [f"{k}={v}" for k, v in args.items()
+            if k != "seed" and k in base and v != (list(base[k]) if isinstance(base[k], tuple) else base[k])]
+    return " ".join(diff) or "defaults"
+
+
+def summarise_logs(dirs) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Per run and per recipe, the held figures of finished ``gs-marl train dqn`` runs."""
+    runs = []
+    for d in map(Path, dirs):
+        if not (d / "log.csv").is_file() or not (d / "args.json").is_file():
+            raise FileNotFoundError(f"--logs: {d} has no log.csv and args.json (a finished gs-marl train dqn run)")
+        args = json.loads((d / "args.json").read_text())
+        m = milestones(pd.read_csv(d / "log.csv", dtype={"test_lost": str}))
+        runs.append({"run": str(d), "recipe": recipe_label(args), "seed": args["seed"],
+                     "steps_to_80": m["f80"]["steps"] if m["f80"] is not None else math.nan,
+                     "steps_to_80_at12": m["f12"]["steps"] if m["f12"] is not None else math.nan,
+                     "held": f"{m['later_80']}/{m['later']}" if m["f12"] is not None else "-",
+                     "held_all": m["f12"] is not None and m["later_80"] == m["later"],
+                     "later": m["later"], "below_80": m["later"] - m["later_80"],
+                     "cases_lost_after_12": m["dips"] or "-"})
+    runs = pd.DataFrame(runs)
+    recipes = runs.groupby("recipe", sort=False).agg(
+        seeds=("seed", "size"), seeds_held=("held_all", "sum"),
+        median_steps_to_80=("steps_to_80", "median"), median_steps_to_80_at12=("steps_to_80_at12", "median"),
+        later=("later", "sum"), below_80=("below_80", "sum")).reset_index()
+    recipes["share_below_80"] = recipes["below_80"] / recipes["later"]
+    return runs, recipes
 
 
 def score(net, starts, cfg) -> dict:
@@ -68,15 +126,9 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     load_after = os.getloadavg()[0]
     log = pd.DataFrame(result["log"])
     log.insert(0, "seed", seed)
-    full = log["test_wins"] == 80
-    f80 = first(log, full)
-    f12 = first(log, full & (log["test_mean_steps"] <= TARGET_STEPS_TO_WIN))
-    held, dips = math.nan, ""
-    if f12 is not None:
-        later = log[log["steps"] >= f12["steps"]]
-        held = float((later["test_wins"] == 80).mean())
-        lost = later.loc[later["test_wins"] < 80, "test_lost"] if "test_lost" in later else []
-        dips = " | ".join(str(x) for x in lost)
+    m = milestones(log)
+    f80, f12, dips = m["f80"], m["f12"], m["dips"]
+    held = m["later_80"] / m["later"] if f12 is not None else math.nan
     cfg = make_config(ns.preset)
     canon = suites.to_states(suites.canonical())
     fair = suites.to_states(suites.fair(1000, ns.fair_seed, config=cfg))
@@ -115,7 +167,18 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override one dqn.Args field (repeatable), e.g. --set axis_starts=0.05")
     p.add_argument("--out", default="runs/bench_dqn", help="folder for summary.csv and evals.csv")
+    p.add_argument("--logs", nargs="+", metavar="DIR", help="train nothing: summarise finished gs-marl train dqn runs")
     ns = p.parse_args(argv)
+    if ns.logs:
+        try:
+            runs, recipes = summarise_logs(ns.logs)
+        except FileNotFoundError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(runs.drop(columns=["held_all", "later", "below_80"]).to_string(index=False))
+        print()
+        print(recipes.to_string(index=False, float_format=lambda x: f"{x:,.3f}" if x < 1 else f"{x:,.0f}"))
+        return 0
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
     rows, logs = [], []

@@ -3,7 +3,9 @@
 The baselines are reached by path (the package never imports ``baselines``).
 """
 
+import dataclasses
 import importlib.util
+import json
 import math
 import sys
 import tomllib
@@ -617,3 +619,39 @@ def test_snapshots_keep_the_evaluated_network_of_every_evaluation(tmp_path):
     # each snapshot plays the canonical suite as it did at its evaluation
     for f, row in zip(files, res["log"]):
         assert canonical_wins(dqn.GreedyPolicy(dqn.load_q_network(f)))[0] == row["test_wins"]
+
+
+def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, capsys):
+    # benchmarks/dqn_training.py --logs: the issue's held goal, counted from runs' log.csv
+    spec = importlib.util.spec_from_file_location("_dqn_training", ROOT / "benchmarks" / "dqn_training.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    logs = {  # (test wins, mean steps to win, cases lost) at each evaluation
+        ("a", 0): [(70, 14.0, "1"), (80, 12.5, ""), (80, 11.9, ""), (80, 11.5, "")],
+        ("a", 1): [(80, 13.0, ""), (80, 12.0, ""), (79, 11.8, "43"), (80, 11.6, ""), (78, 11.7, "42 43")],
+        ("a", 2): [(79, 12.4, "80"), (79, 12.2, "80")],
+        ("b", 0): [(80, 11.0, ""), (80, 11.1, "")],
+    }
+    dirs = []
+    for (recipe, seed), evals in logs.items():
+        d = tmp_path / f"{recipe}_s{seed}"
+        d.mkdir()
+        args = dqn.Args(seed=seed, total_steps=470_000, step_reward=-0.02 if recipe == "b" else 0.0)
+        (d / "args.json").write_text(json.dumps(dataclasses.asdict(args)))
+        pd.DataFrame({"steps": [8192 * (i + 1) for i in range(len(evals))],
+                      "test_wins": [w for w, _, _ in evals], "test_mean_steps": [m for _, m, _ in evals],
+                      "test_lost": [c for _, _, c in evals]}).to_csv(d / "log.csv", index=False)
+        dirs.append(str(d))
+    runs, recipes = bench.summarise_logs(dirs)
+    # from the first 80/80 at <= 12 on: seed 0 from its third evaluation, seed 1 from its second
+    assert list(runs["held"]) == ["2/2", "2/4", "-", "2/2"]
+    assert list(runs["steps_to_80"][[0, 1, 3]]) == [16384, 8192, 8192] and math.isnan(runs["steps_to_80"][2])
+    assert list(runs["steps_to_80_at12"][:2]) == [24576, 16384]
+    assert list(runs["cases_lost_after_12"]) == ["-", "43 | 42 43", "-", "-"]
+    assert list(recipes["recipe"]) == ["total_steps=470000", "total_steps=470000 step_reward=-0.02"]
+    assert list(recipes["seeds"]) == [3, 1] and list(recipes["seeds_held"]) == [1, 1]
+    assert list(recipes["later"]) == [6, 2] and list(recipes["below_80"]) == [2, 0]
+    assert bench.main(["--logs", *dirs]) == 0
+    assert "step_reward=-0.02" in capsys.readouterr().out
+    assert bench.main(["--logs", str(tmp_path)]) == 2
+    assert str(tmp_path) in capsys.readouterr().err
