@@ -468,7 +468,7 @@ def test_paper_mode_is_the_companion_dqn_and_none_of_the_recipes_levers():
     assert not (a.mirror or a.prioritized or a.dueling or a.eval_ema or a.axis_starts
                 or a.margin_angle or a.margin_range or a.jitter_position or a.advantage_alpha
                 or a.munchausen_alpha or a.value_bins or a.fourier_features or a.symmetric
-                or a.return_bound or a.step_reward)
+                or a.return_bound or a.step_reward or a.hard_starts)
     assert a.ensemble == 1
     assert dqn.Args().loss_reward < 0 and dqn.paper_args(seed=3).seed == 3
 
@@ -655,3 +655,54 @@ def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, caps
     assert "step_reward=-0.02" in capsys.readouterr().out
     assert bench.main(["--logs", str(tmp_path)]) == 2
     assert str(tmp_path) in capsys.readouterr().err
+
+
+def test_failure_replay_keeps_the_lost_starts_and_replays_them_on_their_line_of_sight():
+    from gs_marl.policies import PurePursuit
+    cfg = make_config("reference")
+    rng = np.random.default_rng(0)
+    hard = dqn.HardStarts(0.01, np.random.default_rng(1))
+    policy = PurePursuit(config=cfg)
+    probe = dqn.starts(rng, 400, cfg, 0.5)
+    lost = rollout.play(probe, policy, cfg).outcome != kernel.Outcome.BLUE_WIN
+    assert 0 < lost.sum() < 400
+    assert hard.refresh(policy, probe, cfg, capacity=10_000) == lost.sum()
+    np.testing.assert_array_equal(hard.pool, probe[lost])
+    # each refresh plays the kept starts again with the new probe, and keeps the latest lost
+    more = dqn.starts(rng, 50, cfg, 0.5)
+    more_lost = rollout.play(more, policy, cfg).outcome != kernel.Outcome.BLUE_WIN
+    hard.refresh(policy, more, cfg, capacity=int(lost.sum()))
+    np.testing.assert_array_equal(hard.pool, np.concatenate([probe[lost], more[more_lost]])[-int(lost.sum()):])
+    # under another policy, the kept starts it wins are dropped
+    winner = dqn.GreedyPolicy(dqn.QNetwork("signed", (8,)))
+    kept = rollout.play(hard.pool, winner, cfg).outcome != kernel.Outcome.BLUE_WIN
+    before = hard.pool.copy()
+    hard.refresh(winner, more[:0], cfg, capacity=10_000)
+    np.testing.assert_array_equal(hard.pool, before[kept])
+    # a replayed start is a kept one with the range scaled along the line of sight
+    hard.pool = probe[lost]
+    drawn = hard.draw(2000)
+    rel, red = drawn[:, 0:2] - drawn[:, 3:5], drawn[:, 3:6]
+    src = np.array([np.flatnonzero((probe[lost][:, 3:6] == r).all(1))[0] for r in red])
+    rel0 = probe[lost][src, 0:2] - probe[lost][src, 3:5]
+    cross = rel[:, 0] * rel0[:, 1] - rel[:, 1] * rel0[:, 0]
+    np.testing.assert_allclose(cross, 0.0, atol=1e-12)  # the same line of sight
+    scale = np.linalg.norm(rel, axis=1) / np.linalg.norm(rel0, axis=1)
+    assert abs(scale.mean() - 1) < 0.002 and 0.008 < scale.std() < 0.012
+    np.testing.assert_array_equal(drawn[:, 2], probe[lost][src, 2])  # headings unchanged
+
+
+def test_failure_replay_is_logged_checked_by_name_and_deterministic():
+    small = dict(total_steps=2048, num_games=16, hidden=(16,), learning_starts=256, batch_size=32,
+                 exploration_steps=1024, eval_every=1024, validation_size=20, validation_grid=False,
+                 hard_starts=0.5, hard_probe=64, hard_pool=30)
+    a = dqn.train(dqn.Args(seed=2, **small))
+    b = dqn.train(dqn.Args(seed=2, **small))
+    assert [r["hard_pool"] for r in a["log"]] == [r["hard_pool"] for r in b["log"]]
+    assert all(0 <= r["hard_pool"] <= 30 and 0 <= r["probe_lost"] <= 64 for r in a["log"])
+    assert a["log"][0]["probe_lost"] > 0
+    for x, y in zip(a["final_network"].parameters(), b["final_network"].parameters()):
+        torch.testing.assert_close(x, y, rtol=0, atol=0)
+    for field, value in (("hard_starts", 1.5), ("hard_probe", 0), ("hard_pool", 0), ("hard_scale", -0.1)):
+        with pytest.raises(ValueError, match=f"{field}={value!r}" if field != "hard_starts" else "hard_starts"):
+            dqn.train(dqn.Args(**dict(small, **{field: value})))

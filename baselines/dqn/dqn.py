@@ -126,6 +126,14 @@ class Args:
     """prioritised replay: added to |TD error| so that no transition's priority is 0"""
     axis_starts: float = 0.0
     """share of training starts put exactly on red's axis, the canonical suite's form (red's heading uniform, blue dead ahead or dead astern at U(0.3, 1.0) m, blue's heading uniform); 0: the paper's starts only"""
+    hard_starts: float = 0.0
+    """share of training restarts drawn from the starts the evaluated network lost at recent evaluations (failure replay); 0: off"""
+    hard_probe: int = 2048
+    """failure replay: training starts (half of them on red's axis) played greedily at each evaluation to find losses"""
+    hard_pool: int = 4096
+    """failure replay: at most this many lost starts are kept (the latest)"""
+    hard_scale: float = 0.005
+    """failure replay: std of the random relative change of the range when a kept start is replayed (the line of sight stays)"""
     jitter_position: float = 0.0
     """training only: std (m) of a Gaussian jitter of blue's position before each step, so that knife-edge lines (a win by a millimetre) are worth less than safe ones"""
     jitter_heading: float = 0.0
@@ -176,7 +184,8 @@ def paper_args(**overrides) -> Args:
         double_q=False, loss="huber", buffer_size=100_000, batch_size=32, train_frequency=1,
         learning_starts=10_000, tau=1.0, target_sync_every=1000, start_epsilon=1.0,
         end_epsilon=0.02, exploration_steps=100_000, eval_ema=0.0, eval_every=25_000,
-        mirror=False, symmetric=False, return_bound=False, ensemble=1, stop_at_test=True)
+        mirror=False, symmetric=False, return_bound=False, ensemble=1, hard_starts=0.0,
+        stop_at_test=True)
     base.update(overrides)
     return Args(**base)
 
@@ -577,6 +586,36 @@ def starts(rng: np.random.Generator, n: int, config: EngagementConfig, axis_shar
     return out
 
 
+class HardStarts:
+    """Failure replay: the training starts the evaluated network lost when probed, replayed as
+    training starts (as in prioritised level replay, Jiang et al. 2021, with failure as the
+    score). At each evaluation the kept starts are played again and those now won are dropped,
+    so the pool holds the current failures. A replayed start has blue's range from red scaled by ``1 + N(0, scale)``, along the
+    line of sight, so a start on red's axis stays on it. The probes are drawn with
+    :func:`starts`; the canonical suite is never among them."""
+
+    def __init__(self, scale: float, rng: np.random.Generator):
+        self.scale, self.rng = scale, rng
+        self.pool = np.zeros((0, 6))
+
+    def __len__(self) -> int:
+        return len(self.pool)
+
+    def refresh(self, policy, probe: np.ndarray, config: EngagementConfig, capacity: int) -> int:
+        """Play the kept starts and the ``probe`` with ``policy``; keep those it does not win (at
+        most ``capacity``, the latest); return how many of the probe it did not win."""
+        states = np.concatenate([self.pool, probe])
+        lost = rollout.play(states, policy, config).outcome != kernel.Outcome.BLUE_WIN
+        self.pool = states[lost][-capacity:]
+        return int(lost[len(states) - len(probe):].sum())
+
+    def draw(self, k: int) -> np.ndarray:
+        out = self.pool[self.rng.integers(0, len(self.pool), k)].copy()
+        rel = out[:, 0:2] - out[:, 3:5]
+        out[:, 0:2] = out[:, 3:5] + rel * (1.0 + self.rng.normal(0.0, self.scale, (k, 1)))
+        return out
+
+
 def off_the_tail(obs: np.ndarray) -> np.ndarray:
     """Rows whose blue is not dead astern of red (bearing within SIGNED_BEARING_TOLERANCE of
     +-pi): there the reversal tie-break makes red turn clockwise on both sides, so the mirror
@@ -819,6 +858,11 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     if args.return_bound and args.step_reward != 0:
         raise ValueError("return_bound takes the reward at the end only: it cannot be used with "
                          f"step_reward={args.step_reward!r}")
+    if not 0.0 <= args.hard_starts <= 1.0:
+        raise ValueError(f"hard_starts must be in [0, 1], got {args.hard_starts!r}")
+    if args.hard_starts > 0 and (args.hard_probe < 1 or args.hard_pool < 1 or not args.hard_scale >= 0):
+        raise ValueError(f"failure replay needs hard_probe >= 1, hard_pool >= 1 and hard_scale >= 0, got "
+                         f"hard_probe={args.hard_probe!r}, hard_pool={args.hard_pool!r}, hard_scale={args.hard_scale!r}")
     if args.return_bound and (args.jitter_position > 0 or args.jitter_heading > 0):
         raise ValueError("return_bound needs deterministic training games: it cannot be used with "
                          f"jitter_position={args.jitter_position!r}, jitter_heading={args.jitter_heading!r}")
@@ -848,6 +892,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     outcome = np.zeros(n, np.int8)
     blue_obs, red_obs = kernel.observe(state)
     margin_configs = training_margin_configs(cfg, args.margin_angle, args.margin_range)
+    # failure replay draws from its own generator: the other draws are those of a run without it
+    hard = (HardStarts(args.hard_scale, np.random.default_rng([args.seed, 1]))
+            if args.hard_starts > 0 else None)
 
     if snapshot_dir is not None:
         snapshot_dir = Path(snapshot_dir)
@@ -907,6 +954,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
             wins += int(won[done].sum())
             recent = (recent + won[done].astype(float).tolist())[-500:]
             state[done] = starts(rng, done.size, cfg, args.axis_starts)
+            if hard is not None and len(hard):
+                replay = done[hard.rng.random(done.size) < args.hard_starts]
+                state[replay] = hard.draw(replay.size)
             t[done] = 0
             outcome[done] = 0
             blue_obs, red_obs = kernel.observe(state)
@@ -955,6 +1005,10 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                    "val_win_rate": val["win_rate"], "val_mean_steps": val["mean_steps"],
                    "test_wins": test["wins"], "test_win_rate": test["win_rate"],
                    "test_mean_steps": test["mean_steps"], "test_lost": test["lost"]}
+            if hard is not None:
+                new_lost = hard.refresh(GreedyPolicy(eval_network), starts(hard.rng, args.hard_probe, cfg, 0.5),
+                                        cfg, args.hard_pool)
+                row.update(probe_lost=new_lost, hard_pool=len(hard))
             if snapshot_dir is not None:
                 save_checkpoint(snapshot_dir / f"step_{steps:07d}.pt", eval_network, eval=row)
             val_key = selection_key(val)
