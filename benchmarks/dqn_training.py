@@ -57,7 +57,7 @@ def milestones(log: pd.DataFrame) -> dict:
     """From an evaluation log (``steps``, ``test_wins``, ``test_mean_steps``, ``test_lost``): the
     first evaluation at 80/80, the first at 80/80 with a mean of at most 12 steps to win, and of
     the evaluations from that one on, how many there are, how many score 80/80 and the cases
-    lost at the others."""
+    lost at the others (each set of cases once, with its count)."""
     full = log["test_wins"] == 80
     f80 = first(log, full)
     f12 = first(log, full & (log["test_mean_steps"] <= TARGET_STEPS_TO_WIN))
@@ -65,8 +65,9 @@ def milestones(log: pd.DataFrame) -> dict:
     if f12 is not None:
         later = log[log["steps"] >= f12["steps"]]
         lost = later.loc[later["test_wins"] < 80, "test_lost"] if "test_lost" in later else []
+        counts = pd.Series([str(x) for x in lost], dtype=object).value_counts(sort=False)
         out.update(later=len(later), later_80=int((later["test_wins"] == 80).sum()),
-                   dips=" | ".join(str(x) for x in lost))
+                   dips=" | ".join(c if n == 1 else f"{c} (x{n})" for c, n in counts.items()))
     return out
 
 

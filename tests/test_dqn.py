@@ -630,6 +630,7 @@ def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, caps
         ("a", 0): [(70, 14.0, "1"), (80, 12.5, ""), (80, 11.9, ""), (80, 11.5, "")],
         ("a", 1): [(80, 13.0, ""), (80, 12.0, ""), (79, 11.8, "43"), (80, 11.6, ""), (78, 11.7, "42 43")],
         ("a", 2): [(79, 12.4, "80"), (79, 12.2, "80")],
+        ("a", 3): [(80, 11.0, ""), (79, 11.0, "43"), (78, 11.0, "1 43"), (79, 11.0, "43")],
         ("b", 0): [(80, 11.0, ""), (80, 11.1, "")],
     }
     dirs = []
@@ -644,13 +645,14 @@ def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, caps
         dirs.append(str(d))
     runs, recipes = bench.summarise_logs(dirs)
     # from the first 80/80 at <= 12 on: seed 0 from its third evaluation, seed 1 from its second
-    assert list(runs["held"]) == ["2/2", "2/4", "-", "2/2"]
-    assert list(runs["steps_to_80"][[0, 1, 3]]) == [16384, 8192, 8192] and math.isnan(runs["steps_to_80"][2])
+    assert list(runs["held"]) == ["2/2", "2/4", "-", "1/4", "2/2"]
+    assert list(runs["steps_to_80"][[0, 1, 3, 4]]) == [16384, 8192, 8192, 8192]
+    assert math.isnan(runs["steps_to_80"][2])
     assert list(runs["steps_to_80_at12"][:2]) == [24576, 16384]
-    assert list(runs["cases_lost_after_12"]) == ["-", "43 | 42 43", "-", "-"]
+    assert list(runs["cases_lost_after_12"]) == ["-", "43 | 42 43", "-", "43 (x2) | 1 43", "-"]
     assert list(recipes["recipe"]) == ["total_steps=470000", "total_steps=470000 step_reward=-0.02"]
-    assert list(recipes["seeds"]) == [3, 1] and list(recipes["seeds_held"]) == [1, 1]
-    assert list(recipes["later"]) == [6, 2] and list(recipes["below_80"]) == [2, 0]
+    assert list(recipes["seeds"]) == [4, 1] and list(recipes["seeds_held"]) == [1, 1]
+    assert list(recipes["later"]) == [10, 2] and list(recipes["below_80"]) == [5, 0]
     assert bench.main(["--logs", *dirs]) == 0
     assert "step_reward=-0.02" in capsys.readouterr().out
     assert bench.main(["--logs", str(tmp_path)]) == 2
