@@ -11,6 +11,8 @@ What this trainer uses that the paper's did not:
   ``gs_marl.kernel.step_actions_inplace`` (red plays the greedy shooter inside the kernel),
   and finished games are restarted from ``gs_marl.suites.training_starts`` here;
 * batched evaluation: a whole suite is one ``gs_marl.rollout.play`` call;
+* failure replay (:class:`HardStarts`): at each evaluation the evaluated network plays a probe
+  of fresh training starts, and a share of the training restarts replays the ones it lost;
 * model selection on a *validation* suite, ``suites.fair(validation_size, validation_seed)``;
   the canonical 80 cases are the test, scored at every evaluation for the log and never
   used to choose a checkpoint (the paper's protocol, testing every 25k steps on the 80
@@ -126,8 +128,8 @@ class Args:
     """prioritised replay: added to |TD error| so that no transition's priority is 0"""
     axis_starts: float = 0.0
     """share of training starts put exactly on red's axis, the canonical suite's form (red's heading uniform, blue dead ahead or dead astern at U(0.3, 1.0) m, blue's heading uniform); 0: the paper's starts only"""
-    hard_starts: float = 0.0
-    """share of training restarts drawn from the starts the evaluated network lost at recent evaluations (failure replay); 0: off"""
+    hard_starts: float = 0.1
+    """failure replay: share of training restarts drawn from the starts the evaluated network did not win at the last evaluation; 0: off"""
     hard_probe: int = 2048
     """failure replay: training starts (half of them on red's axis) played greedily at each evaluation to find losses"""
     hard_pool: int = 4096
@@ -590,9 +592,9 @@ class HardStarts:
     """Failure replay: the training starts the evaluated network lost when probed, replayed as
     training starts (as in prioritised level replay, Jiang et al. 2021, with failure as the
     score). At each evaluation the kept starts are played again and those now won are dropped,
-    so the pool holds the current failures. A replayed start has blue's range from red scaled by ``1 + N(0, scale)``, along the
-    line of sight, so a start on red's axis stays on it. The probes are drawn with
-    :func:`starts`; the canonical suite is never among them."""
+    so the pool holds the current failures. A replayed start has blue's range from red scaled
+    by ``1 + N(0, scale)``, along the line of sight, so a start on red's axis stays on it. The
+    probes are drawn with :func:`starts`; the canonical suite is never among them."""
 
     def __init__(self, scale: float, rng: np.random.Generator):
         self.scale, self.rng = scale, rng
