@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines" / "dqn"))
 import dqn  # noqa: E402
 
-from gs_marl import kernel, rollout, suites, training  # noqa: E402
+from gs_marl import suites, training  # noqa: E402
 from gs_marl.config import make_config  # noqa: E402
 
 TARGET_STEPS_TO_WIN = 12.0
@@ -64,8 +64,8 @@ def milestones(log: pd.DataFrame) -> dict:
     out = {"f80": f80, "f12": f12, "later": 0, "later_80": 0, "dips": ""}
     if f12 is not None:
         later = log[log["steps"] >= f12["steps"]]
-        lost = later.loc[later["test_wins"] < 80, "test_lost"] if "test_lost" in later else []
-        counts = pd.Series([str(x) for x in lost], dtype=object).value_counts(sort=False)
+        lost = later.loc[later["test_wins"] < 80, "test_lost"].astype(str)
+        counts = lost.value_counts(sort=False)
         out.update(later=len(later), later_80=int((later["test_wins"] == 80).sum()),
                    dips=" | ".join(c if n == 1 else f"{c} (x{n})" for c, n in counts.items()))
     return out
@@ -103,13 +103,6 @@ def summarise_logs(dirs) -> tuple[pd.DataFrame, pd.DataFrame]:
     return runs, recipes
 
 
-def score(net, starts, cfg) -> dict:
-    out = rollout.play(starts, dqn.GreedyPolicy(net), cfg)
-    win = out.outcome == kernel.Outcome.BLUE_WIN
-    return {"wins": int(win.sum()), "n": int(win.size),
-            "mean_steps": float(out.steps[win].mean()) if win.any() else math.nan}
-
-
 def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     overrides = dict(seed=seed, preset=ns.preset, budget_seconds=ns.budget_seconds,
                      total_steps=ns.steps or 10**9)
@@ -133,9 +126,9 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     cfg = make_config(ns.preset)
     canon = suites.to_states(suites.canonical())
     fair = suites.to_states(suites.fair(1000, ns.fair_seed, config=cfg))
-    final_c = score(result["final_network"], canon, cfg)
-    best_c = score(result["best_network"], canon, cfg)
-    best_f = score(result["best_network"], fair, cfg)
+    final_c = dqn.evaluate(result["final_network"], canon, cfg)
+    best_c = dqn.evaluate(result["best_network"], canon, cfg)
+    best_f = dqn.evaluate(result["best_network"], fair, cfg)
     row = {
         "seed": seed, "overrides": " ".join(ns.set) or "-", "mode": "paper" if ns.paper else "default", "preset": ns.preset,
         "s_to_80": f80["seconds"] if f80 is not None else math.nan,
@@ -149,7 +142,7 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
         "warm_up_s": result.get("warm_up_seconds", math.nan),
         "final_test": f"{final_c['wins']}/80 @ {final_c['mean_steps']:.2f}",
         "selected_test": f"{best_c['wins']}/80 @ {best_c['mean_steps']:.2f}",
-        "selected_fair1000": best_f["wins"] / best_f["n"],
+        "selected_fair1000": best_f["win_rate"],
         "selected_at_step": result["best"].get("steps"),
         "load_before": load_before, "load_after": load_after,
     }
