@@ -72,10 +72,14 @@ def milestones(log: pd.DataFrame) -> dict:
 
 
 def recipe_label(args: dict) -> str:
-    """The fields of a run's ``args.json`` that differ from ``dqn.Args()``, the seed left out."""
+    """The fields of a run's ``args.json`` that differ from ``dqn.Args()``, the seed left out;
+    fields the run predates (absent from its ``args.json``) are named after ``predates``."""
     base = dataclasses.asdict(dqn.Args())
     diff = [f"{k}={v}" for k, v in args.items()
             if k != "seed" and k in base and v != (list(base[k]) if isinstance(base[k], tuple) else base[k])]
+    missing = [k for k in base if k not in args]
+    if missing:
+        diff.append("predates " + ",".join(missing))
     return " ".join(diff) or "defaults"
 
 

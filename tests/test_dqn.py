@@ -653,6 +653,9 @@ def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, caps
     assert list(recipes["recipe"]) == ["total_steps=470000", "total_steps=470000 step_reward=-0.02"]
     assert list(recipes["seeds"]) == [4, 1] and list(recipes["seeds_held"]) == [1, 1]
     assert list(recipes["later"]) == [10, 2] and list(recipes["below_80"]) == [5, 0]
+    old = json.loads(json.dumps(dataclasses.asdict(dqn.Args(seed=0))))  # as args.json holds it
+    del old["hard_starts"], old["step_reward"]  # a run from before these fields existed
+    assert bench.recipe_label(old) == "predates step_reward,hard_starts"
     assert bench.main(["--logs", *dirs]) == 0
     assert "step_reward=-0.02" in capsys.readouterr().out
     assert bench.main(["--logs", str(tmp_path)]) == 2
