@@ -21,12 +21,16 @@ The clock starts after the optimiser is built (its first construction imports to
 about 4 s once per process) and after ``dqn.warm_up`` (reported as ``warm_up_s``).
 The machine's load (``os.getloadavg``) is recorded before and after every run: on a
 shared machine wall-clock figures are inflated by other work; the CPU seconds of the
-training process (``time.process_time``) are recorded beside them.
+training process (``time.process_time``) are recorded beside them. So is the machine's
+speed just before each run (``update_ms``, :func:`update_ms`): the milliseconds one gradient
+update of the run's own network takes, on a replay of random transitions. An update is most
+of a training step's cost, so seconds measured on days when it differs scale with it.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import json
 import math
@@ -37,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines" / "dqn"))
@@ -107,6 +112,45 @@ def summarise_logs(dirs) -> tuple[pd.DataFrame, pd.DataFrame]:
     return runs, recipes
 
 
+def update_ms(args, updates: int = 300, warm: int = 30) -> float:
+    """Milliseconds per gradient update of ``args``'s network and loss (batch, double DQN,
+    Adam, the target's and the evaluated weights' updates) on a uniform replay of random
+    transitions, with ``args.torch_threads`` threads: the machine's speed now, for this recipe.
+    Its draws come from its own generators: the global RNGs are left as they were."""
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        torch.set_num_threads(args.torch_threads)
+        q = dqn.make_q_network(args.ensemble, kind=args.features, hidden=args.hidden,
+                               dueling=args.dueling, value_bins=args.value_bins,
+                               value_min=args.value_min, value_max=args.value_max,
+                               fourier_features=args.fourier_features,
+                               fourier_scale=args.fourier_scale, symmetric=args.symmetric)
+        target, shown = copy.deepcopy(q), copy.deepcopy(q)
+        optimizer = torch.optim.Adam(q.parameters(), lr=args.learning_rate, weight_decay=args.weight_decay)
+        rng = np.random.default_rng(0)
+        n = 20_000
+        buffer = dqn.ReplayBuffer(n)
+        obs = rng.uniform(-1.0, 1.0, (n, 3)).astype(np.float32)
+        buffer.add(obs, rng.integers(0, 10, n), rng.normal(0.0, 0.1, n).astype(np.float32),
+                   rng.uniform(-1.0, 1.0, (n, 3)).astype(np.float32),
+                   np.full(n, args.gamma ** args.n_step, np.float32))
+        munchausen = ((args.munchausen_alpha, args.munchausen_tau, args.munchausen_clip)
+                      if args.munchausen_alpha > 0 else None)
+        for i in range(warm + updates):
+            if i == warm:
+                start = time.perf_counter()
+            loss = dqn.td_loss(q, target, buffer.sample(args.batch_size, rng), args.double_q, args.loss,
+                               args.advantage_alpha, munchausen=munchausen, value_sigma=args.value_sigma)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            if (i + 1) % args.target_sync_every == 0:
+                dqn.soft_update(target, q, args.tau)
+            if args.eval_ema > 0:
+                dqn.soft_update(shown, q, args.eval_ema)
+        return 1000.0 * (time.perf_counter() - start) / updates
+
+
 def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     overrides = dict(seed=seed, preset=ns.preset, budget_seconds=ns.budget_seconds,
                      total_steps=ns.steps or 10**9)
@@ -117,6 +161,7 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
         args = dqn.paper_args(stop_at_test=False, **overrides)
     else:
         args = dqn.Args(**overrides)
+    speed = update_ms(args)
     load_before = os.getloadavg()[0]
     wall = time.perf_counter()
     result = dqn.train(args)
@@ -148,7 +193,7 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
         "selected_test": f"{best_c['wins']}/80 @ {best_c['mean_steps']:.2f}",
         "selected_fair1000": best_f["win_rate"],
         "selected_at_step": result["best"].get("steps"),
-        "load_before": load_before, "load_after": load_after,
+        "load_before": load_before, "load_after": load_after, "update_ms": speed,
     }
     return row, log
 
@@ -195,7 +240,8 @@ def main(argv=None) -> int:
           f"median s to 80/80 @<=12: {summary['s_to_80_at12'].median():.1f} (CPU s {summary['cpu_s_to_80_at12'].median():.1f})  "
           f"seeds reaching 80/80: {summary['s_to_80'].notna().sum()}/{len(summary)}  "
           f"@<=12: {summary['s_to_80_at12'].notna().sum()}/{len(summary)}  "
-          f"min held: {summary['held_after_12'].min():.3f}")
+          f"min held: {summary['held_after_12'].min():.3f}  "
+          f"ms per update before each run: {summary['update_ms'].min():.2f}-{summary['update_ms'].max():.2f}")
     print("canonical score at every evaluation (test_wins @ test_mean_steps), by seed:")
     for seed, log in zip(ns.seeds, logs):
         cells = [f"{int(w)}@{m:.1f}" for w, m in zip(log["test_wins"], log["test_mean_steps"])]

@@ -621,11 +621,27 @@ def test_snapshots_keep_the_evaluated_network_of_every_evaluation(tmp_path):
         assert canonical_wins(dqn.GreedyPolicy(dqn.load_q_network(f)))[0] == row["test_wins"]
 
 
-def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, capsys):
-    # benchmarks/dqn_training.py --logs: the issue's held goal, counted from runs' log.csv
+def _training_benchmark():
     spec = importlib.util.spec_from_file_location("_dqn_training", ROOT / "benchmarks" / "dqn_training.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    return bench
+
+
+def test_training_benchmark_times_an_update_without_touching_the_seeded_rngs():
+    # benchmarks/dqn_training.py records the machine's speed (ms per update) before each run
+    bench = _training_benchmark()
+    state, np_state = torch.get_rng_state(), np.random.get_state()
+    for args in (dqn.Args(batch_size=32), dqn.paper_args(batch_size=32)):
+        ms = bench.update_ms(args, updates=3, warm=1)
+        assert math.isfinite(ms) and ms > 0
+    assert torch.equal(torch.get_rng_state(), state)
+    assert np.array_equal(np.random.get_state()[1], np_state[1])
+
+
+def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, capsys):
+    # benchmarks/dqn_training.py --logs: the issue's held goal, counted from runs' log.csv
+    bench = _training_benchmark()
     logs = {  # (test wins, mean steps to win, cases lost) at each evaluation
         ("a", 0): [(70, 14.0, "1"), (80, 12.5, ""), (80, 11.9, ""), (80, 11.5, "")],
         ("a", 1): [(80, 13.0, ""), (80, 12.0, ""), (79, 11.8, "43"), (80, 11.6, ""), (78, 11.7, "42 43")],
