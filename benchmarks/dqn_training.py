@@ -126,7 +126,9 @@ def update_ms(args, updates: int = 300, warm: int = 30) -> float:
                                fourier_features=args.fourier_features,
                                fourier_scale=args.fourier_scale, symmetric=args.symmetric)
         target, shown = copy.deepcopy(q), copy.deepcopy(q)
-        optimizer = torch.optim.Adam(q.parameters(), lr=args.learning_rate, weight_decay=args.weight_decay)
+        optimizer = torch.optim.Adam(q.parameters(), lr=args.learning_rate, weight_decay=args.weight_decay,
+                                     foreach=True)
+        online, target_params, shown_params = (list(m.parameters()) for m in (q, target, shown))
         rng = np.random.default_rng(0)
         n = 20_000
         buffer = dqn.ReplayBuffer(n)
@@ -145,9 +147,9 @@ def update_ms(args, updates: int = 300, warm: int = 30) -> float:
             loss.backward()
             optimizer.step()
             if (i + 1) % args.target_sync_every == 0:
-                dqn.soft_update(target, q, args.tau)
+                dqn.soft_update(target_params, online, args.tau)
             if args.eval_ema > 0:
-                dqn.soft_update(shown, q, args.eval_ema)
+                dqn.soft_update(shown_params, online, args.eval_ema)
         return 1000.0 * (time.perf_counter() - start) / updates
 
 

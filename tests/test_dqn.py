@@ -65,6 +65,51 @@ def test_soft_update_is_polyak_average_and_tau_one_copies():
         torch.testing.assert_close(t, s)
 
 
+def test_soft_update_of_listed_parameters_is_the_loop_of_mul_and_add_bit_for_bit():
+    torch.manual_seed(0)
+    source, target = dqn.QNetwork(hidden=(8, 8)), dqn.QNetwork(hidden=(8, 8))
+    expect = [t.detach().clone().mul_(1 - 0.01).add_(s.detach(), alpha=0.01)
+              for t, s in zip(target.parameters(), source.parameters())]
+    dqn.soft_update(list(target.parameters()), list(source.parameters()), 0.01)
+    assert all(torch.equal(t, e) for t, e in zip(target.parameters(), expect))
+    with pytest.raises(ValueError, match="as many target as source"):
+        dqn.soft_update(list(target.parameters())[:-1], list(source.parameters()), 0.01)
+
+
+class _NoSharing(torch.nn.Module):
+    """A QNetwork seen through a plain module: td_loss cannot share its features."""
+
+    def __init__(self, net):
+        super().__init__()
+        self.net = net
+
+    def forward(self, obs):
+        return self.net(obs)
+
+
+@pytest.mark.parametrize("member", [dict(), dict(symmetric=True), dict(dueling=True),
+                                    dict(features="cartesian", hidden=(16,))])
+def test_shared_features_give_the_loss_and_gradients_of_separate_forwards_bit_for_bit(member):
+    kind = member.get("features", "signed")
+    opts = dict(kind=kind, hidden=member.get("hidden", (32, 32)), dueling=member.get("dueling", False),
+                symmetric=member.get("symmetric", False))
+    torch.manual_seed(0)
+    online, target = dqn.QNetwork(**opts), dqn.QNetwork(**opts)
+    rng = np.random.default_rng(0)
+    obs = torch.from_numpy(rng.uniform(-1, 1, (64, 3)).astype(np.float32))
+    next_obs = torch.from_numpy(rng.uniform(-1, 1, (64, 3)).astype(np.float32))
+    batch = (obs, torch.from_numpy(rng.integers(0, 10, 64)), torch.rand(64), next_obs, torch.full((64,), 0.7))
+    x = torch.from_numpy(rng.uniform(-1, 1, (64, 3)).astype(np.float32))
+    assert torch.equal(online.from_features(dqn.features(x, kind)), online(x))
+    for alpha in (0.0, 0.5):
+        shared = dqn.td_loss(online, target, batch, advantage_alpha=alpha)
+        shared_grads = torch.autograd.grad(shared, list(online.parameters()))
+        apart = dqn.td_loss(_NoSharing(online), _NoSharing(target), batch, advantage_alpha=alpha)
+        apart_grads = torch.autograd.grad(apart, list(online.parameters()))
+        assert torch.equal(shared, apart)
+        assert all(torch.equal(a, b) for a, b in zip(shared_grads, apart_grads))
+
+
 class TableQ(torch.nn.Module):
     """Q-values looked up by the integer in obs[:, 0]: a network with known outputs."""
 

@@ -262,7 +262,7 @@ class QNetwork(nn.Module):
             self.register_buffer("projection", fourier_scale * torch.randn(width, fourier_features, generator=g))
             width += 2 * fourier_features
         for h in hidden:
-            layers += [nn.Linear(width, h), nn.ReLU()]
+            layers += [nn.Linear(width, h), nn.ReLU(inplace=True)]  # in place: one tensor less per layer
             width = h
         self.body = nn.Sequential(*layers)
         self.head = nn.Linear(width, n_actions * max(value_bins, 1))
@@ -294,7 +294,14 @@ class QNetwork(nn.Module):
         ``Q(mirror s, mirror a) == Q(s, a)`` exactly (group averaging over the reflection)."""
         if self.value_bins:
             return (self.logits(obs).softmax(-1) * self.support).sum(-1)
-        f = features(obs, self.kind)
+        return self.from_features(features(obs, self.kind))
+
+    def from_features(self, f: torch.Tensor) -> torch.Tensor:
+        """Q-values from ``features(obs, self.kind)``: what :meth:`forward` does after the
+        features, so that one computation of them serves two networks (:func:`td_loss`)."""
+        if self.value_bins:
+            raise ValueError("a network with value_bins computes its Q-values from its logits")
+        n = len(f)
         if self.symmetric:
             f = torch.cat([f, f * self.mirror_signs])  # the features once, and their reflection
         z = self.body(self._lift(f))
@@ -302,7 +309,6 @@ class QNetwork(nn.Module):
         if self.value is not None:
             q = self.value(z) + q - q.mean(1, keepdim=True)
         if self.symmetric:
-            n = len(obs)
             q = 0.5 * (q[:n] + q[n:, self.mirror_actions])
         return q
 
@@ -717,10 +723,20 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
         if return_errors:
             return value, torch.stack([e for _, e in parts]).mean(0)
         return value
+    # Two QNetworks on the same features share them: those of obs and next_obs in one call
+    # (bitwise those computed apart when the batch is a multiple of 64 rows), next_obs's for
+    # the online and the target net alike.
+    shared = all(isinstance(m, QNetwork) and not m.value_bins and m.kind == q_network.kind
+                 for m in (q_network, target_network))
+    if shared:
+        both = features(torch.cat([obs, next_obs]), q_network.kind)
+        f_obs, f_next = both[:len(obs)], both[len(obs):]
     with torch.no_grad():
-        next_q_target = target_network(next_obs)
+        next_q_target = target_network.from_features(f_next) if shared else target_network(next_obs)
         # the target net's values here: for Munchausen's log-policy and advantage learning's gap
-        q_target_here = target_network(obs) if munchausen is not None or advantage_alpha > 0 else None
+        q_target_here = None
+        if munchausen is not None or advantage_alpha > 0:
+            q_target_here = target_network.from_features(f_obs) if shared else target_network(obs)
         if munchausen is not None:
             m_alpha, m_tau, m_clip = munchausen
             log_pi_next = F.log_softmax(next_q_target / m_tau, 1)
@@ -732,7 +748,8 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
             if next_actions is not None:
                 next_a = next_actions[:, None]
             elif double_q:
-                next_a = q_network(next_obs).argmax(1, keepdim=True)
+                next_online = q_network.from_features(f_next) if shared else q_network(next_obs)
+                next_a = next_online.argmax(1, keepdim=True)
             else:
                 next_a = next_q_target.argmax(1, keepdim=True)
             target = returns + discounts * next_q_target.gather(1, next_a).squeeze(1)
@@ -748,7 +765,7 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
         each = -(probs * F.log_softmax(logits, -1)).sum(1)
         q = (logits.softmax(-1) * support).sum(1)
     else:
-        q = q_network(obs).gather(1, actions[:, None]).squeeze(1)
+        q = (q_network.from_features(f_obs) if shared else q_network(obs)).gather(1, actions[:, None]).squeeze(1)
         if loss == "huber":
             each = F.smooth_l1_loss(q, target, reduction="none")
         elif loss == "mse":
@@ -762,10 +779,19 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
 
 
 @torch.no_grad()
-def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """Polyak averaging: ``target <- tau * source + (1 - tau) * target`` (tau = 1: a copy)."""
-    for t, s in zip(target.parameters(), source.parameters()):
-        t.mul_(1.0 - tau).add_(s, alpha=tau)
+def soft_update(target, source, tau: float) -> None:
+    """Polyak averaging: ``target <- tau * source + (1 - tau) * target`` (tau = 1: a copy).
+
+    ``target`` and ``source`` are modules, or lists of their parameters (a training loop
+    lists them once: walking a module's parameters costs more than this update's arithmetic).
+    The same two operations per tensor as a loop of ``mul_`` and ``add_``, applied by torch's
+    multi-tensor kernels."""
+    t = target if isinstance(target, list) else list(target.parameters())
+    s = source if isinstance(source, list) else list(source.parameters())
+    if len(t) != len(s):
+        raise ValueError(f"soft_update needs as many target as source tensors, got {len(t)} and {len(s)}")
+    torch._foreach_mul_(t, 1.0 - tau)
+    torch._foreach_add_(t, s, alpha=tau)
 
 
 # ===================================================================== evaluation
@@ -811,7 +837,7 @@ def warm_up(args: Args, config: EngagementConfig) -> float:
     """
     start = time.perf_counter()
     scratch = nn.Parameter(torch.zeros(1))
-    optimizer = torch.optim.Adam([scratch], lr=args.learning_rate)
+    optimizer = torch.optim.Adam([scratch], lr=args.learning_rate, foreach=True)
     scratch.sum().backward()
     optimizer.step()
     rollout.play(suites.to_states(suites.canonical())[:1], _FixedAction(), config)
@@ -877,8 +903,12 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                                fourier_scale=args.fourier_scale, symmetric=args.symmetric)
     target_network = copy.deepcopy(q_network)
     eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
+    # foreach: the multi-tensor implementation, the same arithmetic in fewer, larger calls
     optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
-                                 weight_decay=args.weight_decay)
+                                 weight_decay=args.weight_decay, foreach=True)
+    online_params = list(q_network.parameters())
+    target_params = list(target_network.parameters())
+    eval_params = list(eval_network.parameters())
     if args.prioritized:
         buffer = PrioritizedReplayBuffer(args.buffer_size, args.per_alpha, args.per_eps,
                                          bounds=args.return_bound)
@@ -987,9 +1017,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                 optimizer.step()
                 updates += 1
                 if updates % args.target_sync_every == 0:
-                    soft_update(target_network, q_network, args.tau)
+                    soft_update(target_params, online_params, args.tau)
                 if args.eval_ema > 0:
-                    soft_update(eval_network, q_network, args.eval_ema)
+                    soft_update(eval_params, online_params, args.eval_ema)
                 last_loss = loss.item()
 
         # --- evaluate: validation (selection) and the canonical suite (test, logged only)
