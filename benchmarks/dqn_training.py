@@ -25,6 +25,10 @@ training process (``time.process_time``) are recorded beside them. So is the mac
 speed just before each run (``update_ms``, :func:`update_ms`): the milliseconds one gradient
 update of the run's own network takes, on a replay of random transitions. An update is most
 of a training step's cost, so seconds measured on days when it differs scale with it.
+Beside it, the vector instructions torch uses (``cpu``, ``torch.backends.cpu.
+get_cpu_capability``): a seed's trajectory is bitwise repeatable on one machine, and
+another machine (other vector units, another path through the BLAS) may round differently
+and so train a different run from the same seed.
 """
 
 from __future__ import annotations
@@ -196,6 +200,7 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
         "selected_fair1000": best_f["win_rate"],
         "selected_at_step": result["best"].get("steps"),
         "load_before": load_before, "load_after": load_after, "update_ms": speed,
+        "cpu": torch.backends.cpu.get_cpu_capability(),
     }
     return row, log
 
