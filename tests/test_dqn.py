@@ -552,6 +552,21 @@ def test_axis_starts_lie_on_reds_axis_and_skip_the_mirror_dead_astern():
     np.testing.assert_array_equal(paper, suites.training_starts(np.random.default_rng(1), 200, cfg))
 
 
+def test_symmetric_axis_starts_fly_along_the_axis_and_leave_other_draws_alone():
+    cfg = make_config("reference")
+    s = dqn.starts(np.random.default_rng(3), 400, cfg, axis_share=1.0, symmetric_share=1.0)
+    obs = kernel.observe(s)[0]
+    rel = np.mod(obs[:, 2] + 1e-9, math.pi) - 1e-9  # heading relative to red's: 0 or pi
+    assert np.abs(obs[:, 1]).max() < 1e-12 and np.abs(rel).max() < 1e-9
+    toward = np.cos(obs[:, 2]) * np.sign(obs[:, 0]) < 0  # blue flying at red
+    assert 0.3 < toward.mean() < 0.7 and not np.any(kernel.can_fire(s, cfg))
+    # a share of 0 draws what the axis starts drew before it existed
+    np.testing.assert_array_equal(dqn.starts(np.random.default_rng(3), 400, cfg, 0.5, 0.0),
+                                  dqn.starts(np.random.default_rng(3), 400, cfg, 0.5))
+    with pytest.raises(ValueError, match="hard_symmetric must be in \\[0, 1\\], got 1.5"):
+        dqn.train(dqn.Args(hard_symmetric=1.5, total_steps=64))
+
+
 def test_features_are_transforms_of_the_observation_only():
     obs = torch.tensor([[0.3, -0.4, 1.0]])
     f = dqn.features(obs, "polar")

@@ -136,6 +136,8 @@ class Args:
     """failure replay: at most this many lost starts are kept (the latest)"""
     hard_scale: float = 0.005
     """failure replay: std of the random relative change of the range when a kept start is replayed (the line of sight stays)"""
+    hard_symmetric: float = 0.0
+    """failure replay: share of the probe's axis starts with blue's heading along red's axis (toward or away), the mirror-symmetric lines where only the tie-break picks red's side; 0: none"""
     jitter_position: float = 0.0
     """training only: std (m) of a Gaussian jitter of blue's position before each step, so that knife-edge lines (a win by a millimetre) are worth less than safe ones"""
     jitter_heading: float = 0.0
@@ -575,9 +577,12 @@ class ReturnBounds:
         self.added, self.games, self.steps = self.added[~hit], self.games[~hit], self.steps[~hit]
 
 
-def starts(rng: np.random.Generator, n: int, config: EngagementConfig, axis_share: float = 0.0) -> np.ndarray:
+def starts(rng: np.random.Generator, n: int, config: EngagementConfig, axis_share: float = 0.0,
+           symmetric_share: float = 0.0) -> np.ndarray:
     """``n`` training starts: the paper's (:func:`gs_marl.suites.training_starts`), of which a
-    share ``axis_share`` is replaced by starts with blue exactly on red's axis, ahead or astern.
+    share ``axis_share`` is replaced by starts with blue exactly on red's axis, ahead or astern;
+    of those, a share ``symmetric_share`` has blue's heading along the axis too (toward red or
+    away, evenly), so that the start is its own mirror image but for red's tie-break.
 
     On red's tail the pursuit turn jumps (the reversal tie-break), and the paper's Gaussian
     starts never land on that line; the canonical suite's cases 41-80 all start on it.
@@ -588,9 +593,13 @@ def starts(rng: np.random.Generator, n: int, config: EngagementConfig, axis_shar
         k = axis.size
         red_heading = rng.uniform(0, 2 * math.pi, k)
         d = rng.uniform(0.3, 1.0, k) * np.where(rng.random(k) < 0.5, 1.0, -1.0)
+        blue_heading = rng.uniform(0, 2 * math.pi, k)
+        if symmetric_share > 0:  # drawn only then: a run without it keeps its draws
+            along = rng.random(k) < symmetric_share
+            flip = np.where(rng.random(k) < 0.5, 0.0, math.pi)
+            blue_heading = np.where(along, np.mod(red_heading + flip, 2 * math.pi), blue_heading)
         out[axis] = np.column_stack([d * np.cos(red_heading), d * np.sin(red_heading),
-                                     rng.uniform(0, 2 * math.pi, k), np.zeros(k), np.zeros(k),
-                                     red_heading])
+                                     blue_heading, np.zeros(k), np.zeros(k), red_heading])
     return out
 
 
@@ -888,6 +897,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                          f"step_reward={args.step_reward!r}")
     if not 0.0 <= args.hard_starts <= 1.0:
         raise ValueError(f"hard_starts must be in [0, 1], got {args.hard_starts!r}")
+    if not 0.0 <= args.hard_symmetric <= 1.0:
+        raise ValueError(f"hard_symmetric must be in [0, 1], got {args.hard_symmetric!r}")
     if args.hard_starts > 0 and (args.hard_probe < 1 or args.hard_pool < 1 or not args.hard_scale >= 0):
         raise ValueError(f"failure replay needs hard_probe >= 1, hard_pool >= 1 and hard_scale >= 0, got "
                          f"hard_probe={args.hard_probe!r}, hard_pool={args.hard_pool!r}, hard_scale={args.hard_scale!r}")
@@ -1038,7 +1049,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                    "test_wins": test["wins"], "test_win_rate": test["win_rate"],
                    "test_mean_steps": test["mean_steps"], "test_lost": test["lost"]}
             if hard is not None:
-                new_lost = hard.refresh(GreedyPolicy(eval_network), starts(hard.rng, args.hard_probe, cfg, 0.5),
+                new_lost = hard.refresh(GreedyPolicy(eval_network), starts(hard.rng, args.hard_probe, cfg, 0.5, args.hard_symmetric),
                                         cfg, args.hard_pool)
                 row.update(probe_lost=new_lost, hard_pool=len(hard))
             if snapshot_dir is not None:
