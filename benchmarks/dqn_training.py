@@ -130,8 +130,7 @@ def update_ms(args, updates: int = 300, warm: int = 30) -> float:
                                fourier_features=args.fourier_features,
                                fourier_scale=args.fourier_scale, symmetric=args.symmetric)
         target, shown = copy.deepcopy(q), copy.deepcopy(q)
-        optimizer = torch.optim.Adam(q.parameters(), lr=args.learning_rate, weight_decay=args.weight_decay,
-                                     foreach=True)
+        optimizer = dqn.make_optimizer(q, args)
         online, target_params, shown_params = (list(m.parameters()) for m in (q, target, shown))
         rng = np.random.default_rng(0)
         n = 20_000

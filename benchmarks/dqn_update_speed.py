@@ -60,7 +60,7 @@ def updater(module, now: bool, args: dqn.Args):
     buffer.add(rng.uniform(-1, 1, (n, 3)).astype(np.float32), rng.integers(0, 10, n),
                rng.normal(0, 0.1, n).astype(np.float32), rng.uniform(-1, 1, (n, 3)).astype(np.float32),
                np.full(n, args.gamma ** args.n_step, np.float32))
-    optimizer = torch.optim.Adam(q.parameters(), lr=args.learning_rate, **({"foreach": True} if now else {}))
+    optimizer = dqn.make_optimizer(q, args) if now else torch.optim.Adam(q.parameters(), lr=args.learning_rate)
     # now: the soft updates take parameter lists made once; before: they walked the modules
     pulled, sources = ((list(target.parameters()), list(shown.parameters())), list(q.parameters())) if now \
         else ((target, shown), q)

@@ -740,12 +740,17 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
     if shared:
         both = features(torch.cat([obs, next_obs]), q_network.kind)
         f_obs, f_next = both[:len(obs)], both[len(obs):]
+
+    def here(net):  # Q(obs), Q(next_obs) of either network
+        return net.from_features(f_obs) if shared else net(obs)
+
+    def there(net):
+        return net.from_features(f_next) if shared else net(next_obs)
+
     with torch.no_grad():
-        next_q_target = target_network.from_features(f_next) if shared else target_network(next_obs)
+        next_q_target = there(target_network)
         # the target net's values here: for Munchausen's log-policy and advantage learning's gap
-        q_target_here = None
-        if munchausen is not None or advantage_alpha > 0:
-            q_target_here = target_network.from_features(f_obs) if shared else target_network(obs)
+        q_target_here = here(target_network) if munchausen is not None or advantage_alpha > 0 else None
         if munchausen is not None:
             m_alpha, m_tau, m_clip = munchausen
             log_pi_next = F.log_softmax(next_q_target / m_tau, 1)
@@ -757,8 +762,7 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
             if next_actions is not None:
                 next_a = next_actions[:, None]
             elif double_q:
-                next_online = q_network.from_features(f_next) if shared else q_network(next_obs)
-                next_a = next_online.argmax(1, keepdim=True)
+                next_a = there(q_network).argmax(1, keepdim=True)
             else:
                 next_a = next_q_target.argmax(1, keepdim=True)
             target = returns + discounts * next_q_target.gather(1, next_a).squeeze(1)
@@ -774,7 +778,7 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
         each = -(probs * F.log_softmax(logits, -1)).sum(1)
         q = (logits.softmax(-1) * support).sum(1)
     else:
-        q = (q_network.from_features(f_obs) if shared else q_network(obs)).gather(1, actions[:, None]).squeeze(1)
+        q = here(q_network).gather(1, actions[:, None]).squeeze(1)
         if loss == "huber":
             each = F.smooth_l1_loss(q, target, reduction="none")
         elif loss == "mse":
@@ -785,6 +789,13 @@ def td_loss(q_network, target_network, batch, double_q: bool = True, loss: str =
     if return_errors:
         return value, (target - q).detach()
     return value
+
+
+def make_optimizer(q_network: nn.Module, args: Args) -> torch.optim.Adam:
+    """Adam on the online network; ``foreach``: torch's multi-tensor implementation, the same
+    arithmetic as its per-tensor loop in fewer, larger calls."""
+    return torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
+                            weight_decay=args.weight_decay, foreach=True)
 
 
 @torch.no_grad()
@@ -914,9 +925,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                                fourier_scale=args.fourier_scale, symmetric=args.symmetric)
     target_network = copy.deepcopy(q_network)
     eval_network = copy.deepcopy(q_network) if args.eval_ema > 0 else q_network
-    # foreach: the multi-tensor implementation, the same arithmetic in fewer, larger calls
-    optimizer = torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
-                                 weight_decay=args.weight_decay, foreach=True)
+    optimizer = make_optimizer(q_network, args)
     online_params = list(q_network.parameters())
     target_params = list(target_network.parameters())
     eval_params = list(eval_network.parameters())
