@@ -787,3 +787,56 @@ def test_failure_replay_is_logged_checked_by_name_and_deterministic():
     for field, value in (("hard_starts", 1.5), ("hard_probe", 0), ("hard_pool", 0), ("hard_scale", -0.1)):
         with pytest.raises(ValueError, match=f"{field}={value!r}" if field != "hard_starts" else "hard_starts"):
             dqn.train(dqn.Args(**dict(small, **{field: value})))
+
+
+def test_marked_transitions_keep_the_latest_and_skip_overwritten_slots():
+    buffer = dqn.ReplayBuffer(10)
+    marks = dqn.MarkedTransitions(4)
+    z = np.zeros((6, 3), np.float32)
+    added = buffer.add(z, np.zeros(6, np.int64), np.zeros(6, np.float32), z, np.zeros(6, np.float32))
+    marks.add(added[[1, 3, 5]])
+    np.testing.assert_array_equal(np.sort(marks.slots(buffer)), [1, 3, 5])
+    marks.add(np.array([0, 2], np.int64))  # a ring of 4: the oldest mark (1) goes
+    np.testing.assert_array_equal(np.sort(marks.slots(buffer)), [0, 2, 3, 5])
+    # 8 more transitions wrap the buffer: ever-added 0-3 are overwritten, so 0, 2, 3 are no longer held
+    buffer.add(np.zeros((8, 3), np.float32), np.zeros(8, np.int64), np.zeros(8, np.float32),
+               np.zeros((8, 3), np.float32), np.zeros(8, np.float32))
+    np.testing.assert_array_equal(marks.slots(buffer), [5])
+    marks.add(np.arange(100, 110))  # more than the ring holds: the latest 4 are kept
+    np.testing.assert_array_equal(np.sort(marks.ever), [106, 107, 108, 109])
+
+
+def test_hard_batch_draws_from_replayed_games_and_is_checked_by_name():
+    small = dict(total_steps=2048, num_games=16, hidden=(16,), learning_starts=256, batch_size=32,
+                 exploration_steps=1024, eval_every=512, validation_size=20, validation_grid=False,
+                 hard_starts=0.5, hard_probe=64, hard_pool=30)
+    drawn, held = [], [set()]  # each batch's slots, beside the marked slots held as it is drawn
+    real_batch, real_slots = dqn.ReplayBuffer.batch, dqn.MarkedTransitions.slots
+
+    def batch(self, idx):
+        drawn.append((idx.copy(), held[-1]))
+        return real_batch(self, idx)
+
+    def slots(self, buffer):
+        out = real_slots(self, buffer)
+        held.append(set(out.tolist()))
+        return out
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(dqn.ReplayBuffer, "batch", batch)
+        mp.setattr(dqn.MarkedTransitions, "slots", slots)
+        dqn.train(dqn.Args(seed=2, hard_batch=0.25, **small))
+    # once replayed games have left 8 transitions (a quarter of 32), each batch ends with 8 of them
+    hard = [(d, h) for d, h in drawn if len(h) >= 8]
+    assert hard and len(hard) < len(drawn)
+    assert all(set(d[-8:].tolist()) <= h for d, h in hard)
+    plain = dqn.train(dqn.Args(seed=2, **small))
+    again = dqn.train(dqn.Args(seed=2, hard_batch=0.25, **small))
+    assert any(not torch.equal(x, y) for x, y in zip(plain["final_network"].parameters(),
+                                                     again["final_network"].parameters()))
+    for bad, match in ((dict(hard_batch=1.0), "hard_batch must be in \\[0, 1\\), got 1.0"),
+                       (dict(hard_batch=0.1, hard_starts=0.0), "hard_starts=0.0"),
+                       (dict(hard_batch=0.1, prioritized=True), "prioritized=True"),
+                       (dict(hard_batch=0.1, hard_marks=0), "hard_marks=0")):
+        with pytest.raises(ValueError, match=match):
+            dqn.train(dqn.Args(**dict(small, **bad)))

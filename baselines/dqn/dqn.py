@@ -138,6 +138,10 @@ class Args:
     """failure replay: std of the random relative change of the range when a kept start is replayed (the line of sight stays)"""
     hard_symmetric: float = 0.0
     """failure replay: share of the probe's axis starts with blue's heading along red's axis (toward or away), the mirror-symmetric lines where only the tie-break picks red's side; 0: none"""
+    hard_batch: float = 0.0
+    """failure replay: share of each batch drawn from the transitions of replayed games still held in replay (the last hard_marks of them); 0: uniform batches"""
+    hard_marks: int = 50_000
+    """hard_batch: how many of the latest transitions of replayed games (mirror images included) it draws from"""
     jitter_position: float = 0.0
     """training only: std (m) of a Gaussian jitter of blue's position before each step, so that knife-edge lines (a win by a millimetre) are worth less than safe ones"""
     jitter_heading: float = 0.0
@@ -603,6 +607,27 @@ def starts(rng: np.random.Generator, n: int, config: EngagementConfig, axis_shar
     return out
 
 
+class MarkedTransitions:
+    """The ever-added replay indices of some transitions (the latest ``capacity``): those of
+    failure replay's games, from which ``hard_batch`` draws a share of each batch."""
+
+    def __init__(self, capacity: int):
+        self.ever = np.zeros(capacity, np.int64)
+        self.pos = self.size = 0
+
+    def add(self, added: np.ndarray) -> None:
+        added = added[-len(self.ever):]
+        idx = (self.pos + np.arange(added.size)) % len(self.ever)
+        self.ever[idx] = added
+        self.pos = (self.pos + added.size) % len(self.ever)
+        self.size = min(self.size + added.size, len(self.ever))
+
+    def slots(self, buffer: ReplayBuffer) -> np.ndarray:
+        """The buffer slots of the marked transitions the buffer still holds."""
+        ever = self.ever[:self.size]
+        return ever[ever >= buffer.added - buffer.size] % buffer.capacity
+
+
 class HardStarts:
     """Failure replay: the training starts the evaluated network lost when probed, replayed as
     training starts (as in prioritised level replay, Jiang et al. 2021, with failure as the
@@ -913,6 +938,12 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     if args.hard_starts > 0 and (args.hard_probe < 1 or args.hard_pool < 1 or not args.hard_scale >= 0):
         raise ValueError(f"failure replay needs hard_probe >= 1, hard_pool >= 1 and hard_scale >= 0, got "
                          f"hard_probe={args.hard_probe!r}, hard_pool={args.hard_pool!r}, hard_scale={args.hard_scale!r}")
+    if not 0.0 <= args.hard_batch < 1.0:
+        raise ValueError(f"hard_batch must be in [0, 1), got {args.hard_batch!r}")
+    if args.hard_batch > 0 and (args.hard_starts <= 0 or args.prioritized or args.hard_marks < 1):
+        raise ValueError("hard_batch draws from failure replay's games into a uniform replay: it needs "
+                         f"hard_starts > 0, prioritized off and hard_marks >= 1, got hard_starts={args.hard_starts!r}, "
+                         f"prioritized={args.prioritized!r}, hard_marks={args.hard_marks!r}")
     if args.return_bound and (args.jitter_position > 0 or args.jitter_heading > 0):
         raise ValueError("return_bound needs deterministic training games: it cannot be used with "
                          f"jitter_position={args.jitter_position!r}, jitter_heading={args.jitter_heading!r}")
@@ -947,6 +978,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     # failure replay draws from its own generator: the other draws are those of a run without it
     hard = (HardStarts(args.hard_scale, np.random.default_rng([args.seed, 1]))
             if args.hard_starts > 0 else None)
+    marks = MarkedTransitions(args.hard_marks) if args.hard_batch > 0 else None
+    replaying = np.zeros(n, bool)  # which games started from failure replay's pool
+    hard_k = int(round(args.hard_batch * args.batch_size))
 
     if snapshot_dir is not None:
         snapshot_dir = Path(snapshot_dir)
@@ -989,12 +1023,16 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         added = buffer.add(*batch)
         if bounds is not None:
             bounds.record(added, collector.games, collector.first_steps)
+        if marks is not None:
+            marks.add(added[replaying[collector.games]])
         if args.mirror:
             keep = off_the_tail(batch[0])
             o, a, ret, o2, disc = (x[keep] for x in batch)
             added = buffer.add(mirror_obs(o), mirror_actions(a), ret, mirror_obs(o2), disc)
             if bounds is not None:
                 bounds.record(added, collector.games[keep], collector.first_steps[keep])
+            if marks is not None:
+                marks.add(added[replaying[collector.games[keep]]])
         if bounds is not None:
             bounds.finish(buffer, terminated | truncated, t, rewards, terminated)
         steps += n
@@ -1006,9 +1044,11 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
             wins += int(won[done].sum())
             recent = (recent + won[done].astype(float).tolist())[-500:]
             state[done] = starts(rng, done.size, cfg, args.axis_starts)
+            replaying[done] = False
             if hard is not None and len(hard):
                 replay = done[hard.rng.random(done.size) < args.hard_starts]
                 state[replay] = hard.draw(replay.size)
+                replaying[replay] = True
             t[done] = 0
             outcome[done] = 0
             blue_obs, red_obs = kernel.observe(state)
@@ -1019,6 +1059,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
             lr = args.learning_rate * linear_schedule(1.0, args.lr_final_fraction, args.lr_decay_steps, steps)
             for group in optimizer.param_groups:
                 group["lr"] = lr
+            hard_slots = marks.slots(buffer) if marks is not None else None
             while update_debt >= 1.0:
                 update_debt -= 1.0
                 if args.prioritized:
@@ -1029,7 +1070,13 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                                            munchausen=munchausen, value_sigma=args.value_sigma)
                     buffer.update(slots, errors.numpy())
                 else:
-                    loss = td_loss(q_network, target_network, buffer.sample(args.batch_size, rng),
+                    if hard_slots is not None and hard_slots.size >= hard_k > 0:
+                        idx = np.concatenate([rng.integers(0, buffer.size, args.batch_size - hard_k),
+                                              hard_slots[rng.integers(0, hard_slots.size, hard_k)]])
+                        sample = buffer.batch(idx)
+                    else:
+                        sample = buffer.sample(args.batch_size, rng)
+                    loss = td_loss(q_network, target_network, sample,
                                    args.double_q, args.loss, args.advantage_alpha,
                                    munchausen=munchausen, value_sigma=args.value_sigma)
                 optimizer.zero_grad()
