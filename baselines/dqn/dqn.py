@@ -428,14 +428,26 @@ class ReplayBuffer:
         self.added += k
         return self.added - k + np.arange(k)
 
+    def held(self, added: np.ndarray) -> np.ndarray:
+        """Which of the transitions with ever-added indices ``added`` are still held (not
+        overwritten since); slot ``added % capacity`` holds those."""
+        return added >= self.added - self.size
+
     def set_bounds(self, added: np.ndarray, bounds: np.ndarray) -> None:
         """Set the bounds of the transitions with ever-added indices ``added`` that are still
         held (those overwritten since are skipped)."""
-        held = added >= self.added - self.size
+        held = self.held(added)
         self.bounds[added[held] % self.capacity] = bounds[held]
 
-    def sample(self, batch_size: int, rng: np.random.Generator):
-        return self.batch(rng.integers(0, self.size, batch_size))
+    def sample(self, batch_size: int, rng: np.random.Generator, marked: np.ndarray | None = None,
+               marked_count: int = 0):
+        """A uniform batch; with ``marked`` slots (``MarkedTransitions.slots``), its last
+        ``marked_count`` rows are drawn from those instead, once there are that many."""
+        k = marked_count if marked is not None and marked.size >= marked_count else 0
+        idx = rng.integers(0, self.size, batch_size - k)
+        if k:
+            idx = np.concatenate([idx, marked[rng.integers(0, marked.size, k)]])
+        return self.batch(idx)
 
     def batch(self, idx: np.ndarray):
         """The transitions in slots ``idx`` as tensors (obs, action, return, next obs, discount
@@ -625,7 +637,7 @@ class MarkedTransitions:
     def slots(self, buffer: ReplayBuffer) -> np.ndarray:
         """The buffer slots of the marked transitions the buffer still holds."""
         ever = self.ever[:self.size]
-        return ever[ever >= buffer.added - buffer.size] % buffer.capacity
+        return ever[buffer.held(ever)] % buffer.capacity
 
 
 class HardStarts:
@@ -1070,13 +1082,8 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                                            munchausen=munchausen, value_sigma=args.value_sigma)
                     buffer.update(slots, errors.numpy())
                 else:
-                    if hard_slots is not None and hard_slots.size >= hard_k > 0:
-                        idx = np.concatenate([rng.integers(0, buffer.size, args.batch_size - hard_k),
-                                              hard_slots[rng.integers(0, hard_slots.size, hard_k)]])
-                        sample = buffer.batch(idx)
-                    else:
-                        sample = buffer.sample(args.batch_size, rng)
-                    loss = td_loss(q_network, target_network, sample,
+                    loss = td_loss(q_network, target_network,
+                                   buffer.sample(args.batch_size, rng, hard_slots, hard_k),
                                    args.double_q, args.loss, args.advantage_alpha,
                                    munchausen=munchausen, value_sigma=args.value_sigma)
                 optimizer.zero_grad()
