@@ -784,9 +784,39 @@ def test_failure_replay_is_logged_checked_by_name_and_deterministic():
     assert a["log"][0]["probe_lost"] > 0
     for x, y in zip(a["final_network"].parameters(), b["final_network"].parameters()):
         torch.testing.assert_close(x, y, rtol=0, atol=0)
-    for field, value in (("hard_starts", 1.5), ("hard_probe", 0), ("hard_pool", 0), ("hard_scale", -0.1)):
+    for field, value in (("hard_starts", 1.5), ("hard_probe", 0), ("hard_pool", 0), ("hard_scale", -0.1),
+                         ("hard_keep", -1)):
         with pytest.raises(ValueError, match=f"{field}={value!r}" if field != "hard_starts" else "hard_starts"):
             dqn.train(dqn.Args(**dict(small, **{field: value})))
+
+
+def test_failure_replay_keeps_a_fixed_failure_for_hard_keep_refreshes():
+    from gs_marl.policies import PurePursuit
+    cfg = make_config("reference")
+    probe = dqn.starts(np.random.default_rng(0), 400, cfg, 0.5)
+    loser, winner = PurePursuit(config=cfg), dqn.GreedyPolicy(dqn.QNetwork("signed", (8,)))
+    lost = rollout.play(probe, loser, cfg).outcome != kernel.Outcome.BLUE_WIN
+    won_later = rollout.play(probe[lost], winner, cfg).outcome == kernel.Outcome.BLUE_WIN
+    assert 0 < won_later.sum() < lost.sum()
+    with pytest.raises(ValueError, match="hard_keep must be >= 0, got -1"):
+        dqn.HardStarts(0.01, np.random.default_rng(1), keep=-1)
+    hard = dqn.HardStarts(0.01, np.random.default_rng(1), keep=2)
+    hard.refresh(loser, probe, cfg, capacity=10_000)
+    np.testing.assert_array_equal(hard.pool, probe[lost])  # the probe's won starts are not kept
+    for _ in range(2):  # won at two refreshes on end: still kept, with keep=2
+        hard.refresh(winner, probe[:0], cfg, capacity=10_000)
+        np.testing.assert_array_equal(hard.pool, probe[lost])
+    np.testing.assert_array_equal(hard.wins, np.where(won_later, 2, 0))
+    hard.refresh(loser, probe[:0], cfg, capacity=10_000)  # lost again: the count starts over
+    np.testing.assert_array_equal(hard.wins, 0)
+    for _ in range(3):  # won at three on end: dropped
+        hard.refresh(winner, probe[:0], cfg, capacity=10_000)
+    np.testing.assert_array_equal(hard.pool, probe[lost][~won_later])
+    # keep=0 is the pool of the current failures alone
+    now = dqn.HardStarts(0.01, np.random.default_rng(1))
+    now.refresh(loser, probe, cfg, capacity=10_000)
+    now.refresh(winner, probe[:0], cfg, capacity=10_000)
+    np.testing.assert_array_equal(now.pool, probe[lost][~won_later])
 
 
 def test_marked_transitions_keep_the_latest_and_skip_overwritten_slots():

@@ -134,6 +134,8 @@ class Args:
     """failure replay: training starts (half of them on red's axis) played greedily at each evaluation to find losses"""
     hard_pool: int = 4096
     """failure replay: at most this many lost starts are kept (the latest)"""
+    hard_keep: int = 0
+    """failure replay: refreshes a kept start stays in the pool while the evaluated network wins it, so a failure just fixed is still replayed (0: dropped at the first win)"""
     hard_scale: float = 0.005
     """failure replay: std of the random relative change of the range when a kept start is replayed (the line of sight stays)"""
     hard_symmetric: float = 0.0
@@ -643,14 +645,18 @@ class MarkedTransitions:
 class HardStarts:
     """Failure replay: the training starts the evaluated network lost when probed, replayed as
     training starts (as in prioritised level replay, Jiang et al. 2021, with failure as the
-    score). At each evaluation the kept starts are played again and those now won are dropped,
-    so the pool holds the current failures. A replayed start has blue's range from red scaled
+    score). At each evaluation the kept starts are played again and those won at ``keep`` + 1
+    refreshes on end are dropped, so with ``keep`` = 0 the pool holds the current failures, and
+    with more it also holds the failures fixed in the last ``keep`` refreshes. A replayed start has blue's range from red scaled
     by ``1 + N(0, scale)``, along the line of sight, so a start on red's axis stays on it. The
     probes are drawn with :func:`starts`; the canonical suite is never among them."""
 
-    def __init__(self, scale: float, rng: np.random.Generator):
-        self.scale, self.rng = scale, rng
+    def __init__(self, scale: float, rng: np.random.Generator, keep: int = 0):
+        if keep < 0:
+            raise ValueError(f"hard_keep must be >= 0, got {keep!r}")
+        self.scale, self.rng, self.keep = scale, rng, keep
         self.pool = np.zeros((0, 6))
+        self.wins = np.zeros(0, dtype=np.int64)  # refreshes on end each kept start was won
 
     def __len__(self) -> int:
         return len(self.pool)
@@ -660,7 +666,10 @@ class HardStarts:
         most ``capacity``, the latest); return how many of the probe it did not win."""
         states = np.concatenate([self.pool, probe])
         lost = rollout.play(states, policy, config).outcome != kernel.Outcome.BLUE_WIN
-        self.pool = states[lost][-capacity:]
+        wins = np.concatenate([np.where(lost[:len(self.pool)], 0, self.wins + 1),
+                               np.where(lost[len(self.pool):], 0, self.keep + 1)])
+        kept = wins <= self.keep  # the probe's won starts were never lost: never kept
+        self.pool, self.wins = states[kept][-capacity:], wins[kept][-capacity:]
         return int(lost[len(states) - len(probe):].sum())
 
     def draw(self, k: int) -> np.ndarray:
@@ -947,9 +956,11 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         raise ValueError(f"hard_starts must be in [0, 1], got {args.hard_starts!r}")
     if not 0.0 <= args.hard_symmetric <= 1.0:
         raise ValueError(f"hard_symmetric must be in [0, 1], got {args.hard_symmetric!r}")
-    if args.hard_starts > 0 and (args.hard_probe < 1 or args.hard_pool < 1 or not args.hard_scale >= 0):
-        raise ValueError(f"failure replay needs hard_probe >= 1, hard_pool >= 1 and hard_scale >= 0, got "
-                         f"hard_probe={args.hard_probe!r}, hard_pool={args.hard_pool!r}, hard_scale={args.hard_scale!r}")
+    if args.hard_starts > 0 and (args.hard_probe < 1 or args.hard_pool < 1 or not args.hard_scale >= 0
+                                 or args.hard_keep < 0):
+        raise ValueError(f"failure replay needs hard_probe >= 1, hard_pool >= 1, hard_scale >= 0 and hard_keep >= 0, "
+                         f"got hard_probe={args.hard_probe!r}, hard_pool={args.hard_pool!r}, "
+                         f"hard_scale={args.hard_scale!r}, hard_keep={args.hard_keep!r}")
     if not 0.0 <= args.hard_batch < 1.0:
         raise ValueError(f"hard_batch must be in [0, 1), got {args.hard_batch!r}")
     if args.hard_batch > 0 and (args.hard_starts <= 0 or args.prioritized or args.hard_marks < 1):
@@ -988,7 +999,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     blue_obs, red_obs = kernel.observe(state)
     margin_configs = training_margin_configs(cfg, args.margin_angle, args.margin_range)
     # failure replay draws from its own generator: the other draws are those of a run without it
-    hard = (HardStarts(args.hard_scale, np.random.default_rng([args.seed, 1]))
+    hard = (HardStarts(args.hard_scale, np.random.default_rng([args.seed, 1]), args.hard_keep)
             if args.hard_starts > 0 else None)
     marks = MarkedTransitions(args.hard_marks) if args.hard_batch > 0 else None
     replaying = np.zeros(n, bool)  # which games started from failure replay's pool
