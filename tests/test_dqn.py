@@ -513,7 +513,7 @@ def test_paper_mode_is_the_companion_dqn_and_none_of_the_recipes_levers():
     assert not (a.mirror or a.prioritized or a.dueling or a.eval_ema or a.axis_starts
                 or a.margin_angle or a.margin_range or a.jitter_position or a.advantage_alpha
                 or a.munchausen_alpha or a.value_bins or a.fourier_features or a.symmetric
-                or a.return_bound or a.step_reward or a.hard_starts)
+                or a.return_bound or a.step_reward or a.hard_starts or a.hard_batch)
     assert a.ensemble == 1
     assert dqn.Args().loss_reward < 0 and dqn.paper_args(seed=3).seed == 3
 
@@ -619,7 +619,7 @@ def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
         res = dqn.train(dqn.Args(seed=3, **small, **extra))
         return [p.detach().clone() for p in res["final_network"].parameters()], res["log"]
     w0, _ = weights()
-    for option in (dict(jitter_position=0.003, jitter_heading=0.01), dict(prioritized=True),
+    for option in (dict(jitter_position=0.003, jitter_heading=0.01), dict(prioritized=True, hard_batch=0.0),
                    dict(margin_angle=0.01, margin_range=0.005), dict(return_bound=True),
                    dict(symmetric=True, mirror=False), dict(ensemble=2)):
         w1, log1 = weights(**option)
@@ -860,13 +860,17 @@ def test_hard_batch_draws_from_replayed_games_and_is_checked_by_name():
     hard = [(d, h) for d, h in drawn if len(h) >= 8]
     assert hard and len(hard) < len(drawn)
     assert all(set(d[-8:].tolist()) <= h for d, h in hard)
-    plain = dqn.train(dqn.Args(seed=2, **small))
+    plain = dqn.train(dqn.Args(seed=2, **dict(small, hard_batch=0.0)))
     again = dqn.train(dqn.Args(seed=2, hard_batch=0.25, **small))
     assert any(not torch.equal(x, y) for x, y in zip(plain["final_network"].parameters(),
                                                      again["final_network"].parameters()))
     for bad, match in ((dict(hard_batch=1.0), "hard_batch must be in \\[0, 1\\), got 1.0"),
-                       (dict(hard_batch=0.1, hard_starts=0.0), "hard_starts=0.0"),
                        (dict(hard_batch=0.1, prioritized=True), "prioritized=True"),
                        (dict(hard_batch=0.1, hard_marks=0), "hard_marks=0")):
         with pytest.raises(ValueError, match=match):
             dqn.train(dqn.Args(**dict(small, **bad)))
+    # without failure replay there are no replayed games: hard_batch (on by default) is inert
+    off = [dqn.train(dqn.Args(seed=2, **dict(small, hard_starts=0.0, hard_batch=b)))["final_network"]
+           for b in (0.0, 0.25)]
+    for x, y in zip(off[0].parameters(), off[1].parameters()):
+        torch.testing.assert_close(x, y, rtol=0, atol=0)

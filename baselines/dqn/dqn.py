@@ -140,8 +140,8 @@ class Args:
     """failure replay: std of the random relative change of the range when a kept start is replayed (the line of sight stays)"""
     hard_symmetric: float = 0.0
     """failure replay: share of the probe's axis starts with blue's heading along red's axis (toward or away), the mirror-symmetric lines where only the tie-break picks red's side; 0: none"""
-    hard_batch: float = 0.0
-    """failure replay: share of each batch drawn from the transitions of replayed games still held in replay (the last hard_marks of them); 0: uniform batches"""
+    hard_batch: float = 0.2
+    """failure replay: share of each batch drawn from the transitions of replayed games still held in replay (the last hard_marks of them); 0: uniform batches; no effect with hard_starts=0"""
     hard_marks: int = 50_000
     """hard_batch: how many of the latest transitions of replayed games (mirror images included) it draws from"""
     jitter_position: float = 0.0
@@ -194,7 +194,7 @@ def paper_args(**overrides) -> Args:
         double_q=False, loss="huber", buffer_size=100_000, batch_size=32, train_frequency=1,
         learning_starts=10_000, tau=1.0, target_sync_every=1000, start_epsilon=1.0,
         end_epsilon=0.02, exploration_steps=100_000, eval_ema=0.0, eval_every=25_000,
-        mirror=False, symmetric=False, return_bound=False, ensemble=1, hard_starts=0.0,
+        mirror=False, symmetric=False, return_bound=False, ensemble=1, hard_starts=0.0, hard_batch=0.0,
         stop_at_test=True)
     base.update(overrides)
     return Args(**base)
@@ -963,9 +963,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
                          f"hard_scale={args.hard_scale!r}, hard_keep={args.hard_keep!r}")
     if not 0.0 <= args.hard_batch < 1.0:
         raise ValueError(f"hard_batch must be in [0, 1), got {args.hard_batch!r}")
-    if args.hard_batch > 0 and (args.hard_starts <= 0 or args.prioritized or args.hard_marks < 1):
+    if args.hard_batch > 0 and args.hard_starts > 0 and (args.prioritized or args.hard_marks < 1):
         raise ValueError("hard_batch draws from failure replay's games into a uniform replay: it needs "
-                         f"hard_starts > 0, prioritized off and hard_marks >= 1, got hard_starts={args.hard_starts!r}, "
+                         f"prioritized off and hard_marks >= 1 (or hard_batch=0), got hard_batch={args.hard_batch!r}, "
                          f"prioritized={args.prioritized!r}, hard_marks={args.hard_marks!r}")
     if args.return_bound and (args.jitter_position > 0 or args.jitter_heading > 0):
         raise ValueError("return_bound needs deterministic training games: it cannot be used with "
@@ -1001,7 +1001,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     # failure replay draws from its own generator: the other draws are those of a run without it
     hard = (HardStarts(args.hard_scale, np.random.default_rng([args.seed, 1]), args.hard_keep)
             if args.hard_starts > 0 else None)
-    marks = MarkedTransitions(args.hard_marks) if args.hard_batch > 0 else None
+    marks = MarkedTransitions(args.hard_marks) if args.hard_batch > 0 and hard is not None else None
     replaying = np.zeros(n, bool)  # which games started from failure replay's pool
     hard_k = int(round(args.hard_batch * args.batch_size))
 
