@@ -647,13 +647,14 @@ class HardStarts:
     training starts (as in prioritised level replay, Jiang et al. 2021, with failure as the
     score). At each evaluation the kept starts are played again and those won at ``keep`` + 1
     refreshes on end are dropped, so with ``keep`` = 0 the pool holds the current failures, and
-    with more it also holds the failures fixed in the last ``keep`` refreshes. A replayed start has blue's range from red scaled
-    by ``1 + N(0, scale)``, along the line of sight, so a start on red's axis stays on it. The
-    probes are drawn with :func:`starts`; the canonical suite is never among them."""
+    with more it also holds the failures fixed in the last ``keep`` refreshes. A replayed start
+    has blue's range from red scaled by ``1 + N(0, scale)``, along the line of sight, so a start
+    on red's axis stays on it. The probes are drawn with :func:`starts`; the canonical suite is
+    never among them."""
 
     def __init__(self, scale: float, rng: np.random.Generator, keep: int = 0):
         if keep < 0:
-            raise ValueError(f"hard_keep must be >= 0, got {keep!r}")
+            raise ValueError(f"hard_keep must be >= 0, got {keep!r} (hard_keep={keep!r})")
         self.scale, self.rng, self.keep = scale, rng, keep
         self.pool = np.zeros((0, 6))
         self.wins = np.zeros(0, dtype=np.int64)  # refreshes on end each kept start was won
@@ -956,11 +957,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         raise ValueError(f"hard_starts must be in [0, 1], got {args.hard_starts!r}")
     if not 0.0 <= args.hard_symmetric <= 1.0:
         raise ValueError(f"hard_symmetric must be in [0, 1], got {args.hard_symmetric!r}")
-    if args.hard_starts > 0 and (args.hard_probe < 1 or args.hard_pool < 1 or not args.hard_scale >= 0
-                                 or args.hard_keep < 0):
-        raise ValueError(f"failure replay needs hard_probe >= 1, hard_pool >= 1, hard_scale >= 0 and hard_keep >= 0, "
-                         f"got hard_probe={args.hard_probe!r}, hard_pool={args.hard_pool!r}, "
-                         f"hard_scale={args.hard_scale!r}, hard_keep={args.hard_keep!r}")
+    if args.hard_starts > 0 and (args.hard_probe < 1 or args.hard_pool < 1 or not args.hard_scale >= 0):
+        raise ValueError(f"failure replay needs hard_probe >= 1, hard_pool >= 1 and hard_scale >= 0, got "
+                         f"hard_probe={args.hard_probe!r}, hard_pool={args.hard_pool!r}, hard_scale={args.hard_scale!r}")
     if not 0.0 <= args.hard_batch < 1.0:
         raise ValueError(f"hard_batch must be in [0, 1), got {args.hard_batch!r}")
     if args.hard_batch > 0 and args.hard_starts > 0 and (args.prioritized or args.hard_marks < 1):
