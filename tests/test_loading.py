@@ -8,7 +8,7 @@ import pytest
 
 import gs_marl
 from gs_marl.policies import GreedyShooter, RandomPolicy
-from gs_marl.scoring.loading import SubmissionError, load_submission
+from gs_marl.scoring.loading import SubmissionError, hash_directory, load_submission
 
 OBS = np.array([[0.5, 0.0, 0.0], [0.6, 0.1, 1.0]])
 
@@ -126,3 +126,56 @@ def test_bad_specs_are_clear(tmp_path):
     boom = write(tmp_path / "boom.py", "def make_policy():\n    raise RuntimeError('no weights')\n")
     with pytest.raises(SubmissionError, match="no weights"):
         load_submission(str(boom))
+
+
+def _listed_submission(d, files):
+    d.mkdir()
+    write(d / "policy.py", "from gs_marl.policies import RandomPolicy\n"
+                           "def make_policy():\n    return RandomPolicy('blue')\n")
+    write(d / "weights.bin", "w1\n")
+    write(d / "README.md", "notes\n")
+    (d / "submission.toml").write_text(f'name = "listed"\nentry_point = "policy.py:make_policy"\n'
+                                       f"files = {files}\n")
+    return d
+
+
+def test_manifest_files_bound_the_content_hash(tmp_path):
+    d = _listed_submission(tmp_path / "sub", '["policy.py", "weights.bin"]')
+    first = load_submission(str(d)).content_hash
+    assert hash_directory(d) == first  # the board's changed-row check hashes the same files
+    write(d / "README.md", "other notes\n")
+    write(d / "scratch.py", "x = 1\n")
+    assert load_submission(str(d)).content_hash == first  # not listed: not content
+    write(d / "weights.bin", "w2\n")
+    assert load_submission(str(d)).content_hash != first  # listed: content
+    second = load_submission(str(d)).content_hash
+    (d / "submission.toml").write_text((d / "submission.toml").read_text() + 'description = "d"\n')
+    assert load_submission(str(d)).content_hash != second  # the manifest always is
+
+
+def test_manifest_without_files_hashes_every_file(tmp_path):
+    d = tmp_path / "sub"
+    d.mkdir()
+    write(d / "policy.py", "from gs_marl.policies import RandomPolicy\n"
+                           "def make_policy():\n    return RandomPolicy('blue')\n")
+    write(d / "submission.toml", 'name = "all"\nentry_point = "policy.py:make_policy"\n')
+    first = load_submission(str(d)).content_hash
+    write(d / "README.md", "notes\n")
+    assert load_submission(str(d)).content_hash != first
+
+
+@pytest.mark.parametrize("files, message", [
+    ('["/etc/passwd", "policy.py"]', "'files' entry '/etc/passwd' must be a path inside"),
+    ('["../policy.py", "policy.py"]', "'files' entry '../policy.py' must be a path inside"),
+    ('["policy.py", "sub/../../x"]', "'files' entry 'sub/../../x' must be a path inside"),
+    ('["policy.py", "missing.pt"]', "'files' entry 'missing.pt' is not a file"),
+    ('["weights.bin"]', "must list the entry point's file 'policy.py'"),
+    ('[]', "'files' must be a non-empty list"),
+    ('"policy.py"', "'files' must be a non-empty list"),
+])
+def test_bad_manifest_files_are_clear(tmp_path, files, message):
+    d = _listed_submission(tmp_path / "sub", files)
+    with pytest.raises(SubmissionError, match=message):
+        load_submission(str(d))
+    with pytest.raises(ValueError, match=message):
+        hash_directory(d)

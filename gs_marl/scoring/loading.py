@@ -10,7 +10,8 @@ A spec is one of::
 ATTR is a policy object (anything with ``act``), a class or zero-argument factory that
 returns one, or a plain per-observation callable ``fn(obs[3]) -> action``, which
 :func:`gs_marl.policies.as_policy` wraps. The content hash covers the submission's files
-(the whole directory, or the one file or module), so a board row names exactly what produced it.
+(the whole directory, or the files its manifest lists, or the one file or module), so a board
+row names exactly what produced it.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import importlib.util
 import inspect
 import sys
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
 from gs_marl.policies.base import as_policy, check_side
@@ -37,7 +38,8 @@ DEFAULT_ATTRS = ("policy", "make_policy")
 #: Never part of a content hash: caches and editor/VCS litter.
 _IGNORED_PARTS = {"__pycache__", ".git", ".ipynb_checkpoints", ".pytest_cache"}
 _IGNORED_SUFFIXES = {".pyc", ".pyo"}
-_MANIFEST_KEYS = {"name", "authors", "side", "entry_point", "description", "link", "preset"}
+_MANIFEST_KEYS = {"name", "authors", "side", "entry_point", "description", "link", "preset",
+                  "files"}
 
 
 class SubmissionError(ValueError):
@@ -145,14 +147,47 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
     name = data["name"].strip()
     if any(c in name for c in ",\n\r\"|"):
         raise SubmissionError(f"{manifest}: name {name!r} may not contain , | quotes or newlines")
-    return {"name": name, "entry_point": data["entry_point"].strip(), "side": side,
+    entry_point = data["entry_point"].strip()
+    files = _manifest_files(directory, data, entry_point) if "files" in data else None
+    return {"name": name, "entry_point": entry_point, "side": side,
             "authors": authors, "description": data.get("description", ""),
-            "link": data.get("link", ""), "preset": data.get("preset", "")}
+            "link": data.get("link", ""), "preset": data.get("preset", ""), "files": files}
+
+
+def _manifest_files(directory: Path, data: dict[str, Any], entry_point: str) -> list[str]:
+    """The manifest's ``files``: paths inside the directory, each an existing file, the
+    entry point's file among them (else the content hash would not cover the code that runs)."""
+    manifest = directory / MANIFEST
+    files = data["files"]
+    if not isinstance(files, list) or not files or not all(isinstance(f, str) and f.strip()
+                                                           for f in files):
+        raise SubmissionError(f"{manifest}: 'files' must be a non-empty list of paths "
+                              f"relative to the submission directory, got {files!r}")
+    out = []
+    for entry in files:
+        relative = PurePosixPath(entry.strip().replace("\\", "/"))
+        if (relative.is_absolute() or PureWindowsPath(entry).is_absolute()
+                or PureWindowsPath(entry).drive or ".." in relative.parts):
+            raise SubmissionError(f"{manifest}: 'files' entry {entry!r} must be a path inside "
+                                  "the submission directory (not absolute, no '..')")
+        if not (directory / relative).is_file():
+            raise SubmissionError(f"{manifest}: 'files' entry {entry!r} is not a file in {directory}")
+        out.append(relative.as_posix())
+    entry_file, _ = _split(entry_point)
+    if entry_file.endswith(".py") and PurePosixPath(entry_file).as_posix() not in out:
+        raise SubmissionError(f"{manifest}: 'files' must list the entry point's file {entry_file!r} "
+                              f"(got {files!r})")
+    return sorted(set(out))
 
 
 def hash_directory(directory: str | Path) -> str:
-    """Content hash of every file under a directory (relative paths and bytes, sorted)."""
+    """Content hash of a directory (relative paths and bytes, sorted): of every file under it,
+    or, when its ``submission.toml`` has a ``files`` list, of the manifest and those files only."""
     directory = Path(directory)
+    listed = _listed_files(directory)
+    if listed is not None:
+        return hash_files([directory / MANIFEST] + [directory / f for f in listed if f != MANIFEST],
+                          base=directory)
     files = [p for p in directory.rglob("*") if p.is_file() and not _ignored(p.relative_to(directory))]
     return hash_files(files, base=directory)
 
@@ -168,6 +203,20 @@ def hash_files(files, base: Path | None = None) -> str:
 
 
 # --------------------------------------------------------------------------- internals
+def _listed_files(directory: Path) -> list[str] | None:
+    """The validated ``files`` of the directory's manifest; None without that key (or without
+    a readable manifest: such a directory is hashed whole and fails to load on its own)."""
+    manifest = directory / MANIFEST
+    try:
+        data = tomllib.loads(manifest.read_text())
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return None
+    if "files" not in data:
+        return None
+    entry_point = data.get("entry_point")
+    return _manifest_files(directory, data, entry_point.strip() if isinstance(entry_point, str) else "")
+
+
 def _load_directory(directory: Path, spec: str, side: str | None) -> Submission:
     meta = read_manifest(directory)
     if side is not None and meta["side"] != side:
