@@ -1,7 +1,7 @@
 """The batched engagement kernel: the one implementation of the rules.
 
 Every env, policy evaluation and tool in gs_marl advances engagements through this module.
-It follows ``shared/spec/engagement.md`` ("One time step") exactly:
+It follows docs/rules.md, "One time step" exactly:
 
 1. each aircraft applies its turn, ``h' = (h + turn) mod 2*pi``, then moves one step along
    the new heading, ``x' = x + v*cos(h')``, ``y' = y + v*sin(h')``; both move at once from the
