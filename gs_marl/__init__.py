@@ -1,7 +1,29 @@
 """gs-marl: the 2-D greedy-shooter UAV engagement as PettingZoo and Gymnasium environments.
 
-Rules: ``shared/spec/engagement.md`` (Anderson & Senapathy, arXiv:1911.01419), implemented
-once, in :mod:`gs_marl.kernel`.
+The rules (Anderson & Senapathy, arXiv:1911.01419) are specified in docs/rules.md and
+implemented once, in :mod:`gs_marl.kernel`, a batched numba step that every env, evaluation
+and trainer goes through. Importing the package registers the environments with Gymnasium and
+PettingZoo under ``GYMNASIUM_ID`` / ``PETTINGZOO_ID`` (``"gs_marl/GreedyShooter-v0"``).
+
+Modules:
+
+- :mod:`gs_marl.config`: ``EngagementConfig`` (every parameter), ``PRESETS``, ``make_config``
+- :mod:`gs_marl.kernel`: the rules, batched (``step``, ``step_actions_inplace``, ``observe``,
+  ``can_fire``, ``pursuit_turn``, ..., and the ``Outcome`` codes)
+- :mod:`gs_marl.suites`: starts: the canonical 80 cases, fair random draws, the training
+  distribution, CSV in and out
+- :mod:`gs_marl.envs`: the PettingZoo ParallelEnv / AEC env, the Gymnasium env, the vector env
+- :mod:`gs_marl.policies`: the batched policy protocol and scripted policies (the greedy
+  shooter, classical pursuit laws, random)
+- :mod:`gs_marl.rollout`: batched play of N starts by two policies
+- :mod:`gs_marl.render`: frames and PNGs of engagements
+- :mod:`gs_marl.scoring`: submissions, the leaderboard's tracks, evaluation and the board
+- :mod:`gs_marl.testing`: compliance checks for policies and envs (and a pytest plugin)
+- :mod:`gs_marl.training`: ``gs-marl train NAME``; :mod:`gs_marl.cli`: the ``gs-marl`` command
+
+Public names here: ``PRESETS``, ``EngagementConfig``, ``make_config``, ``Outcome``,
+``parallel_env``, ``env``, ``raw_env``, ``GYMNASIUM_ID``, ``PETTINGZOO_ID``, ``load_policy``
+and ``__version__``.
 """
 
 from gs_marl.config import PRESETS, EngagementConfig, make_config
@@ -11,7 +33,7 @@ __version__ = "0.1.0"
 
 __all__ = ["PRESETS", "EngagementConfig", "Outcome", "make_config", "__version__"]
 
-# --- environments and their registry ids (envs session) ---
+# The environments, registered with Gymnasium and PettingZoo on import.
 from gs_marl.envs.parallel import env, parallel_env, raw_env  # noqa: E402
 
 GYMNASIUM_ID = "gs_marl/GreedyShooter-v0"
@@ -37,7 +59,7 @@ def _register() -> None:
 _register()
 __all__ += ["GYMNASIUM_ID", "PETTINGZOO_ID", "env", "parallel_env", "raw_env"]
 
-# --- submissions (leaderboard session) ---
+# Loading a policy from a submission spec (a directory, a file or package.module:attr).
 from gs_marl.scoring.loading import load_policy  # noqa: E402
 
 __all__ += ["load_policy"]

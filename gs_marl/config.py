@@ -1,9 +1,8 @@
 """The engagement's configuration: every parameter of the rules, frozen and validated.
 
-The two presets are the columns of the spec's preset table
-(``shared/spec/engagement.md``, "Presets"): ``reference`` (the companion code, where the
-published 80/80 came from) and ``paper`` (the paper's Table 1). A variant is made by
-overriding fields::
+The two presets are the columns of the preset table (docs/rules.md, "Presets"):
+``reference`` (the companion code, where the published 80/80 came from) and ``paper`` (the
+paper's Table 1). A variant is made by overriding fields::
 
     cfg = EngagementConfig.preset("reference", red_speed=0.12, max_steps=200)
 """
@@ -29,7 +28,8 @@ class EngagementConfig:
     sector's central angle. ``reward_scheme`` is ``"paper"`` (1 to the winner, 0 otherwise)
     or ``"zero_sum"`` (+1 / -1, 0 on a draw). ``start_std`` is the spread of blue's training
     start around red (the paper's N(0, 0.5^2)); ``max_start_separation`` bounds any start,
-    which gives the observation spaces finite declared bounds.
+    which gives the observation spaces finite declared bounds. Every field, its value in each
+    preset and its validation: docs/rules.md, "Presets".
     """
 
     blue_speeds: tuple[float, float] = (0.05, 0.1)

@@ -25,7 +25,7 @@ CANONICAL_DISTANCES = (0.5, 0.6, 0.7, 0.8, 0.9)
 
 
 def canonical(distances=CANONICAL_DISTANCES) -> pd.DataFrame:
-    """The 80-initialization suite of the spec ("The canonical 80-initialization suite").
+    """docs/rules.md, "The canonical 80-initialization suite", as a suite.
 
     Red at the origin, blue at (d, 0); red heading outermost, then blue heading, then d.
     Case 1 is red heading 0, blue heading 0, d = 0.5; case 80 is red heading pi, blue heading
@@ -63,7 +63,7 @@ def fair(n: int, seed: int, config: EngagementConfig | None = None,
 
 
 def training_starts(rng: np.random.Generator, n: int, config: EngagementConfig) -> np.ndarray:
-    """The paper's training distribution (spec, "Training starts"), as (n, 6) world states.
+    """The paper's training distribution (docs/rules.md, "Training starts"), as (n, 6) states.
 
     Red at the origin with a uniform heading; blue at N(0, start_std^2) in x and y with a
     uniform heading; a start where either side can fire, or beyond

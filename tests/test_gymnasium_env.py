@@ -8,6 +8,7 @@ from gymnasium.utils.env_checker import check_env
 import gs_marl
 from gs_marl import Outcome
 from gs_marl.envs.gymnasium_env import GreedyShooterEnv
+from gs_marl.envs.vector import GreedyShooterVectorEnv
 from gs_marl.policies import GreedyShooter, RandomPolicy
 
 
@@ -72,12 +73,16 @@ def test_bad_red_policy_output_is_clear_and_changes_nothing():
     np.testing.assert_array_equal(env.state(), before)
 
 
-def test_docstring_sections():
-    doc = GreedyShooterEnv.__doc__
+@pytest.mark.parametrize("env_class", [GreedyShooterEnv, GreedyShooterVectorEnv])
+def test_docstring_sections(env_class):
+    # Gymnasium's environment docstring layout (as CartPole's), pointing at the spec's sections
+    doc = env_class.__doc__
     for section in ("## Description", "## Action Space", "## Observation Space", "## Rewards",
                     "## Starting State", "## Episode End", "## Arguments", "## Version History"):
         assert section in doc
     assert "| Num |" in doc
+    for cited in ("One time step", "Blue's actions", "Observations", "Rewards", "Training starts"):
+        assert f'docs/rules.md, "{cited}"' in " ".join(doc.split())
 
 
 def test_human_render_returns_none_and_closes(tmp_path):

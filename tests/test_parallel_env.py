@@ -204,3 +204,16 @@ def test_registries():
     assert isinstance(par, GreedyShooterParallelEnv) and par.config.name == "paper"
     aec = pettingzoo.make("aec", gs_marl.PETTINGZOO_ID, max_cycles=9)
     assert aec.unwrapped.config.max_steps == 9
+
+
+def test_docstring_sections():
+    # Gymnasium's environment docstring layout (as CartPole's), pointing at the spec's sections
+    doc = GreedyShooterParallelEnv.__doc__
+    for section in ("## Description", "## Action Space", "## Observation Space", "## Rewards",
+                    "## Starting State", "## Episode End", "## Arguments", "## Version History"):
+        assert section in doc
+    assert "| Num |" in doc
+    flat = " ".join(doc.split())
+    for cited in ("One time step", "Blue's actions", "Red's action", "Observations", "Rewards",
+                  "Training starts", "Presets"):
+        assert f'docs/rules.md, "{cited}"' in flat

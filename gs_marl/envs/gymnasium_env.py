@@ -42,22 +42,24 @@ class GreedyShooterEnv(gym.Env):
 
     ## Description
 
-    The paper's training env (Anderson & Senapathy, 2019; rules in
-    ``shared/spec/engagement.md``). The agent flies blue; red is the greedy shooter (pure
-    pursuit, turning toward blue by at most ``red_turn_limit`` a step) unless another red
-    policy is given. Both move at once from the same pre-step poses; whoever then has the
-    other closer than ``targeting_range`` and within ``targeting_half_angle`` of its heading
-    can fire. It is a view of :class:`gs_marl.envs.parallel.GreedyShooterParallelEnv` with red
-    played for you: same spaces, starts, outcomes and arguments.
+    The paper's training env (Anderson & Senapathy, 2019). The agent flies blue; red is the
+    greedy shooter (pure pursuit, turning toward blue by at most ``red_turn_limit`` a step)
+    unless another red policy is given. Both move at once from the same pre-step poses;
+    whoever then has the other closer than ``targeting_range`` and within
+    ``targeting_half_angle`` of its heading can fire. The step, exactly: docs/rules.md,
+    "One time step". It is a view of :class:`gs_marl.envs.parallel.GreedyShooterParallelEnv`
+    with red played for you: same spaces, starts, outcomes and arguments.
 
     ## Action Space
 
     ``Discrete(10)``: action ``a`` turns by ``(a % 5 - 2) * blue_turn_step`` at speed
-    ``blue_speeds[a // 5]`` (0-4 slow, 5-9 fast; 2 "slow, straight", 7 "fast, straight").
+    ``blue_speeds[a // 5]`` (0-4 slow, 5-9 fast; 2 "slow, straight", 7 "fast, straight"; see
+    docs/rules.md, "Blue's actions").
 
     ## Observation Space
 
-    Blue's pose in red's frame (the paper form), float64 ``(3,)``:
+    Blue's pose in red's frame (the paper form of docs/rules.md, "Observations"), float64
+    ``(3,)``:
 
     | Num | Observation                              | Min             | Max            |
     |-----|------------------------------------------|-----------------|----------------|
@@ -71,16 +73,20 @@ class GreedyShooterEnv(gym.Env):
     ## Rewards
 
     Terminal only: 1 when blue wins, else 0 (``reward_scheme="paper"``); with
-    ``reward_scheme="zero_sum"``, +1 / -1 / 0 for a win / loss / draw.
+    ``reward_scheme="zero_sum"``, +1 / -1 / 0 for a win / loss / draw (docs/rules.md,
+    "Rewards").
 
     ## Starting State
 
-    The paper's training distribution from the env's seeded generator (red at the origin,
-    uniform heading; blue at N(0, start_std^2) in x and y, uniform heading; firing starts
-    redrawn), or exactly ``options={"blue": (x, y, h), "red": (x, y, h)}`` (a firing or
-    malformed start raises ``ValueError``).
+    The paper's training distribution from the env's seeded generator (docs/rules.md,
+    "Training starts": red at the origin, uniform heading; blue at N(0, start_std^2) in x and
+    y, uniform heading; firing starts redrawn), or exactly
+    ``options={"blue": (x, y, h), "red": (x, y, h)}`` (a firing or malformed start raises
+    ``ValueError``).
 
     ## Episode End
+
+    In this order, after each step (docs/rules.md, "One time step"):
 
     1. Termination: red can fire (red wins; also when both can).
     2. Termination: blue can fire (blue wins).
@@ -98,9 +104,10 @@ class GreedyShooterEnv(gym.Env):
 
     | Parameter     | Type                        | Default       | Description                                         |
     |---------------|-----------------------------|---------------|-----------------------------------------------------|
-    | `preset`      | str or `EngagementConfig`   | `"reference"` | `"reference"` (companion code) or `"paper"` (Table 1) |
+    | `preset`      | str or `EngagementConfig`   | `"reference"` | `"reference"` (companion code) or `"paper"` (Table 1); docs/rules.md, "Presets" |
     | `render_mode` | str or None                 | None          | `"rgb_array"` or `"human"`                          |
     | `red_policy`  | red policy or None          | None          | any red policy of the `gs_marl.policies` protocol; None is `GreedyShooter("red")` computed inside the kernel |
+    | `max_cycles`  | int or None                 | None          | alias of `max_steps` (PettingZoo's name)            |
     | `**overrides` | any `EngagementConfig` field | -            | e.g. `max_steps=200`, `reward_scheme="zero_sum"`    |
 
     ## Vectorized environment

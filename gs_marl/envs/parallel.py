@@ -2,7 +2,7 @@
 
 A thin view over :mod:`gs_marl.kernel`: this module checks actions and start poses, keeps
 one game's arrays and turns the kernel's outcome codes into PettingZoo's dicts. The rules
-(``shared/spec/engagement.md``) live in the kernel only.
+(docs/rules.md) live in the kernel only.
 
 Module functions, as in PettingZoo's own environment modules::
 
@@ -183,7 +183,7 @@ def start_states(options: Any, config: EngagementConfig, n: int = 1) -> np.ndarr
 
 
 def reward_table(config: EngagementConfig) -> dict[int, tuple[float, float]]:
-    """(blue, red) reward for each outcome code (spec, "Rewards")."""
+    """(blue, red) reward for each outcome code (docs/rules.md, "Rewards")."""
     loss = -1.0 if config.reward_scheme == "zero_sum" else 0.0
     return {Outcome.NONE: (0.0, 0.0), Outcome.BLUE_WIN: (1.0, loss),
             Outcome.RED_WIN: (loss, 1.0), Outcome.DRAW: (0.0, 0.0)}
@@ -245,20 +245,23 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
     paper it is the scripted greedy shooter, which :class:`~gs_marl.policies.GreedyShooter`
     plays). Both move at once from the same pre-step poses; then whoever has the other inside
     its targeting sector (closer than ``targeting_range`` and within
-    ``targeting_half_angle`` of its heading) can fire. Rules: ``shared/spec/engagement.md``.
+    ``targeting_half_angle`` of its heading) can fire. The step, exactly: docs/rules.md,
+    "One time step".
 
     ## Action Space
 
     ``blue_0``: ``Discrete(10)``. Action ``a`` turns by ``(a % 5 - 2) * blue_turn_step`` and
     flies at ``blue_speeds[a // 5]``: 0-4 slow, 5-9 fast; 2 is "slow, straight", 7 "fast,
-    straight".
+    straight" (docs/rules.md, "Blue's actions").
 
     ``red_0``: ``Box(-R, R, shape=(1,), float64)`` with ``R = red_turn_limit``: the turn, used
-    unrounded. Out-of-range, NaN or wrong-typed actions raise before the state changes.
+    unrounded (docs/rules.md, "Red's action"). Out-of-range, NaN or wrong-typed actions raise
+    before the state changes.
 
     ## Observation Space
 
-    Each agent sees its own pose in the other's frame (the paper form), a float64 ``(3,)``:
+    Each agent sees its own pose in the other's frame (the paper form of docs/rules.md,
+    "Observations"), a float64 ``(3,)``:
 
     | Num | Observation                                  | Min              | Max             |
     |-----|----------------------------------------------|------------------|-----------------|
@@ -273,20 +276,23 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
 
     ## Rewards
 
-    Terminal only. ``reward_scheme="paper"`` (default): the winner gets 1, otherwise 0 (a
-    draw gives both 0). ``"zero_sum"``: winner +1, loser -1, draw 0.
+    Terminal only (docs/rules.md, "Rewards"). ``reward_scheme="paper"`` (default): the winner
+    gets 1, otherwise 0 (a draw gives both 0). ``"zero_sum"``: winner +1, loser -1, draw 0.
 
     ## Starting State
 
-    Without options, the paper's training distribution from the env's seeded generator
-    (:func:`gs_marl.suites.training_starts`): red at the origin with a uniform heading, blue
-    at N(0, start_std^2) in x and y with a uniform heading, redrawn while someone can fire.
+    Without options, the paper's training distribution (docs/rules.md, "Training starts")
+    from the env's seeded generator (:func:`gs_marl.suites.training_starts`): red at the
+    origin with a uniform heading, blue at N(0, start_std^2) in x and y with a uniform
+    heading, redrawn while someone can fire.
     ``reset(options={"blue": (x, y, h), "red": (x, y, h)})`` sets an exact start; a firing
     start, a NaN, a wrong length, a coordinate beyond ``position_bound`` or a separation
     beyond ``max_start_separation`` raises ``ValueError`` (no silent redraw). Other option
     keys are ignored.
 
     ## Episode End
+
+    Checked after each step on the new poses, in this order (docs/rules.md, "One time step"):
 
     1. Termination: red can fire (red wins, including when both can fire).
     2. Termination: blue can fire (blue wins).
@@ -307,7 +313,7 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
 
     | Parameter     | Type                       | Default       | Description                                        |
     |---------------|----------------------------|---------------|----------------------------------------------------|
-    | `preset`      | str or `EngagementConfig`  | `"reference"` | `"reference"` (companion code) or `"paper"` (Table 1) |
+    | `preset`      | str or `EngagementConfig`  | `"reference"` | `"reference"` (companion code) or `"paper"` (Table 1); docs/rules.md, "Presets" |
     | `render_mode` | str or None                | None          | `"rgb_array"` (uint8 frame) or `"human"` (window)  |
     | `max_cycles`  | int or None                | None          | alias of `max_steps` (PettingZoo's name)           |
     | `**overrides` | any `EngagementConfig` field | -           | e.g. `red_speed=0.12`, `max_steps=200`, `reward_scheme="zero_sum"` |

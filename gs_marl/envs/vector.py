@@ -30,16 +30,18 @@ class GreedyShooterVectorEnv(VectorEnv):
     N independent engagements of blue against the greedy shooter (or ``red_policy``); every
     step is one call of :func:`gs_marl.kernel.step_actions_inplace` over all N games, with the
     built-in greedy red computed inside that call. Per game it is exactly the single env
-    (the tests compare them step for step).
+    (the tests compare them step for step), and the step is docs/rules.md, "One time step".
 
     ## Action Space
 
     ``MultiDiscrete([10] * N)`` (batched ``Discrete(10)``): blue's action per game, as in the
-    single env (``a % 5`` picks the turn, ``a // 5`` the speed).
+    single env (``a % 5`` picks the turn, ``a // 5`` the speed; docs/rules.md, "Blue's
+    actions").
 
     ## Observation Space
 
-    ``(N, 3)`` float64, row i blue's pose in red's frame in game i:
+    ``(N, 3)`` float64, row i blue's pose in red's frame in game i (docs/rules.md,
+    "Observations"):
 
     | Num | Observation                           | Min             | Max            |
     |-----|---------------------------------------|-----------------|----------------|
@@ -49,12 +51,13 @@ class GreedyShooterVectorEnv(VectorEnv):
 
     ## Rewards
 
-    Per game, terminal only: 1 for a blue win (``paper``), or +1 / -1 / 0 (``zero_sum``).
+    Per game, terminal only: 1 for a blue win (``paper``), or +1 / -1 / 0 (``zero_sum``);
+    docs/rules.md, "Rewards".
 
     ## Starting State
 
-    Each game from the paper's training distribution drawn from the env's generator, or the
-    exact poses of ``reset(options=...)`` (below).
+    Each game from the paper's training distribution (docs/rules.md, "Training starts")
+    drawn from the env's generator, or the exact poses of ``reset(options=...)`` (below).
 
     ## Episode End
 

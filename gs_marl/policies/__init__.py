@@ -1,4 +1,4 @@
-"""Policies: the batched protocol, scripted laws and loading."""
+"""Policies: the batched protocol and scripted policies (greedy shooter, pursuit laws, random)."""
 
 from gs_marl.policies.base import (
     PerObservationPolicy,

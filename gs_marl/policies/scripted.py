@@ -20,7 +20,8 @@ def _config(config, preset, overrides) -> EngagementConfig:
 class GreedyShooter:
     """Pure pursuit: turn toward the opponent as far as one's turn limit allows.
 
-    Red (the spec's greedy shooter): turn ``clip(wrap(bearing - heading), -R, +R)``.
+    Red (the greedy shooter of docs/rules.md, "One time step"): turn
+    ``clip(wrap(bearing - heading), -R, +R)``, clockwise at an exact reversal.
     Blue: the same rule with blue's limit ``2 * blue_turn_step``, snapped to the nearest of
     blue's five turns (numpy's round-half-to-even on ties), at ``speed`` ``"fast"`` or ``"slow"``.
     Computed from the side's own paper-form observation by ``gs_marl.kernel.pursuit_turn``.
