@@ -1,6 +1,6 @@
 """The batched kernel's own contract: purity, frozen games, serial == parallel, observations.
 
-Rules themselves are tested in test_rules.py against shared/spec/engagement.md.
+The rules themselves (docs/rules.md) are tested in test_rules.py.
 """
 
 import math
@@ -73,7 +73,8 @@ def test_inplace_observations_equal_observe():
 
 
 def test_wrap_matches_spec_atan2_form():
-    # spec, "One time step": wrap(a) = atan2(sin a, cos a); the kernel's arithmetic form agrees
+    # docs/rules.md, "One time step": wrap(a) = atan2(sin a, cos a); the kernel's arithmetic
+    # form agrees (docs/rules.md, "Known facts")
     a = np.random.default_rng(0).uniform(-3 * math.pi, 3 * math.pi, 10_000)
     ours = np.array([kernel._wrap.py_func(x) for x in a])
     np.testing.assert_allclose(ours, np.arctan2(np.sin(a), np.cos(a)), atol=2e-15)
@@ -81,8 +82,8 @@ def test_wrap_matches_spec_atan2_form():
 
 
 def test_pursuit_reversal_tie_turns_clockwise_from_any_frame():
-    # spec, "Known facts": dead astern (cases 41-80), red's first turn is -R, whatever the
-    # frame the bearing is computed in
+    # docs/rules.md, "Known facts": dead astern (cases 41-80), red's first turn is -R,
+    # whatever the frame the bearing is computed in
     cfg = make_config("reference")
     for k in range(8):
         state = np.array([[0.7, 0.0, k * math.pi / 4, 0.0, 0.0, math.pi]])
@@ -96,7 +97,8 @@ def test_as_states_rejects_bad_shapes():
 
 
 def test_outcomes_is_the_rule_step_applies():
-    # spec, "Rules" 3-4: red wins if it can fire (ties too), else blue, else a draw at the limit
+    # docs/rules.md, "One time step", steps 5-6: red wins if it can fire (ties too), else blue,
+    # else a draw at the limit
     cfg, s0 = _batch(2000, seed=5)
     actions = np.random.default_rng(6).integers(0, 10, 2000)
     s, t, oc = s0.copy(), np.full(2000, 95, np.int64), np.zeros(2000, np.int8)
