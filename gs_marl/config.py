@@ -111,7 +111,7 @@ class EngagementConfig:
 
     @property
     def position_bound(self) -> float:
-        """Largest |coordinate| any relative position can reach: the observations' bound."""
+        """The largest absolute coordinate of any relative position: the observations' bound."""
         return self.max_start_separation + self.max_steps * (max(self.blue_speeds) + self.red_speed)
 
     def to_dict(self) -> dict[str, Any]:
