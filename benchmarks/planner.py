@@ -26,11 +26,12 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("gs_marl_baselines_planner_search",
-                                               ROOT / "baselines" / "planner" / "planner.py")
-planner = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = planner
-_spec.loader.exec_module(planner)
+_spec = importlib.util.spec_from_file_location("gs_marl_baselines_planner_certify",
+                                               ROOT / "baselines" / "planner" / "certify.py")
+certify = importlib.util.module_from_spec(_spec)
+sys.modules[_spec.name] = certify
+_spec.loader.exec_module(certify)
+planner = certify.planner  # the search library, as the certification tool loads it
 
 from gs_marl.config import make_config  # noqa: E402
 
@@ -47,8 +48,8 @@ def main(argv=None) -> int:
     ap.add_argument("--preset", action="append", choices=["reference", "paper"])
     ap.add_argument("--method", choices=["deepening", "bfs"], default="deepening",
                     help="solve_deepening (bound-pruned BFS passes, the table's) or plain solve")
-    ap.add_argument("--cell", type=float, default=planner.TABLE_GRID[0])
-    ap.add_argument("--cell-heading", type=float, default=math.degrees(planner.TABLE_GRID[1]),
+    ap.add_argument("--cell", type=float, default=certify.TABLE_GRID[0])
+    ap.add_argument("--cell-heading", type=float, default=math.degrees(certify.TABLE_GRID[1]),
                     help="degrees")
     ap.add_argument("--certify", type=int, default=0, metavar="NODES",
                     help="also certify each case with this node budget")
@@ -58,10 +59,10 @@ def main(argv=None) -> int:
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args(argv)
     starts = planner.canonical_starts()
-    cases = planner.parse_cases(args.cases) if args.cases else list(range(1, 81))
+    cases = certify.parse_cases(args.cases) if args.cases else list(range(1, 81))
     planner.solve(starts[0], make_config("reference"), max_depth=2)  # compile outside timing
     for bound in planner.BOUNDS:
-        planner.certify(starts[10], 3, make_config("reference"), bound=bound)
+        certify.certify(starts[10], 3, make_config("reference"), bound=bound)
     print(f"{args.method}, grid {args.cell} m / {args.cell_heading} deg; "
           f"cpu count {os.cpu_count()}, one process")
     for preset in args.preset or ("reference", "paper"):
@@ -79,7 +80,7 @@ def main(argv=None) -> int:
             times.append(p.seconds)
             line = f"  case {case:2d}: {p.steps:2d} steps, {p.seconds:6.2f} s, {p.nodes} nodes"
             if args.certify:
-                c = planner.certify(starts[case - 1], p.steps, cfg, budget=args.certify,
+                c = certify.certify(starts[case - 1], p.steps, cfg, budget=args.certify,
                                     bound=args.bound)
                 certs += c.complete and c.win is None
                 cert_cpu += c.cpu_seconds

@@ -15,9 +15,12 @@ A world state is the float64 6-vector ``(xb, yb, hb, xr, yr, hr)``; a batch is `
 with ``t[N]`` (steps played) and ``outcome[N]`` (:class:`Outcome` codes). Games whose outcome
 is already decided are frozen: the kernel leaves them unchanged.
 
-The loops are compiled with numba. Each rule is one inlined element function below; the
-batched entry points are loops over it, compiled twice (serial for small N, where thread
-start-up would dominate, and parallel over the cores for large N), from the same source.
+The loops are compiled with numba. Each rule is one inlined element function below, public
+so that numba code elsewhere (the planner's searches) steps states by the same code:
+:func:`wrap_angle`, :func:`can_fire_one`, :func:`outcome_one`, :func:`pursuit_turn_one`,
+:func:`blue_controls_one` and :func:`advance_row` (one game's step, in place). The batched
+entry points are loops over them, compiled twice (serial for small N, where thread start-up
+would dominate, and parallel over the cores for large N), from the same source.
 """
 
 from __future__ import annotations
@@ -66,9 +69,13 @@ _jit = numba.njit(cache=True, inline="always")
 
 
 # --------------------------------------------------------------------- element rules
+# The rules for one game, compiled with numba and inlined into every caller. They are public
+# so that numba code outside the kernel (the planner's searches) steps states by these very
+# functions, not by a copy of the rules; call them from numba code, or from Python for checks.
 @_jit
-def _wrap(a):
-    """The spec's ``wrap(a) = atan2(sin a, cos a)``, computed without trigonometry.
+def wrap_angle(a):
+    """The rules' ``wrap(a) = atan2(sin a, cos a)`` (docs/rules.md, "One time step"),
+    computed without trigonometry.
 
     Maps onto [-pi, pi); equal to the atan2 form within 1e-15 rad, except that an exact +pi
     maps to -pi (the reversal tie-break of :data:`REVERSAL_TOLERANCE`).
@@ -77,16 +84,22 @@ def _wrap(a):
 
 
 @_jit
-def _can_fire(xa, ya, ha, xt, yt, targeting_range, half_angle):
+def can_fire_one(xa, ya, ha, xt, yt, targeting_range, half_angle):
+    """The firing test of docs/rules.md, "One time step", step 5: can the shooter at pose
+    (xa, ya, ha) fire on a target at (xt, yt)? Both inequalities strict. One game's
+    :func:`can_fire`."""
     dx = xt - xa
     dy = yt - ya
     if not math.sqrt(dx * dx + dy * dy) < targeting_range:
         return False
-    return abs(_wrap(ha - math.atan2(dy, dx))) < half_angle
+    return abs(wrap_angle(ha - math.atan2(dy, dx))) < half_angle
 
 
 @_jit
-def _outcome(red_fires, blue_fires, t, max_steps):
+def outcome_one(red_fires, blue_fires, t, max_steps):
+    """The outcome rule of docs/rules.md, "One time step", step 6, as an :class:`Outcome`
+    code: red wins if it can fire (ties too), else blue if it can, else a draw once
+    ``t >= max_steps``, else NONE. One game's :func:`outcomes`."""
     if red_fires:
         return _RED
     if blue_fires:
@@ -107,13 +120,16 @@ def _pose_in_frame(x, y, h, fx, fy, fh):
 
 
 @_jit
-def _pursuit_turn(ox, oy, oh, limit):
-    """Pure pursuit from one's own pose (ox, oy, oh) in the opponent's frame.
+def pursuit_turn_one(ox, oy, oh, limit):
+    """The greedy shooter's turn (docs/rules.md, "One time step", step 1) from its own pose
+    (ox, oy, oh) in the opponent's frame, its paper-form observation. One game's
+    :func:`pursuit_turn`.
 
-    The opponent's bearing in one's own frame is ``wrap(atan2(-oy, -ox) - oh)``, the spec's
-    ``wrap(atan2(yB - yA, xB - xA) - h_A)`` in another frame; the turn is clipped to +-limit.
+    The opponent's bearing in one's own frame is ``wrap(atan2(-oy, -ox) - oh)``, the rules'
+    ``wrap(atan2(yB - yA, xB - xA) - h_A)`` in another frame; a bearing within
+    :data:`REVERSAL_TOLERANCE` of +pi counts as -pi; the turn is clipped to +-limit.
     """
-    rel = _wrap(math.atan2(-oy, -ox) - oh)
+    rel = wrap_angle(math.atan2(-oy, -ox) - oh)
     if rel > math.pi - REVERSAL_TOLERANCE:
         rel = -math.pi
     if rel > limit:
@@ -124,18 +140,26 @@ def _pursuit_turn(ox, oy, oh, limit):
 
 
 @_jit
-def _blue_controls(action, turn_step, slow, fast):
+def blue_controls_one(action, turn_step, slow, fast):
+    """Blue's ``(turn, speed)`` for action index 0..9 (docs/rules.md, "Blue's actions"; step 2
+    of "One time step"): ``(action % 5 - 2) * turn_step``, slow below 5 and fast from 5.
+    One action's :func:`blue_controls`."""
     turn = (action % 5 - 2) * turn_step
     speed = slow if action < 5 else fast
     return turn, speed
 
 
 @_jit
-def _advance(state, t, outcome, i, blue_turn, blue_speed, red_turn, red_speed,
-             targeting_range, half_angle, max_steps, blue_fires, red_fires, blue_obs, red_obs):
-    """One step of game i, in place. Both move from the same pre-step poses.
+def advance_row(state, t, outcome, i, blue_turn, blue_speed, red_turn, red_speed,
+                targeting_range, half_angle, max_steps, blue_fires, red_fires, blue_obs, red_obs):
+    """One step of game (row) i of a batch, in place: docs/rules.md, "One time step", steps
+    3 to 6, from the turns and blue's speed given.
 
-    Writes both sides' observations of the new poses, reusing the headings' sines and cosines.
+    Both aircraft turn, then move along their new headings from the same pre-step poses;
+    ``t[i]`` advances; the firing tests on the new poses set ``blue_fires[i]``,
+    ``red_fires[i]`` and ``outcome[i]``; ``blue_obs[i]``/``red_obs[i]`` become both sides'
+    observations of the new poses (reusing the headings' sines and cosines). The caller skips
+    games already decided.
     """
     hb = (state[i, 2] + blue_turn) % TWO_PI
     cb = math.cos(hb)
@@ -162,11 +186,11 @@ def _advance(state, t, outcome, i, blue_turn, blue_speed, red_turn, red_speed,
     state[i, 4] = yr
     state[i, 5] = hr
     t[i] += 1
-    rf = _can_fire(xr, yr, hr, xb, yb, targeting_range, half_angle)
-    bf = _can_fire(xb, yb, hb, xr, yr, targeting_range, half_angle)
+    rf = can_fire_one(xr, yr, hr, xb, yb, targeting_range, half_angle)
+    bf = can_fire_one(xb, yb, hb, xr, yr, targeting_range, half_angle)
     red_fires[i] = rf
     blue_fires[i] = bf
-    outcome[i] = _outcome(rf, bf, t[i], max_steps)
+    outcome[i] = outcome_one(rf, bf, t[i], max_steps)
 
 
 @_jit
@@ -189,9 +213,9 @@ def _step_turns_loop(state, t, outcome, blue_turn, blue_speed, red_turn, red_spe
                      blue_obs, red_obs):
     for i in numba.prange(state.shape[0]):
         if outcome[i] == _NONE:
-            _advance(state, t, outcome, i, blue_turn[i], blue_speed[i], red_turn[i], red_speed,
-                     targeting_range, half_angle, max_steps, blue_fires, red_fires,
-                     blue_obs, red_obs)
+            advance_row(state, t, outcome, i, blue_turn[i], blue_speed[i], red_turn[i],
+                        red_speed, targeting_range, half_angle, max_steps, blue_fires, red_fires,
+                        blue_obs, red_obs)
 
 
 def _step_actions_loop(state, t, outcome, actions, red_turn, greedy_red, turn_step, slow, fast,
@@ -203,14 +227,15 @@ def _step_actions_loop(state, t, outcome, actions, red_turn, greedy_red, turn_st
     """
     for i in numba.prange(state.shape[0]):
         if outcome[i] == _NONE:
-            bt, bv = _blue_controls(actions[i], turn_step, slow, fast)
+            bt, bv = blue_controls_one(actions[i], turn_step, slow, fast)
             if greedy_red:
-                rt = _pursuit_turn(red_obs[i, 0], red_obs[i, 1], red_obs[i, 2], red_turn_limit)
+                rt = pursuit_turn_one(red_obs[i, 0], red_obs[i, 1], red_obs[i, 2],
+                                      red_turn_limit)
             else:
                 rt = red_turn[i]
-            _advance(state, t, outcome, i, bt, bv, rt, red_speed,
-                     targeting_range, half_angle, max_steps, blue_fires, red_fires,
-                     blue_obs, red_obs)
+            advance_row(state, t, outcome, i, bt, bv, rt, red_speed,
+                        targeting_range, half_angle, max_steps, blue_fires, red_fires,
+                        blue_obs, red_obs)
 
 
 def _observe_loop(state, blue_obs, red_obs):
@@ -220,25 +245,25 @@ def _observe_loop(state, blue_obs, red_obs):
 
 def _can_fire_loop(state, targeting_range, half_angle, blue_fires, red_fires):
     for i in numba.prange(state.shape[0]):
-        red_fires[i] = _can_fire(state[i, 3], state[i, 4], state[i, 5], state[i, 0], state[i, 1],
-                                 targeting_range, half_angle)
-        blue_fires[i] = _can_fire(state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4],
-                                  targeting_range, half_angle)
+        red_fires[i] = can_fire_one(state[i, 3], state[i, 4], state[i, 5], state[i, 0],
+                                    state[i, 1], targeting_range, half_angle)
+        blue_fires[i] = can_fire_one(state[i, 0], state[i, 1], state[i, 2], state[i, 3],
+                                     state[i, 4], targeting_range, half_angle)
 
 
 def _outcome_loop(blue_fires, red_fires, t, max_steps, outcome):
     for i in numba.prange(t.shape[0]):
-        outcome[i] = _outcome(red_fires[i], blue_fires[i], t[i], max_steps)
+        outcome[i] = outcome_one(red_fires[i], blue_fires[i], t[i], max_steps)
 
 
 def _pursuit_loop(obs, limit, out):
     for i in numba.prange(obs.shape[0]):
-        out[i] = _pursuit_turn(obs[i, 0], obs[i, 1], obs[i, 2], limit)
+        out[i] = pursuit_turn_one(obs[i, 0], obs[i, 1], obs[i, 2], limit)
 
 
 def _blue_controls_loop(actions, turn_step, slow, fast, turn, speed):
     for i in numba.prange(actions.shape[0]):
-        turn[i], speed[i] = _blue_controls(actions[i], turn_step, slow, fast)
+        turn[i], speed[i] = blue_controls_one(actions[i], turn_step, slow, fast)
 
 
 def _compile(fn):

@@ -76,9 +76,9 @@ def test_wrap_matches_spec_atan2_form():
     # docs/rules.md, "One time step": wrap(a) = atan2(sin a, cos a); the kernel's arithmetic
     # form agrees (docs/rules.md, "Known facts")
     a = np.random.default_rng(0).uniform(-3 * math.pi, 3 * math.pi, 10_000)
-    ours = np.array([kernel._wrap.py_func(x) for x in a])
+    ours = np.array([kernel.wrap_angle.py_func(x) for x in a])
     np.testing.assert_allclose(ours, np.arctan2(np.sin(a), np.cos(a)), atol=2e-15)
-    assert kernel._wrap.py_func(-math.pi) == -math.pi
+    assert kernel.wrap_angle.py_func(-math.pi) == -math.pi
 
 
 def test_pursuit_reversal_tie_turns_clockwise_from_any_frame():
@@ -121,3 +121,45 @@ def test_outcomes_rejects_mismatched_shapes():
     cfg = make_config("reference")
     with pytest.raises(ValueError, match="shapes"):
         kernel.outcomes(np.zeros(3, bool), np.zeros(2, bool), np.zeros(3, np.int64), cfg)
+
+
+def test_public_element_rules_replay_the_parallel_env_bit_for_bit():
+    # docs/rules.md, "One time step": the scalar rules the planner's numba searches call
+    # (pursuit_turn_one, blue_controls_one, advance_row, can_fire_one, outcome_one) give the
+    # env's own states, observations and outcomes, step by step, to a blue win (14 steps), a
+    # red win (21) and a draw (100)
+    import gs_marl
+
+    cfg = make_config("reference")
+    slow, fast = cfg.blue_speeds
+    games = (((-0.6, 0.1, 0.0), 3, kernel.Outcome.BLUE_WIN, 14),
+             ((-0.6, 0.0, 0.0), 4, kernel.Outcome.RED_WIN, 21),
+             ((-0.6, 0.0, 0.0), 7, kernel.Outcome.DRAW, 100))
+    for blue, action, outcome, steps in games:
+        env = gs_marl.parallel_env(preset=cfg)
+        obs, _ = env.reset(options={"blue": blue, "red": (0.0, 0.0, 0.0)})
+        s = env.state()[None, :].copy()
+        t, oc = np.zeros(1, np.int64), np.zeros(1, np.int8)
+        bf, rf = np.zeros(1, np.bool_), np.zeros(1, np.bool_)
+        bo, ro = np.zeros((1, 3)), np.zeros((1, 3))
+        bt, bv = kernel.blue_controls_one(action, cfg.blue_turn_step, slow, fast)
+        assert (bt, bv) == tuple(x[0] for x in kernel.blue_controls([action], cfg))
+        while oc[0] == kernel.Outcome.NONE:
+            rt = kernel.pursuit_turn_one(*obs["red_0"], cfg.red_turn_limit)
+            assert rt == kernel.pursuit_turn(obs["red_0"], cfg.red_turn_limit)[0]
+            kernel.advance_row(s, t, oc, 0, bt, bv, rt, cfg.red_speed, cfg.targeting_range,
+                               cfg.targeting_half_angle, cfg.max_steps, bf, rf, bo, ro)
+            obs, _, _, _, infos = env.step({"blue_0": action, "red_0": rt})
+            np.testing.assert_array_equal(s[0], env.state())
+            np.testing.assert_array_equal(bo[0], obs["blue_0"])
+            np.testing.assert_array_equal(ro[0], obs["red_0"])
+            assert oc[0] == infos["blue_0"]["outcome"] and t[0] == infos["blue_0"]["step"]
+            red_fires = kernel.can_fire_one(*s[0, 3:6], *s[0, 0:2], cfg.targeting_range,
+                                            cfg.targeting_half_angle)
+            blue_fires = kernel.can_fire_one(*s[0, 0:3], *s[0, 3:5], cfg.targeting_range,
+                                             cfg.targeting_half_angle)
+            assert (blue_fires, red_fires) == (bf[0], rf[0])
+            assert (blue_fires, red_fires) == tuple(x[0] for x in kernel.can_fire(s, cfg))
+            assert kernel.outcome_one(red_fires, blue_fires, t[0], cfg.max_steps) == oc[0]
+        assert (oc[0], t[0]) == (outcome, steps)
+    assert kernel.wrap_angle(3 * math.pi / 2) == -math.pi / 2

@@ -1,4 +1,4 @@
-"""The optimal planner (baselines/planner): its published table, its search and its policy.
+"""The optimal planner (baselines/planner): its published table, its searches and its policy.
 
 - every sequence of ``leaderboard/optimal_capture.csv`` replays as a win in exactly
   ``found_steps`` steps through ``rollout.play`` and through the ParallelEnv (all 160);
@@ -6,7 +6,8 @@
 - no shipped blue policy (every ``baselines/*/submission.toml``, played here) and no board row
   of ``leaderboard/results.csv`` wins a canonical case in fewer steps than the planner: a policy
   beating the planner is a failure of the planner;
-- the searches themselves on small cases, and the planner as a policy.
+- the searches themselves on small cases (the search library ``planner.py`` and the
+  certification tool ``certify.py``), and the planner as a policy.
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ def _load(name: str, path: Path):
 
 policy_mod = _load("gs_marl_baselines_planner_policy", ROOT / "baselines" / "planner" / "policy.py")
 planner = policy_mod.planner
+certify_tool = _load("gs_marl_baselines_planner_certify",
+                     ROOT / "baselines" / "planner" / "certify.py")
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +79,7 @@ def _actions(text) -> list[int]:
 
 
 def test_table_shape_and_bounds(table):
-    assert list(table.columns) == list(planner.CSV_COLUMNS)
+    assert list(table.columns) == list(certify_tool.CSV_COLUMNS)
     for preset in PRESETS:
         t = _found(table, preset)
         assert list(t.index) == list(range(1, 81))
@@ -186,10 +189,10 @@ def test_certify_proves_a_short_case_and_finds_shorter_wins():
     starts = planner.canonical_starts()
     cfg = make_config("reference")
     start = starts[10]  # case 11: 7 steps
-    c = planner.certify(start, 7, cfg)
+    c = certify_tool.certify(start, 7, cfg)
     assert c.complete and c.lower_bound == 7 and c.win is None
     # asked to prove an over-long target, the exhaustive search returns a real shorter win
-    c = planner.certify(start, 9, cfg)
+    c = certify_tool.certify(start, 9, cfg)
     assert c.win is not None and c.win.steps == 7 and c.lower_bound == 7
     assert planner.replay(start, c.win.actions, cfg) == (1, 7)
 
@@ -198,12 +201,12 @@ def test_certify_split_at_the_root_agrees_with_certify():
     starts = planner.canonical_starts()
     cfg = make_config("reference")
     start = starts[10]  # case 11: 7 steps, certified
-    whole = planner.certify(start, 7, cfg, proven=6)
-    split = planner.certify_split(start, 7, cfg, proven=6, workers=1)
+    whole = certify_tool.certify(start, 7, cfg, proven=6)
+    split = certify_tool.certify_split(start, 7, cfg, proven=6, workers=1)
     assert split.complete and split.lower_bound == whole.lower_bound == 7 and split.win is None
     assert abs(split.nodes - whole.nodes) <= 10  # the same tree, less the root and its children's count
     # over-long target: the split search finds the 7-step win through one first action
-    split = planner.certify_split(start, 9, cfg, proven=6, workers=1)
+    split = certify_tool.certify_split(start, 9, cfg, proven=6, workers=1)
     assert split.win is not None and split.win.steps == 7 == split.lower_bound
     assert planner.replay(start, split.win.actions, cfg) == (1, 7)
 
@@ -214,6 +217,34 @@ def test_root_bound_is_admissible(table):
         found = _found(table, preset)["found_steps"]
         for case in range(1, 81):
             assert planner.root_bound(starts[case - 1], preset) <= found.loc[case]
+
+
+def test_the_command_line_reproduces_published_rows(table, tmp_path):
+    """``certify.py`` in its cheap mode (the BFS, then certification with 3e6 nodes per case)
+    writes these cases' published rows exactly: the same sequences and lower bounds."""
+    out = tmp_path / "optimal_capture.csv"
+    assert certify_tool.main(["--preset", "reference", "--preset", "paper", "--cases", "1,2,16",
+                              "--budget", "3000000", "--out", str(out)]) == 0
+    written = pd.read_csv(out, keep_default_na=False)
+    published = table.merge(written[["preset", "case"]], on=["preset", "case"])
+    assert len(written) == 6
+    pd.testing.assert_frame_equal(written.reset_index(drop=True),
+                                  published.reset_index(drop=True))
+
+
+def test_the_search_library_does_not_import_the_certification_tool():
+    import ast
+
+    source = (ROOT / "baselines" / "planner" / "planner.py").read_text()
+    names = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            names.add(node.module)
+    assert "gs_marl" in names  # the walk saw the imports
+    assert not any("certify" in n for n in names)
+    assert "spec_from_file_location" not in source  # nor loads it by path
 
 
 def test_policy_plays_published_times_on_canonical_cases(table):
@@ -262,10 +293,10 @@ def test_joint_bound_never_exceeds_the_exact_optimum(preset):
         bf, rf = kernel.can_fire(s, cfg)
         if bf[0] or rf[0]:
             continue
-        exact = planner.certify(s, 5, cfg, bound="distance")  # distance bound only
+        exact = certify_tool.certify(s, 5, cfg, bound="distance")  # distance bound only
         assert exact.complete
         for bound in ("joint", "fire"):
-            pruned = planner.certify(s, 5, cfg, bound=bound)
+            pruned = certify_tool.certify(s, 5, cfg, bound=bound)
             assert pruned.complete
             assert (exact.win is None) == (pruned.win is None)
             if exact.win is not None:
@@ -279,7 +310,7 @@ def _child_stepper():
     copied, then stepped by the kernel's own greedy-shooter step (the planner's)."""
     import numba
 
-    step = planner._step_greedy
+    step = planner.step_greedy
 
     @numba.njit
     def child(S, BO, RO, T, OC, BF, RF, d, a, params):
@@ -300,7 +331,7 @@ def _child_stepper():
 def _exact_tree_checker():
     import numba
 
-    child, fire, joint = _child_stepper(), planner._fire_steps, planner._joint_steps
+    child, fire, joint = _child_stepper(), planner.fire_steps, planner.joint_steps
 
     @numba.njit
     def tree(S, BO, RO, T, OC, BF, RF, d, K, params, closing, turn_max, stats):
@@ -359,7 +390,7 @@ def test_fire_bound_never_exceeds_the_exact_value_of_any_tree_node(preset):
     bound (and the joint bound) never exceeds it. The final-step lemma is tight on many."""
     cfg = make_config(preset)
     tree = _exact_tree_checker()
-    params = planner._params(cfg)
+    params = planner.engagement_params(cfg)
     closing = max(cfg.blue_speeds) + cfg.red_speed
     K = 4
     rng = np.random.default_rng(5)
@@ -386,7 +417,7 @@ def test_value_iteration_builds_and_wins():
 def _table_tree_checker():
     import numba
 
-    child, value = _child_stepper(), planner._table_value
+    child, value = _child_stepper(), planner.table_value
 
     @numba.njit
     def tree(S, BO, RO, T, OC, BF, RF, d, K, params, tab, geom, stats):
@@ -425,10 +456,10 @@ def test_leaf_table_never_exceeds_the_exact_value_of_any_tree_node(preset, rho0)
     value at the node's cell never exceeds the exact fewest steps; and it prunes many of the
     nodes without one."""
     cfg = make_config(preset)
-    table = planner.leaf_table(cfg, K=3, cell=0.06 if rho0 else 0.04,
-                               cell_angle=math.radians(6.0), rho0=rho0)
+    table = certify_tool.leaf_table(cfg, K=3, cell=0.06 if rho0 else 0.04,
+                                    cell_angle=math.radians(6.0), rho0=rho0)
     tree = _table_tree_checker()
-    params = planner._params(cfg)
+    params = planner.engagement_params(cfg)
     K = 3
     rng = np.random.default_rng(17)
     stats = np.zeros(4, np.int64)
@@ -442,23 +473,23 @@ def test_leaf_table_never_exceeds_the_exact_value_of_any_tree_node(preset, rho0)
 
 def test_certify_with_a_leaf_table_agrees():
     cfg = make_config("reference")
-    table = planner.leaf_table(cfg, K=3, cell=0.04, cell_angle=math.radians(6.0))
+    table = certify_tool.leaf_table(cfg, K=3, cell=0.04, cell_angle=math.radians(6.0))
     start = planner.canonical_starts()[10]  # case 11: 7 steps
-    plain = planner.certify(start, 7, cfg, proven=6)
-    c = planner.certify(start, 7, cfg, proven=6, table=table)
+    plain = certify_tool.certify(start, 7, cfg, proven=6)
+    c = certify_tool.certify(start, 7, cfg, proven=6, table=table)
     assert c.complete and c.lower_bound == 7 and c.win is None
     assert c.nodes <= plain.nodes
     one = c.nodes
-    c = planner.certify(start, 9, cfg, table=table)
+    c = certify_tool.certify(start, 9, cfg, table=table)
     assert c.win is not None and c.win.steps == 7
     assert planner.replay(start, c.win.actions, cfg) == (1, 7)
     # two tables (each a lower bound): both prune, the proof and the win are the same
-    log = planner.leaf_table(cfg, K=2, cell=0.06, cell_angle=math.radians(6.0), rho0=0.1)
-    alone = planner.certify(start, 7, cfg, proven=6, table=log)
-    both = planner.certify(start, 7, cfg, proven=6, table=[table, log])
+    log = certify_tool.leaf_table(cfg, K=2, cell=0.06, cell_angle=math.radians(6.0), rho0=0.1)
+    alone = certify_tool.certify(start, 7, cfg, proven=6, table=log)
+    both = certify_tool.certify(start, 7, cfg, proven=6, table=[table, log])
     assert both.complete and both.lower_bound == 7 and both.win is None
     assert both.nodes <= min(alone.nodes, one)
-    c2 = planner.certify(start, 9, cfg, table=[table, log])
+    c2 = certify_tool.certify(start, 9, cfg, table=[table, log])
     assert c2.win is not None and c2.win.steps == 7
     assert planner.replay(start, c2.win.actions, cfg) == (1, 7)
     # the BFS pruned by the fire bound and the table finds the same time, with fewer nodes
@@ -471,9 +502,9 @@ def test_certify_with_a_leaf_table_agrees():
 def test_leaf_table_extended_from_a_base_equals_a_fresh_build():
     cfg = make_config("paper")
     args = dict(cell=0.06, cell_angle=math.radians(6.0), rho0=0.1)
-    base = planner.leaf_table(cfg, K=2, **args)
-    fresh = planner.leaf_table(cfg, K=4, **args)
-    grown = planner.leaf_table(cfg, K=4, base=base, **args)
+    base = certify_tool.leaf_table(cfg, K=2, **args)
+    fresh = certify_tool.leaf_table(cfg, K=4, **args)
+    grown = certify_tool.leaf_table(cfg, K=4, base=base, **args)
     assert grown.values.shape == fresh.values.shape and (grown.values == fresh.values).all()
 
 
@@ -486,15 +517,15 @@ def test_terminal_cells_hold_only_terminal_states(preset, rho0):
     na, wr = 240, 0.01 if rho0 else 0.005
     wa = 2 * math.pi / na
     nr = 80 if rho0 else 60
-    term = planner._terminal_cells(nr, na, wr, wa, rho0, cfg.targeting_range,
-                                   cfg.targeting_half_angle)
+    term = certify_tool.terminal_cells(nr, na, wr, wa, rho0, cfg.targeting_range,
+                                       cfg.targeting_half_angle)
     assert term.any() and not term.all()
     rng = np.random.default_rng(3)
     idx = np.argwhere(term)
     pick = idx[rng.integers(0, len(idx), 4000)]
     u = rng.uniform(0, 1, (len(pick), 3))
-    r0 = np.array([planner._rho_edge(int(i), wr, rho0) for i in pick[:, 0]])
-    r1 = np.array([planner._rho_edge(int(i) + 1, wr, rho0) for i in pick[:, 0]])
+    r0 = np.array([planner.rho_edge(int(i), wr, rho0) for i in pick[:, 0]])
+    r1 = np.array([planner.rho_edge(int(i) + 1, wr, rho0) for i in pick[:, 0]])
     rho = r0 + u[:, 0] * (r1 - r0)
     phi = -math.pi + (pick[:, 1] + u[:, 1]) * wa
     psi = (pick[:, 2] + u[:, 2]) * wa
