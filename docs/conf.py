@@ -110,5 +110,25 @@ def rewrite_markdown(app, what, name, obj, options, lines) -> None:
     lines[:] = markdown_to_rst(list(lines))
 
 
+# napoleon reads the first line of an attribute's or a property's docstring as
+# "type: description"; here those one-liners are prose with colons in them ("fair:N:SEED",
+# "...: the observations' bound"), so they are kept as written: saved before napoleon runs
+# (it listens at the default priority, 500) and put back after it.
+PROSE_KINDS = {"attribute", "data", "property"}
+_attribute_docs: dict[tuple[str, str], list[str]] = {}
+
+
+def keep_attribute_doc(app, what, name, obj, options, lines) -> None:
+    if what in PROSE_KINDS:
+        _attribute_docs[(what, name)] = list(lines)
+
+
+def restore_attribute_doc(app, what, name, obj, options, lines) -> None:
+    if what in PROSE_KINDS and (what, name) in _attribute_docs:
+        lines[:] = _attribute_docs.pop((what, name))
+
+
 def setup(app):
-    app.connect("autodoc-process-docstring", rewrite_markdown)
+    app.connect("autodoc-process-docstring", rewrite_markdown, priority=400)
+    app.connect("autodoc-process-docstring", keep_attribute_doc, priority=450)
+    app.connect("autodoc-process-docstring", restore_attribute_doc, priority=550)
