@@ -9,6 +9,7 @@ the trainer selects its checkpoint on its validation suite only.
 
     python benchmarks/dqn_training.py --seeds 0 1 2 3 4 --budget-seconds 300
     python benchmarks/dqn_training.py --seeds 0 --paper --budget-seconds 600
+    python benchmarks/dqn_training.py --seeds 0 --recipe dqn_paper --preset paper --steps 491520
     python benchmarks/dqn_training.py --logs runs/m10/sp2_s*     # the same figures from finished runs
 
 ``--logs DIR...`` trains nothing: it reads the ``log.csv`` and ``args.json`` of finished
@@ -117,18 +118,14 @@ def summarise_logs(dirs) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 def update_ms(args, updates: int = 300, warm: int = 30) -> float:
-    """Milliseconds per gradient update of ``args``'s network and loss (batch, double DQN,
+    """Milliseconds per gradient update of ``args``'s network and loss (batch, double DQN or not,
     Adam, the target's and the evaluated weights' updates) on a uniform replay of random
     transitions, with ``args.torch_threads`` threads: the machine's speed now, for this recipe.
     Its draws come from its own generators: the global RNGs are left as they were."""
     with torch.random.fork_rng():
         torch.manual_seed(0)
         torch.set_num_threads(args.torch_threads)
-        q = dqn.make_q_network(args.ensemble, kind=args.features, hidden=args.hidden,
-                               dueling=args.dueling, value_bins=args.value_bins,
-                               value_min=args.value_min, value_max=args.value_max,
-                               fourier_features=args.fourier_features,
-                               fourier_scale=args.fourier_scale, symmetric=args.symmetric)
+        q = dqn.QNetwork(args.features, args.hidden)
         target, shown = copy.deepcopy(q), copy.deepcopy(q)
         optimizer = dqn.make_optimizer(q, args)
         online, target_params, shown_params = (list(m.parameters()) for m in (q, target, shown))
@@ -139,13 +136,10 @@ def update_ms(args, updates: int = 300, warm: int = 30) -> float:
         buffer.add(obs, rng.integers(0, 10, n), rng.normal(0.0, 0.1, n).astype(np.float32),
                    rng.uniform(-1.0, 1.0, (n, 3)).astype(np.float32),
                    np.full(n, args.gamma ** args.n_step, np.float32))
-        munchausen = ((args.munchausen_alpha, args.munchausen_tau, args.munchausen_clip)
-                      if args.munchausen_alpha > 0 else None)
         for i in range(warm + updates):
             if i == warm:
                 start = time.perf_counter()
-            loss = dqn.td_loss(q, target, buffer.sample(args.batch_size, rng), args.double_q, args.loss,
-                               args.advantage_alpha, munchausen=munchausen, value_sigma=args.value_sigma)
+            loss = dqn.td_loss(q, target, buffer.sample(args.batch_size, rng), args.double_q)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -162,10 +156,8 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     if ns.eval_every:
         overrides["eval_every"] = ns.eval_every
     overrides.update(training.parse_overrides(dqn.Args, ns.set))
-    if ns.paper:
-        args = dqn.paper_args(stop_at_test=False, **overrides)
-    else:
-        args = dqn.Args(**overrides)
+    recipe = "paper" if ns.paper else ns.recipe
+    args = dqn.recipe_args(recipe, **overrides, **({"stop_at_test": False} if recipe == "paper" else {}))
     speed = update_ms(args)
     load_before = os.getloadavg()[0]
     wall = time.perf_counter()
@@ -184,7 +176,7 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     best_c = dqn.evaluate(result["best_network"], canon, cfg)
     best_f = dqn.evaluate(result["best_network"], fair, cfg)
     row = {
-        "seed": seed, "overrides": " ".join(ns.set) or "-", "mode": "paper" if ns.paper else "default", "preset": ns.preset,
+        "seed": seed, "overrides": " ".join(ns.set) or "-", "recipe": "paper" if ns.paper else ns.recipe, "preset": ns.preset,
         "s_to_80": f80["seconds"] if f80 is not None else math.nan,
         "steps_to_80": f80["steps"] if f80 is not None else math.nan,
         "cpu_s_to_80": f80["cpu_seconds"] if f80 is not None else math.nan,
@@ -210,11 +202,13 @@ def main(argv=None) -> int:
     p.add_argument("--budget-seconds", type=float, default=300.0, help="fixed training budget per seed")
     p.add_argument("--steps", type=int, default=None, help="or a budget in env transitions")
     p.add_argument("--preset", default="reference")
-    p.add_argument("--paper", action="store_true", help="the paper's DQN (dqn.paper_args), run to the budget")
+    p.add_argument("--recipe", choices=sorted(dqn.RECIPES), default="default",
+                   help="the named recipe of dqn.Args to start from (dqn.RECIPES)")
+    p.add_argument("--paper", action="store_true", help="the paper's DQN (--recipe paper), run to the budget")
     p.add_argument("--eval-every", type=int, default=None, help="env transitions between evaluations")
     p.add_argument("--fair-seed", type=int, default=7, help="seed of the fair(1000) suite (not the validation seed)")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override one dqn.Args field (repeatable), e.g. --set axis_starts=0.05")
+                   help="override one dqn.Args field (repeatable), e.g. --set hard_starts=0.2")
     p.add_argument("--out", default="runs/bench_dqn", help="folder for summary.csv and evals.csv")
     p.add_argument("--logs", nargs="+", metavar="DIR", help="train nothing: summarise finished gs-marl train dqn runs")
     ns = p.parse_args(argv)

@@ -3,8 +3,10 @@
 Writes to ``--out``: ``log.csv`` (one row per evaluation: training, validation and test
 figures), ``best.pt`` (the checkpoint chosen on the validation suite), ``final.pt``,
 ``win_rate.png`` (training and test win rate against steps, like the paper's Figure 1) and
-``args.json``. ``--paper`` sets the paper's DQN (``dqn.paper_args``); ``--set FIELD=VALUE``
-overrides any field of ``dqn.Args``.
+``args.json``. ``--recipe NAME`` starts from a named recipe (``dqn.RECIPES``: ``default``;
+``paper``, the paper's DQN hyperparameters, also ``--paper``; ``dqn`` and ``dqn_paper``, the
+runs that made the shipped weights); ``--set FIELD=VALUE`` overrides any field of ``dqn.Args``.
+``--preset`` is the engagement (``--preset paper``: the paper's Table 1), not the trainer.
 """
 
 from __future__ import annotations
@@ -23,8 +25,12 @@ from gs_marl import training  # noqa: E402
 
 def configure(parser: argparse.ArgumentParser) -> None:
     training.add_common_arguments(parser, default_out="runs/dqn")
-    parser.add_argument("--paper", action="store_true",
-                        help="the paper's DQN and protocol (64x4 net, one game, stop at the first 80/80 test)")
+    parser.add_argument("--recipe", choices=sorted(dqn.RECIPES), default=None,
+                        help="start from a named recipe of dqn.Args: default; paper (the paper's DQN "
+                             "hyperparameters: 64x4 net, one game, stop at the first 80/80 test); dqn "
+                             "(baselines/dqn/weights.pt, --preset reference); dqn_paper "
+                             "(baselines/dqn_paper/weights.pt, needs --preset paper)")
+    parser.add_argument("--paper", action="store_true", help="the same as --recipe paper")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a field of dqn.Args (repeatable), e.g. --set gamma=0.9")
     parser.add_argument("--snapshots", action="store_true",
@@ -32,9 +38,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "(for benchmarks/dqn_form_losses.py)")
 
 
+def recipe_name(ns: argparse.Namespace) -> str:
+    if ns.paper and ns.recipe not in (None, "paper"):
+        raise SystemExit(f"--paper is --recipe paper: it cannot be combined with --recipe {ns.recipe}")
+    return "paper" if ns.paper else ns.recipe or "default"
+
+
 def build_args(ns: argparse.Namespace) -> dqn.Args:
-    overrides = training.common_overrides(dqn.Args, ns)
-    return dqn.paper_args(**overrides) if ns.paper else dqn.Args(**overrides)
+    try:
+        return dqn.recipe_args(recipe_name(ns), **training.common_overrides(dqn.Args, ns))
+    except ValueError as exc:
+        raise SystemExit(f"gs-marl train dqn: {exc}") from None
 
 
 def main(ns: argparse.Namespace) -> int:
@@ -42,15 +56,14 @@ def main(ns: argparse.Namespace) -> int:
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
-    total = args.total_steps
-    bar = training.progress_bar(total, disable=ns.no_progress, desc=f"dqn seed {args.seed}")
-    on_progress = training.progress_callback(bar)
+    bar = training.progress_bar(args.total_steps, disable=ns.no_progress, desc=f"dqn seed {args.seed}")
     snapshots = out / "snapshots" if ns.snapshots else None
-    result = dqn.train(args, on_progress, checkpoint_path=out / "best.pt", snapshot_dir=snapshots)
+    result = dqn.train(args, training.progress_callback(bar), checkpoint_path=out / "best.pt",
+                       snapshot_dir=snapshots)
     bar.close()
     dqn.save_checkpoint(out / "final.pt", result["final_network"], args=dataclasses.asdict(args))
     frame = training.save_log(result["log"], out / "log.csv")
-    mode = "paper DQN" if ns.paper else "DQN"
-    training.plot_win_rates(frame, out / "win_rate.png", title=f"{mode}, {args.preset} preset, seed {args.seed}")
+    training.plot_win_rates(frame, out / "win_rate.png",
+                            title=f"DQN ({recipe_name(ns)} recipe), {args.preset} preset, seed {args.seed}")
     training.print_selection(result["best"], out)
     return 0
