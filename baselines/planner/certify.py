@@ -806,6 +806,9 @@ def main(argv=None) -> int:
     ap.add_argument("--base-leaf-table", type=str, default=None, metavar="NPZ",
                     help="with --build-leaf-table: keep this saved table's levels (same "
                          "geometry, fewer steps) and sweep only the rest")
+    ap.add_argument("--no-terminal-cells", action="store_true",
+                    help="with --build-leaf-table: terminal cells count as continuations too "
+                         "(leaf_table(terminal=False), as reference_leaf11.npz was built)")
     args = ap.parse_args(argv)
     cases = parse_cases(args.cases) if args.cases else None
     if args.build_leaf_table:
@@ -813,7 +816,8 @@ def main(argv=None) -> int:
         preset = (args.preset or ["reference"])[0]
         base = planner.LeafTable.load(args.base_leaf_table) if args.base_leaf_table else None
         t = leaf_table(preset, int(k), float(cell), math.radians(float(deg)), log=print,
-                       rho0=float(rest[0]) if rest else 0.0, base=base)
+                       rho0=float(rest[0]) if rest else 0.0, base=base,
+                       terminal=not args.no_terminal_cells)
         t.save(path)
         print(f"{preset} leaf table {t.values.shape} K={t.K} saved to {path} ({t.seconds:.1f} s)")
         return 0

@@ -20,7 +20,8 @@ plan flies the value-iteration baseline meanwhile (``baselines/value_iteration``
 brake-and-turn heuristic where no table fits the preset).
 About 1e6 to 5e6 states are simulated per second, so these budgets keep one call within a
 few seconds and one play of a suite within the board's minute even on a loaded machine;
-``make_policy`` compiles the search once before play.
+``make_policy`` compiles the search once before play. The policy loads the search library
+``planner.py`` only, never the certification tool ``certify.py`` (docs/planner.md).
 """
 
 from __future__ import annotations
