@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
               f"needs the log.csv of the shipped recipe's `gs-marl train dqn` run, saved there; "
               f"the trajectory figures were written, the curve was not", file=sys.stderr)
         return 1
-    print(f"wrote {training_curve(log, out, args.tag, title=f'{label}: training log {log}')}")
+    print(f"wrote {training_curve(log, out, args.tag, title=f'training log {log.as_posix()}')}")
     return 0
 
 
