@@ -228,7 +228,7 @@ def test_rewards_paper_and_zero_sum():
 
 def test_signed_bearing_puts_dead_astern_on_reds_clockwise_side():
     # Case 41's start: red heading pi, blue at (0.5, 0) heading 0, i.e. dead astern; red's
-    # first turn is clockwise (spec, "Known facts"), as for blue just below red's tail (y < 0).
+    # first turn is clockwise (docs/rules.md, "Known facts"), as for blue just below red's tail (y < 0).
     cfg = make_config("reference")
     start = suites.to_states(suites.canonical())[40:41]
     assert kernel.pursuit_turn(kernel.observe(start)[1], cfg.red_turn_limit)[0] == pytest.approx(-cfg.red_turn_limit)
@@ -387,7 +387,7 @@ def test_training_benchmark_times_an_update_without_touching_the_seeded_rngs():
 
 
 def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, capsys):
-    # benchmarks/dqn_training.py --logs: the issue's held goal, counted from runs' log.csv
+    # benchmarks/dqn_training.py --logs: the held goal, counted from runs' log.csv
     bench = _training_benchmark()
     logs = {  # (test wins, mean steps to win, cases lost) at each evaluation
         ("a", 0): [(70, 14.0, "1"), (80, 12.5, ""), (80, 11.9, ""), (80, 11.5, "")],
