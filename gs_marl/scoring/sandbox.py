@@ -5,14 +5,14 @@ The runner starts one child process per submission (multiprocessing, ``forkserve
 the policy and plays each requested track twice through :func:`gs_marl.rollout.play`, every
 ``act`` call going through a guard. The verdicts:
 
-``VALID``    every check passed (the rows are returned);
-``INVALID``  the policy ran but broke the contract: actions of the wrong shape, dtype or
-             range, NaN, a side other than blue, or two plays of a suite that differ
-             (nondeterminism, compared by trajectory hash);
-``ERROR``    the policy could not be loaded, raised, ran out of memory, or its process died;
-``TIMEOUT``  one ``act`` call took longer than ``Limits.call_s``, one play of a suite (the
-             longest episode: all its cases run in one batch) spent more than
-             ``Limits.episode_s`` in ``act``, or the process stopped answering.
+- ``VALID``: every check passed (the rows are returned);
+- ``INVALID``: the policy ran but broke the contract: actions of the wrong shape, dtype or
+  range, NaN, a side other than blue, or two plays of a suite that differ (nondeterminism,
+  compared by trajectory hash);
+- ``ERROR``: the policy could not be loaded, raised, ran out of memory, or its process died;
+- ``TIMEOUT``: one ``act`` call took longer than ``Limits.call_s``, one play of a suite (the
+  longest episode: all its cases run in one batch) spent more than ``Limits.episode_s`` in
+  ``act``, or the process stopped answering.
 
 Each verdict names the track, the first offending case (where one case is to blame) and the
 step, with the message. The child's memory is capped with ``resource.setrlimit(RLIMIT_DATA)``
