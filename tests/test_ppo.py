@@ -72,3 +72,17 @@ def test_shipped_model_scores_what_the_readme_says():
     want_wins, want_steps = readme_score()
     assert wins == want_wins
     assert steps == pytest.approx(want_steps, abs=0.005)
+
+
+def test_policy_imports_the_network_not_the_trainer():
+    """policy.py loads model.py alone, so editing ppo.py leaves the submission's hash."""
+    import subprocess
+    import sys
+
+    code = ("import sys, gs_marl; gs_marl.load_policy('baselines/ppo'); "
+            "print(any(getattr(m, '__file__', '') and m.__file__.endswith('ppo.py') "
+            "for m in list(sys.modules.values())))")
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip() == "False"
