@@ -40,10 +40,10 @@ TWO_PI = 2 * math.pi
 
 # --------------------------------------------------------------------- yardstick
 class PlainGame:
-    """BENCHMARK BASELINE ONLY: one game, the spec's rules written the obvious way.
+    """BENCHMARK BASELINE ONLY: one game, the rules of docs/rules.md written the obvious way.
 
     Not used by gs_marl; the package's one implementation is gs_marl.kernel. Red is the
-    greedy shooter of the spec ("One time step", step 1).
+    greedy shooter (docs/rules.md, "One time step", step 1).
     """
 
     def __init__(self, config, state):

@@ -27,7 +27,7 @@ from gs_marl.kernel import Outcome  # noqa: E402
 from gs_marl.scoring import evaluate  # noqa: E402
 from gs_marl.scoring.tracks import TRACKS  # noqa: E402
 
-#: The canonical cases the paper's figures show (spec, "The canonical 80-initialization suite").
+#: The canonical cases the paper's figures show (docs/rules.md, "The canonical 80-initialization suite").
 PAPER_CASES = (2, 11, 21, 25, 26, 41, 46, 47, 51, 56, 71)
 BLUE = "#1f5fbf"
 RED = "#c8282d"
