@@ -59,7 +59,12 @@ def _register() -> None:
 _register()
 __all__ += ["GYMNASIUM_ID", "PETTINGZOO_ID", "env", "parallel_env", "raw_env"]
 
-# Loading a policy from a submission spec (a directory, a file or package.module:attr).
-from gs_marl.scoring.loading import load_policy  # noqa: E402
+# The named variants (gs_marl.variants), each registered under its own versioned id.
+from gs_marl.variants import get_variant, list_variants, register_variant  # noqa: E402
 
-__all__ += ["load_policy"]
+__all__ += ["get_variant", "list_variants", "register_variant"]
+
+# Loading a policy from a submission spec (a directory, a file or package.module:attr).
+from gs_marl.scoring.loading import import_file, load_policy  # noqa: E402
+
+__all__ += ["import_file", "load_policy"]

@@ -20,11 +20,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
-import importlib.util
 import math
 import random
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,24 +32,12 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from gs_marl import kernel, rollout, suites
+from gs_marl import import_file, kernel, rollout, suites
 from gs_marl.config import EngagementConfig, make_config
 from gs_marl.policies import as_policy
 
 
-def import_model(path: Path = Path(__file__).resolve().parent / "model.py"):
-    """``model.py`` (the network at inference, shared with ``policy.py``), imported by path
-    under a name of its own: other baselines may have a ``model.py`` too."""
-    name = "_gs_marl_dqn_model_" + hashlib.sha256(str(path).encode()).hexdigest()[:12]
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-model = import_model()
+model = import_file(Path(__file__).resolve().parent / "model.py")  # the network, shared with policy.py
 GreedyPolicy, QNetwork, features, load_q_network, save_checkpoint = (
     model.GreedyPolicy, model.QNetwork, model.features, model.load_q_network, model.save_checkpoint)
 

@@ -9,24 +9,12 @@ submission's content hash (``files`` in submission.toml) covers this file, ``mod
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
-import sys
 from pathlib import Path
+
+from gs_marl import import_file
 
 HERE = Path(__file__).resolve().parent
 WEIGHTS = HERE / "weights.pt"
-
-
-def import_model(path: Path = HERE / "model.py"):
-    """``model.py`` beside this file, imported by path under a name of its own."""
-    name = "_gs_marl_ppo_model_" + hashlib.sha256(str(path).encode()).hexdigest()[:12]
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
 def make_policy(weights: str | Path = WEIGHTS):
@@ -34,5 +22,5 @@ def make_policy(weights: str | Path = WEIGHTS):
     import torch
 
     torch.set_num_threads(1)
-    model = import_model()
+    model = import_file(HERE / "model.py")
     return model.ArgmaxPolicy(model.load_model(weights))

@@ -25,11 +25,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
-import importlib.util
 import math
 import random
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,7 +37,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from gs_marl import kernel, rollout, suites
+from gs_marl import import_file, kernel, rollout, suites
 from gs_marl.config import EngagementConfig, make_config
 
 
@@ -104,19 +101,9 @@ class Args:
 
 
 # ===================================================================== network
-def import_model(path: Path = Path(__file__).resolve().parent / "model.py"):
-    """``model.py`` (the network at inference, shared with ``policy.py``), imported by path
-    under a name of its own: other baselines may have a ``model.py`` too."""
-    name = "_gs_marl_ppo_model_" + hashlib.sha256(str(path).encode()).hexdigest()[:12]
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
-network = import_model()
+network = import_file(Path(__file__).resolve().parent / "model.py")  # the network, shared with policy.py
 FEATURE_SIZES, ActorCritic, ArgmaxPolicy, features, load_model, save_checkpoint = (
     network.FEATURE_SIZES, network.ActorCritic, network.ArgmaxPolicy, network.features,
     network.load_model, network.save_checkpoint)

@@ -85,7 +85,7 @@ def load_submission(spec: str | Path, side: str | None = None) -> Submission:
         file_path = Path(file_part)
         if not file_path.is_file():
             raise SubmissionError(f"{text}: no such file {file_path}")
-        obj = _attr_of(_import_file(file_path), attr, text)
+        obj = _attr_of(import_file(file_path), attr, text)
         sub = Submission(policy=None, name=file_path.stem, spec=text, kind="file",
                          root=file_path.parent.resolve(), content_hash=hash_files([file_path]))
     elif path.exists():
@@ -227,7 +227,7 @@ def _load_directory(directory: Path, spec: str, side: str | None) -> Submission:
         target = directory / file_part
         if not target.is_file():
             raise SubmissionError(f"{directory / MANIFEST}: entry_point file {file_part!r} not found")
-        obj = _attr_of(_import_file(target, extra_path=directory), attr, spec)
+        obj = _attr_of(import_file(target, extra_path=directory), attr, spec)
     else:
         if not _looks_like_module(file_part):
             raise SubmissionError(f"{directory / MANIFEST}: entry_point {entry!r} is neither "
@@ -259,8 +259,15 @@ def _looks_like_module(name: str) -> bool:
     return bool(name) and all(part.isidentifier() for part in name.split("."))
 
 
-def _import_file(path: Path, extra_path: Path | None = None):
-    """Import a .py file under a unique module name, its directory importable meanwhile."""
+def import_file(path: str | Path, extra_path: str | Path | None = None):
+    """Import a .py file by path, once per process, under a module name of its own.
+
+    The name is derived from the file's resolved path, so two files called ``model.py`` in two
+    submissions never collide, and a file imported twice is the same module. Its directory
+    (or ``extra_path``) is importable while it runs. How a submission's ``policy.py`` loads a
+    file beside it, e.g. ``model = import_file(Path(__file__).parent / "model.py")``.
+    """
+    path = Path(path)
     path = path.resolve()
     digest = hashlib.sha256(str(path).encode()).hexdigest()[:12]
     name = f"_gs_marl_submission_{path.stem}_{digest}"
