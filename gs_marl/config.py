@@ -17,6 +17,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 REWARD_SCHEMES = ("paper", "zero_sum")
+#: The tie rules: "red" (the spec's: red wins when both can fire) or "draw" (a tied game).
+TIE_RULES = ("red", "draw")
+#: Red's action forms: a continuous turn, an index into K evenly spaced turns, or blue's ten
+#: actions (docs/rules.md, "Red's action").
+RED_ACTION_FORMS = ("turn", "discrete", "blue")
+#: The variant fields and their defaults; at its default a field is left out of
+#: ``config_hash()``, so configurations made before these fields existed keep their hash.
+VARIANT_DEFAULTS: dict[str, Any] = {"ties": "red", "red_actions": "turn", "red_turn_count": 9,
+                                    "obs_noise_position": 0.0, "obs_noise_heading": 0.0}
 
 
 @dataclass(frozen=True)
@@ -28,8 +37,15 @@ class EngagementConfig:
     sector's central angle. ``reward_scheme`` is ``"paper"`` (1 to the winner, 0 otherwise)
     or ``"zero_sum"`` (+1 / -1, 0 on a draw). ``start_std`` is the spread of blue's training
     start around red (the paper's N(0, 0.5^2)); ``max_start_separation`` bounds any start,
-    which gives the observation spaces finite declared bounds. Every field, its value in each
-    preset and its validation: docs/rules.md, "Presets".
+    which gives the observation spaces finite declared bounds.
+
+    The variant fields: ``ties`` (``"red"``, the spec's rule, or ``"draw"``: both able to fire
+    ends the game tied, ``Outcome.TIE``); ``red_actions`` (``"turn"``: a continuous turn in
+    [-R, R]; ``"discrete"``: an index k in 0..K-1 meaning the turn ``linspace(-R, R, K)[k]``,
+    K = ``red_turn_count``; ``"blue"``: blue's ten actions); ``obs_noise_position`` (m) and
+    ``obs_noise_heading`` (rad), the standard deviations of Gaussian noise on what each side
+    observes. Every field, its value in each preset and its validation: docs/rules.md,
+    "Presets".
     """
 
     blue_speeds: tuple[float, float] = (0.05, 0.1)
@@ -42,6 +58,11 @@ class EngagementConfig:
     reward_scheme: str = "paper"
     start_std: float = 0.5
     max_start_separation: float = 5.0
+    ties: str = "red"
+    red_actions: str = "turn"
+    red_turn_count: int = 9
+    obs_noise_position: float = 0.0
+    obs_noise_heading: float = 0.0
     name: str = field(default="custom", compare=False)
 
     def __post_init__(self) -> None:
@@ -82,6 +103,39 @@ class EngagementConfig:
             raise ValueError(
                 f"reward_scheme must be one of {REWARD_SCHEMES}, got {self.reward_scheme!r}"
             )
+        self._check_variant_fields()
+
+    def _check_variant_fields(self) -> None:
+        if not isinstance(self.ties, str) or self.ties not in TIE_RULES:
+            raise ValueError(f"ties must be one of {TIE_RULES}, got {self.ties!r}")
+        form = self.red_actions
+        if not isinstance(form, str) or form not in RED_ACTION_FORMS:
+            raise ValueError(f"red_actions must be one of {RED_ACTION_FORMS}, got {form!r}")
+        count = self.red_turn_count
+        if isinstance(count, bool) or not hasattr(count, "__index__"):
+            raise ValueError(f"red_turn_count must be an integer >= 2, got {count!r}")
+        count = int(count)
+        if count < 2:
+            raise ValueError(f"red_turn_count must be an integer >= 2, got {count!r}")
+        if form != "discrete" and count != VARIANT_DEFAULTS["red_turn_count"]:
+            raise ValueError(f"red_turn_count={count!r} has no effect unless "
+                             f"red_actions='discrete' (red_actions is {form!r})")
+        object.__setattr__(self, "red_turn_count", count)
+        if form == "blue":
+            # red flies blue's action set: its speed and turn limit are blue's, so that the
+            # observation bounds and the greedy shooter's pursuit limit stay those of the set
+            fast, widest = max(self.blue_speeds), 2 * self.blue_turn_step
+            if self.red_speed != fast:
+                raise ValueError(f"red_speed must equal max(blue_speeds) = {fast!r} under "
+                                 f"red_actions='blue', got {self.red_speed!r}")
+            if self.red_turn_limit != widest:
+                raise ValueError(f"red_turn_limit must equal 2 * blue_turn_step = {widest!r} "
+                                 f"under red_actions='blue', got {self.red_turn_limit!r}")
+        for name in ("obs_noise_position", "obs_noise_heading"):
+            value = _real(name, getattr(self, name))
+            if value < 0:
+                raise ValueError(f"{name} must be non-negative, got {value!r}")
+            object.__setattr__(self, name, value)
 
     # ------------------------------------------------------------------ presets
     @classmethod
@@ -110,6 +164,17 @@ class EngagementConfig:
         return tuple(k * self.blue_turn_step for k in (-2, -1, 0, 1, 2))
 
     @property
+    def red_action_count(self) -> int | None:
+        """How many actions red has: ``red_turn_count`` ("discrete"), 10 ("blue"), or None
+        for the continuous turn."""
+        return {"turn": None, "discrete": self.red_turn_count, "blue": 10}[self.red_actions]
+
+    @property
+    def observation_noise(self) -> bool:
+        """Whether the observations carry noise (docs/rules.md, "Observations")."""
+        return self.obs_noise_position > 0 or self.obs_noise_heading > 0
+
+    @property
     def position_bound(self) -> float:
         """The largest absolute coordinate of any relative position: the observations' bound."""
         return self.max_start_separation + self.max_steps * (max(self.blue_speeds) + self.red_speed)
@@ -120,9 +185,13 @@ class EngagementConfig:
         return d
 
     def config_hash(self) -> str:
-        """Hash of the rules' parameters (the name is not part of it)."""
+        """Hash of the rules' parameters (the name is not part of it, nor a variant field at
+        its default: :data:`VARIANT_DEFAULTS`)."""
         d = self.to_dict()
         d.pop("name")
+        for key, default in VARIANT_DEFAULTS.items():
+            if d[key] == default and type(d[key]) is type(default):
+                d.pop(key)
         blob = json.dumps(d, sort_keys=True, default=repr).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 

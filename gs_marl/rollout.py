@@ -24,7 +24,13 @@ class Rollout:
     final_state: np.ndarray  #: (N, 6)
     states: np.ndarray | None = None  #: (T + 1, N, 6) world states, start first, if recorded
     blue_actions: np.ndarray | None = None  #: (T, N) blue's actions, if recorded
-    red_actions: np.ndarray | None = None  #: (T, N) red's turns, if recorded
+    #: (T, N) red's actions, if recorded: turns, or int64 indices under a discrete red form
+    red_actions: np.ndarray | None = None
+
+
+#: The seed of the observation noise when :func:`play` is given no ``rng`` for a noisy
+#: configuration, so that a replay (the leaderboard plays every suite twice) is exact.
+DEFAULT_NOISE_SEED = 0
 
 
 def check_blue_actions(actions, n: int) -> np.ndarray:
@@ -63,12 +69,43 @@ def check_red_turns(turns, n: int, limit: float) -> np.ndarray:
     return np.ascontiguousarray(r)
 
 
-def play(starts, blue, config: EngagementConfig, red=None, record: bool = False) -> Rollout:
+def check_red_actions(actions, n: int, config: EngagementConfig) -> np.ndarray:
+    """Red's actions in the form of ``config.red_actions`` (docs/rules.md, "Red's action"):
+    float64 turns (:func:`check_red_turns`), or for a discrete form int64 indices in
+    0..K-1 (an integer dtype only: a float, bool or out-of-range value is a ValueError)."""
+    count = config.red_action_count
+    if count is None:
+        return check_red_turns(actions, n, config.red_turn_limit)
+    a = np.asarray(actions)
+    if a.size == n:
+        a = a.reshape(n)
+    if a.shape != (n,):
+        raise ValueError(f"red actions must have shape ({n},), got {np.shape(actions)}")
+    if a.dtype.kind not in "iu":
+        first = a.reshape(-1)[0] if a.size else None
+        raise ValueError(f"red actions must be integers in 0..{count - 1} (red_actions="
+                         f"{config.red_actions!r}), got dtype {a.dtype} (first value {first!r})")
+    bad = np.flatnonzero((a < 0) | (a >= count))
+    if bad.size:
+        raise ValueError(f"red action out of range 0..{count - 1}: {a[bad[0]]!r} (game {bad[0]})")
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def play(starts, blue, config: EngagementConfig, red=None, record: bool = False,
+         rng: np.random.Generator | int | None = None) -> Rollout:
     """Play every start to its end. ``red=None`` is the greedy shooter of ``config``.
 
     Both policies are ``reset()`` first and then asked for all N games every step.
-    Bad actions raise ``ValueError`` (see :func:`check_blue_actions`).
+    Bad actions raise ``ValueError`` (see :func:`check_blue_actions`,
+    :func:`check_red_actions`). Under observation noise each side's policy sees its noisy
+    observation (:func:`gs_marl.kernel.noisy_observations`, one draw per step, the starts'
+    first), drawn from ``rng`` (a Generator or a seed; None is :data:`DEFAULT_NOISE_SEED`);
+    the games are stepped and judged on the true states. Without noise ``rng`` is unused.
     """
+    if hasattr(starts, "columns"):  # a suite table: suites.canonical(), fair(), load_csv()
+        from gs_marl import suites
+
+        starts = suites.to_states(suites.validate(starts, config))
     state = kernel.as_states(starts)
     n = state.shape[0]
     blue = as_policy(blue, "blue")
@@ -82,11 +119,18 @@ def play(starts, blue, config: EngagementConfig, red=None, record: bool = False)
         i = int(np.flatnonzero(bf | rf)[0])
         raise ValueError(f"start {i} is a firing state: {state[i].tolist()}")
     blue_obs, red_obs = kernel.observe(state)
+    noise = None
+    if config.observation_noise:
+        noise = np.random.default_rng(DEFAULT_NOISE_SEED if rng is None else rng)
     states = [state.copy()] if record else None
     blue_log, red_log = ([], []) if record else (None, None)
     while np.any(outcome == 0):
-        a = check_blue_actions(blue.act(blue_obs.copy()), n)
-        r = check_red_turns(red.act(red_obs.copy()), n, config.red_turn_limit)
+        if noise is None:
+            blue_seen, red_seen = blue_obs.copy(), red_obs.copy()
+        else:
+            blue_seen, red_seen = kernel.noisy_observations(blue_obs, red_obs, config, noise)
+        a = check_blue_actions(blue.act(blue_seen), n)
+        r = check_red_actions(red.act(red_seen), n, config)
         kernel.step_actions_inplace(state, t, outcome, a, config, red_turn=r,
                                     blue_obs=blue_obs, red_obs=red_obs)
         if record:

@@ -148,7 +148,7 @@ def test_public_element_rules_replay_the_parallel_env_bit_for_bit():
             rt = kernel.pursuit_turn_one(*obs["red_0"], cfg.red_turn_limit)
             assert rt == kernel.pursuit_turn(obs["red_0"], cfg.red_turn_limit)[0]
             kernel.advance_row(s, t, oc, 0, bt, bv, rt, cfg.red_speed, cfg.targeting_range,
-                               cfg.targeting_half_angle, cfg.max_steps, bf, rf, bo, ro)
+                               cfg.targeting_half_angle, cfg.max_steps, bf, rf, bo, ro, False)
             obs, _, _, _, infos = env.step({"blue_0": action, "red_0": rt})
             np.testing.assert_array_equal(s[0], env.state())
             np.testing.assert_array_equal(bo[0], obs["blue_0"])
@@ -160,6 +160,6 @@ def test_public_element_rules_replay_the_parallel_env_bit_for_bit():
                                              cfg.targeting_half_angle)
             assert (blue_fires, red_fires) == (bf[0], rf[0])
             assert (blue_fires, red_fires) == tuple(x[0] for x in kernel.can_fire(s, cfg))
-            assert kernel.outcome_one(red_fires, blue_fires, t[0], cfg.max_steps) == oc[0]
+            assert kernel.outcome_one(red_fires, blue_fires, t[0], cfg.max_steps, False) == oc[0]
         assert (oc[0], t[0]) == (outcome, steps)
     assert kernel.wrap_angle(3 * math.pi / 2) == -math.pi / 2

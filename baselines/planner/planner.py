@@ -61,6 +61,9 @@ _njit = numba.njit(cache=False)
 def engagement_params(cfg: EngagementConfig) -> tuple:
     """The rule parameters the numba loops take, in their order: ``(turn_step, slow, fast,
     red_speed, red_limit, targeting_range, half_angle, max_steps)``."""
+    if cfg.ties != "red" or cfg.red_actions != "turn":
+        raise ValueError("the planner's step plays the spec's tie rule and red's continuous "
+                         f"turn: ties={cfg.ties!r}, red_actions={cfg.red_actions!r} is not supported")
     slow, fast = cfg.blue_speeds
     return (cfg.blue_turn_step, slow, fast, cfg.red_speed, cfg.red_turn_limit,
             cfg.targeting_range, cfg.targeting_half_angle, cfg.max_steps)
@@ -77,7 +80,8 @@ def step_greedy(S, BO, RO, T, OC, BF, RF, i, action, turn_step, slow, fast, red_
     """
     bt, bv = kernel.blue_controls_one(action, turn_step, slow, fast)
     rt = kernel.pursuit_turn_one(RO[i, 0], RO[i, 1], RO[i, 2], red_limit)
-    kernel.advance_row(S, T, OC, i, bt, bv, rt, red_speed, rng, half, max_steps, BF, RF, BO, RO)
+    kernel.advance_row(S, T, OC, i, bt, bv, rt, red_speed, rng, half, max_steps, BF, RF, BO, RO,
+                       False)  # ties go to red: the planner plays the spec's tie rule
 
 
 @dataclass

@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from gs_marl import suites
+from gs_marl import kernel, suites
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.parallel import (
     NUM_BLUE_ACTIONS,
@@ -32,9 +32,10 @@ from gs_marl.envs.parallel import (
 from gs_marl.kernel import Outcome
 from gs_marl.policies.base import as_policy, reset_policy
 from gs_marl.policies.scripted import GreedyShooter
-from gs_marl.rollout import check_red_turns
+from gs_marl.rollout import check_red_actions
 
 _BLUE_WIN, _RED_WIN, _DRAW = int(Outcome.BLUE_WIN), int(Outcome.RED_WIN), int(Outcome.DRAW)
+_TIE = int(Outcome.TIE)
 
 
 class GreedyShooterEnv(gym.Env):
@@ -68,7 +69,10 @@ class GreedyShooterEnv(gym.Env):
     | 2   | blue's heading minus red's, mod 2*pi     | 0               | 2*pi           |
 
     ``position_bound = max_start_separation + max_steps * (max(blue_speeds) + red_speed)``.
-    The world 6-vector ``(xb, yb, hb, xr, yr, hr)`` is ``env.unwrapped.state()``.
+    Under observation noise (``obs_noise_position``, ``obs_noise_heading``) blue's and red's
+    observations get Gaussian noise from ``np_random`` (x and y clipped to the bound, the
+    heading mod 2*pi); red's policy, the greedy shooter included, acts on red's noisy one,
+    while the rules step the true state. The world 6-vector ``(xb, yb, hb, xr, yr, hr)`` is ``env.unwrapped.state()``.
 
     ## Rewards
 
@@ -88,7 +92,8 @@ class GreedyShooterEnv(gym.Env):
 
     In this order, after each step (docs/rules.md, "One time step"):
 
-    1. Termination: red can fire (red wins; also when both can).
+    1. Termination: red can fire (red wins; also when both can, except under ``ties="draw"``:
+       a tie, reward 0).
     2. Termination: blue can fire (blue wins).
     3. Truncation: ``max_steps`` (100) steps without a win (a draw).
 
@@ -106,7 +111,7 @@ class GreedyShooterEnv(gym.Env):
     |---------------|-----------------------------|---------------|-----------------------------------------------------|
     | `preset`      | str or `EngagementConfig`   | `"reference"` | `"reference"` (companion code) or `"paper"` (Table 1); docs/rules.md, "Presets" |
     | `render_mode` | str or None                 | None          | `"rgb_array"` or `"human"`                          |
-    | `red_policy`  | red policy or None          | None          | any red policy of the `gs_marl.policies` protocol; None is `GreedyShooter("red")` computed inside the kernel |
+    | `red_policy`  | red policy or None          | None          | any red policy of the `gs_marl.policies` protocol, acting in red's action form (`red_actions`); None is `GreedyShooter("red")` computed inside the kernel |
     | `max_cycles`  | int or None                 | None          | alias of `max_steps` (PettingZoo's name)            |
     | `**overrides` | any `EngagementConfig` field | -            | e.g. `max_steps=200`, `reward_scheme="zero_sum"`    |
 
@@ -134,7 +139,9 @@ class GreedyShooterEnv(gym.Env):
         self.state_space = state_space(self.config)
         # red_policy=None is the greedy shooter, computed inside the kernel's fused step
         # (the same pursuit rule GreedyShooter.act calls, bit for bit).
-        self._fused_red = red_policy is None
+        # (Under observation noise red acts on its noisy observation: GreedyShooter.act.)
+        self._noisy = self.config.observation_noise
+        self._fused_red = red_policy is None and not self._noisy
         self.red_policy = (GreedyShooter("red", config=self.config) if red_policy is None
                            else as_policy(red_policy, "red"))
         self._game = Game(self.config)
@@ -154,7 +161,16 @@ class GreedyShooterEnv(gym.Env):
             self._trail = [self._game.state[0].copy()]
             if self.render_mode == "human":
                 self.render()
-        return self._game.blue_obs[0].copy(), {"outcome": 0, "step": 0}
+        return self._observe(), {"outcome": 0, "step": 0}
+
+    def _observe(self) -> np.ndarray:
+        """Blue's observation to return; under noise also keeps red's noisy one for red."""
+        game = self._game
+        if not self._noisy:
+            return game.blue_row.copy()
+        blue_seen, self._red_seen = kernel.noisy_observations(game.blue_obs, game.red_obs,
+                                                              self.config, self.np_random)
+        return blue_seen[0]
 
     def step(self, action):
         game = self._game
@@ -166,15 +182,15 @@ class GreedyShooterEnv(gym.Env):
         if self._fused_red:
             outcome = game.advance(a, None)
         else:
-            turn = check_red_turns(self.red_policy.act(game.red_obs.copy()), 1,
-                                   self.config.red_turn_limit)
-            outcome = game.advance(a, float(turn[0]))
+            seen = self._red_seen if self._noisy else game.red_obs.copy()
+            move = check_red_actions(self.red_policy.act(seen), 1, self.config)
+            outcome = game.advance(a, float(move[0]))
         if self.render_mode is not None:
             self._trail.append(game.state[0].copy())
             if self.render_mode == "human":
                 self.render()
-        return (game.blue_row.copy(), self._blue_rewards[outcome],
-                outcome == _BLUE_WIN or outcome == _RED_WIN, outcome == _DRAW,
+        return (self._observe() if self._noisy else game.blue_row.copy(), self._blue_rewards[outcome],
+                outcome == _BLUE_WIN or outcome == _RED_WIN or outcome == _TIE, outcome == _DRAW,
                 {"outcome": outcome, "step": game.t.item()})
 
     def state(self) -> np.ndarray:

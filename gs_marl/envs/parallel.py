@@ -70,32 +70,53 @@ def state_space(config: EngagementConfig) -> spaces.Box:
     return spaces.Box(low=low, high=high, dtype=np.float64)
 
 
-def red_action_space(config: EngagementConfig) -> spaces.Box:
+def red_action_space(config: EngagementConfig) -> spaces.Space:
+    """``Box(-R, R, (1,))`` for red's continuous turn, ``Discrete(K)`` / ``Discrete(10)`` for
+    the discrete forms (docs/rules.md, "Red's action")."""
+    count = config.red_action_count
+    if count is not None:
+        return spaces.Discrete(count)
     limit = config.red_turn_limit
     return spaces.Box(low=-limit, high=limit, shape=(1,), dtype=np.float64)
 
 
-def blue_action(value: Any, who: str = BLUE) -> int:
-    """Blue's action as an int in 0..9, or a TypeError / ValueError naming ``who`` and the value."""
+def discrete_action(value: Any, count: int, who: str) -> int:
+    """An action index as an int in 0..count-1, or a TypeError / ValueError naming ``who``
+    and the value (a bool, a float, a NaN included)."""
+    span = f"0..{count - 1}"
     if type(value) in _INT_TYPES:
         a = int(value)
     else:
         if isinstance(value, (bool, np.bool_)):
-            raise TypeError(f"{who}: action must be an integer in 0..9, got {value!r} (bool)")
+            raise TypeError(f"{who}: action must be an integer in {span}, got {value!r} (bool)")
         try:
             arr = np.asarray(value)
         except Exception:  # noqa: BLE001 - any unconvertible object is a type error here
-            raise TypeError(f"{who}: action must be an integer in 0..9, got {value!r}") from None
+            raise TypeError(f"{who}: action must be an integer in {span}, got {value!r}") from None
         if arr.size != 1:
-            raise ValueError(f"{who}: action must be one integer in 0..9, got shape "
+            raise ValueError(f"{who}: action must be one integer in {span}, got shape "
                              f"{arr.shape}: {value!r}")
         if arr.dtype.kind not in "iu":
-            raise TypeError(f"{who}: action must be an integer in 0..9, got {value!r} "
+            raise TypeError(f"{who}: action must be an integer in {span}, got {value!r} "
                             f"({type(value).__name__}, dtype {arr.dtype})")
         a = int(arr.reshape(()))
-    if not 0 <= a < NUM_BLUE_ACTIONS:
-        raise ValueError(f"{who}: action out of range 0..9: {value!r}")
+    if not 0 <= a < count:
+        raise ValueError(f"{who}: action out of range {span}: {value!r}")
     return a
+
+
+def blue_action(value: Any, who: str = BLUE) -> int:
+    """Blue's action as an int in 0..9, or a TypeError / ValueError naming ``who`` and the value."""
+    return discrete_action(value, NUM_BLUE_ACTIONS, who)
+
+
+def red_action(value: Any, config: EngagementConfig, who: str = RED) -> float:
+    """Red's action in the form of ``config.red_actions``, as the float the kernel takes: a
+    turn (:func:`red_turn`) or an index of a discrete form (:func:`discrete_action`)."""
+    count = config.red_action_count
+    if count is None:
+        return red_turn(value, config.red_turn_limit, who)
+    return float(discrete_action(value, count, who))
 
 
 def red_turn(value: Any, limit: float, who: str = RED) -> float:
@@ -186,7 +207,7 @@ def reward_table(config: EngagementConfig) -> dict[int, tuple[float, float]]:
     """(blue, red) reward for each outcome code (docs/rules.md, "Rewards")."""
     loss = -1.0 if config.reward_scheme == "zero_sum" else 0.0
     return {Outcome.NONE: (0.0, 0.0), Outcome.BLUE_WIN: (1.0, loss),
-            Outcome.RED_WIN: (loss, 1.0), Outcome.DRAW: (0.0, 0.0)}
+            Outcome.RED_WIN: (loss, 1.0), Outcome.DRAW: (0.0, 0.0), Outcome.TIE: (0.0, 0.0)}
 
 
 class Game:
@@ -218,7 +239,8 @@ class Game:
         self.started = True
 
     def advance(self, action: int, turn: float | None) -> int:
-        """One step; ``turn=None`` lets the kernel play red's greedy shooter. Returns the outcome."""
+        """One step; ``turn`` is red's action (a turn, or an index as a float under a discrete
+        form); None lets the kernel play red's greedy shooter. Returns the outcome."""
         self.actions[0] = action
         if turn is None:
             kernel.step_actions_inplace(self.state, self.t, self.outcome, self.actions,
@@ -255,8 +277,10 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
     straight" (docs/rules.md, "Blue's actions").
 
     ``red_0``: ``Box(-R, R, shape=(1,), float64)`` with ``R = red_turn_limit``: the turn, used
-    unrounded (docs/rules.md, "Red's action"). Out-of-range, NaN or wrong-typed actions raise
-    before the state changes.
+    unrounded (docs/rules.md, "Red's action"). Under ``red_actions="discrete"`` it is
+    ``Discrete(red_turn_count)`` (index k turns by ``linspace(-R, R, K)[k]``), under
+    ``red_actions="blue"`` ``Discrete(10)`` with blue's mapping. Out-of-range, NaN or
+    wrong-typed actions (a float or bool for a discrete form) raise before the state changes.
 
     ## Observation Space
 
@@ -269,7 +293,10 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
     | 1   | y of own position in the opponent's frame    | -position_bound  | position_bound  |
     | 2   | own heading minus opponent's, mod 2*pi (rad) | 0                | 2*pi            |
 
-    ``blue_0`` gets blue's pose in red's frame, ``red_0`` the mirror. ``position_bound`` is
+    ``blue_0`` gets blue's pose in red's frame, ``red_0`` the mirror. With
+    ``obs_noise_position`` / ``obs_noise_heading`` each observation carries Gaussian noise
+    drawn from ``np_random`` (x and y clipped to the bound, the heading taken mod 2*pi);
+    ``state()`` and the rules stay true. ``position_bound`` is
     ``max_start_separation + max_steps * (max(blue_speeds) + red_speed)`` (25 m in both
     presets). ``state()`` is the world 6-vector ``(xb, yb, hb, xr, yr, hr)`` in
     ``state_space`` (coordinates within ``2 * position_bound``, headings in [0, 2*pi]).
@@ -294,13 +321,14 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
 
     Checked after each step on the new poses, in this order (docs/rules.md, "One time step"):
 
-    1. Termination: red can fire (red wins, including when both can fire).
+    1. Termination: red can fire (red wins, including when both can fire; under
+       ``ties="draw"`` both able to fire is a tie, ``Outcome.TIE``, 0 to both).
     2. Termination: blue can fire (blue wins).
     3. Truncation: ``max_steps`` steps played without a win (a draw).
 
     Both agents leave ``agents`` on the step that ends the game. ``infos[agent]`` is
     ``{"outcome": int(gs_marl.Outcome), "step": steps played}`` (0 none, 1 blue win, 2 red
-    win, 3 draw). Stepping after the end raises ``RuntimeError``.
+    win, 3 draw, 4 tie). Stepping after the end raises ``RuntimeError``.
 
     ## Arguments
 
@@ -348,6 +376,8 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
         self._game = Game(self.config)
         self._rewards = reward_table(self.config)
         self._red_limit = self.config.red_turn_limit
+        self._red_discrete = self.config.red_action_count is not None
+        self._noisy = self.config.observation_noise
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
         self._trail: list[np.ndarray] = []
@@ -380,7 +410,7 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
         if self.render_mode is not None:
             self._trail = [game.state[0].copy()]
         infos = {BLUE: {"outcome": 0, "step": 0}, RED: {"outcome": 0, "step": 0}}
-        obs = {BLUE: game.blue_obs[0].copy(), RED: game.red_obs[0].copy()}
+        obs = self._observations()
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -408,14 +438,24 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
             extra = sorted(str(k) for k in actions if k not in AGENTS)
             raise ValueError(f"actions has entries for unknown agents {extra} "
                              f"(agents are {list(AGENTS)})")
+        if self._red_discrete:
+            return blue_action(a, BLUE), red_action(r, self.config, RED)
         return blue_action(a, BLUE), red_turn(r, self._red_limit, RED)
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        game = self._game
+        if self._noisy:
+            blue_seen, red_seen = kernel.noisy_observations(game.blue_obs, game.red_obs,
+                                                            self.config, self.np_random)
+            return {BLUE: blue_seen[0], RED: red_seen[0]}
+        return {BLUE: game.blue_row.copy(), RED: game.red_row.copy()}
 
     def step(self, actions: dict):
         a, r = self.check_actions(actions)
         game = self._game
         outcome = game.advance(a, r)
         step = game.t.item()
-        obs = {BLUE: game.blue_row.copy(), RED: game.red_row.copy()}
+        obs = self._observations()
         infos = {BLUE: {"outcome": outcome, "step": step}, RED: {"outcome": outcome, "step": step}}
         if outcome == 0:
             rewards = {BLUE: 0.0, RED: 0.0}

@@ -19,7 +19,8 @@ from gs_marl.envs.parallel import (
 )
 from gs_marl.kernel import Outcome
 from gs_marl.policies.base import as_policy, reset_policy
-from gs_marl.rollout import check_red_turns
+from gs_marl.policies.scripted import GreedyShooter
+from gs_marl.rollout import check_red_actions
 
 
 class GreedyShooterVectorEnv(VectorEnv):
@@ -49,6 +50,12 @@ class GreedyShooterVectorEnv(VectorEnv):
     | 1   | blue's y in red's frame (m)           | -position_bound | position_bound |
     | 2   | blue's heading minus red's, mod 2*pi  | 0               | 2*pi           |
 
+    Under observation noise (``obs_noise_position``, ``obs_noise_heading``) every step's
+    observations of both sides get Gaussian noise from the env's ``np_random``
+    (:func:`gs_marl.kernel.noisy_observations`: x and y clipped to the bound, the heading mod
+    2*pi); red's policy, the greedy shooter included, acts on red's noisy observation, while
+    the kernel steps and judges the true states (``world_state()``).
+
     ## Rewards
 
     Per game, terminal only: 1 for a blue win (``paper``), or +1 / -1 / 0 (``zero_sum``);
@@ -61,7 +68,8 @@ class GreedyShooterVectorEnv(VectorEnv):
 
     ## Episode End
 
-    Per game: termination on a win (red's when both can fire), truncation at ``max_steps``.
+    Per game: termination on a win (red's when both can fire) or a tie (``ties="draw"``),
+    truncation at ``max_steps``.
 
     ## Autoreset
 
@@ -84,7 +92,7 @@ class GreedyShooterVectorEnv(VectorEnv):
     |---------------|------------------------------|---------------|--------------------------------------------------|
     | `num_envs`    | int                          | 1             | games stepped together                           |
     | `preset`      | str or `EngagementConfig`    | `"reference"` | as for the single env                            |
-    | `red_policy`  | red policy or None           | None          | a batched red policy (`act(obs[N, 3]) -> turns[N]`); None is the greedy shooter inside the kernel |
+    | `red_policy`  | red policy or None           | None          | a batched red policy (`act(obs[N, 3]) -> actions[N]`, turns or indices of red's action form); None is the greedy shooter inside the kernel |
     | `**overrides` | any `EngagementConfig` field | -             | e.g. `max_steps=200`                             |
 
     ``reset(seed=..., options={"blue": poses, "red": poses})`` with poses (3,) or (N, 3) sets
@@ -114,17 +122,23 @@ class GreedyShooterVectorEnv(VectorEnv):
         self.single_observation_space = observation_space(self.config)
         self.observation_space = batch_space(self.single_observation_space, n)
         self.red_policy = None if red_policy is None else as_policy(red_policy, "red")
+        self._noisy = self.config.observation_noise
+        # Under noise the greedy shooter must act on red's noisy observation, outside the kernel.
+        self._red_player = self.red_policy
+        if self._red_player is None and self._noisy:
+            self._red_player = GreedyShooter("red", config=self.config)
         self.state = np.zeros((n, 6), np.float64)
         self.t = np.zeros(n, np.int64)
         self.outcome = np.zeros(n, np.int8)
         self.blue_obs = np.zeros((n, 3), np.float64)
         self.red_obs = np.zeros((n, 3), np.float64)
+        self._red_seen = self.red_obs
         self._prev_done = np.zeros(n, np.bool_)
         self._started = False
         self._clear_pool()
         zero_sum = self.config.reward_scheme == "zero_sum"
-        # reward of blue by outcome code (NONE, BLUE_WIN, RED_WIN, DRAW)
-        self._reward_by_outcome = np.array([0.0, 1.0, -1.0 if zero_sum else 0.0, 0.0])
+        # reward of blue by outcome code (NONE, BLUE_WIN, RED_WIN, DRAW, TIE)
+        self._reward_by_outcome = np.array([0.0, 1.0, -1.0 if zero_sum else 0.0, 0.0, 0.0])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         start = start_states(options, self.config, self.num_envs)  # raises before any change
@@ -137,9 +151,17 @@ class GreedyShooterVectorEnv(VectorEnv):
         self._prev_done[:] = False
         self._clear_pool()
         self._observe_all()
-        reset_policy(self.red_policy)
+        reset_policy(self._red_player)
         self._started = True
-        return self.blue_obs.copy(), self._info()
+        return self._seen_blue_obs(), self._info()
+
+    def _seen_blue_obs(self) -> np.ndarray:
+        """Blue's observations to return; under noise also keeps red's noisy ones for red."""
+        if not self._noisy:
+            return self.blue_obs.copy()
+        blue_seen, self._red_seen = kernel.noisy_observations(self.blue_obs, self.red_obs,
+                                                              self.config, self.np_random)
+        return blue_seen
 
     def _clear_pool(self) -> None:
         self._pool = np.empty((0, 6))
@@ -157,9 +179,9 @@ class GreedyShooterVectorEnv(VectorEnv):
         n = self.num_envs
         a = _check_actions(actions, n)
         turns = None
-        if self.red_policy is not None:
-            turns = check_red_turns(self.red_policy.act(self.red_obs.copy()), n,
-                                    self.config.red_turn_limit)
+        if self._red_player is not None:
+            seen = self._red_seen if self._noisy else self.red_obs.copy()
+            turns = check_red_actions(self._red_player.act(seen), n, self.config)
         # Games that ended last step are frozen in the kernel (outcome != NONE): step the
         # rest, then restart those (NEXT_STEP autoreset).
         kernel.step_actions_inplace(self.state, self.t, self.outcome, a, self.config,
@@ -176,9 +198,10 @@ class GreedyShooterVectorEnv(VectorEnv):
         outcome = self.outcome  # restarted games are back to NONE: set means "ended now"
         rewards = self._reward_by_outcome[outcome]
         truncated = outcome == Outcome.DRAW
-        terminated = (outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN)
+        terminated = ((outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN)
+                      | (outcome == Outcome.TIE))
         self._prev_done = outcome != Outcome.NONE
-        return self.blue_obs.copy(), rewards, terminated, truncated, self._info()
+        return self._seen_blue_obs(), rewards, terminated, truncated, self._info()
 
     def _draw_starts(self, k: int):
         """k starts from the training distribution, with their observations.

@@ -84,7 +84,8 @@ class SingleAgentParallelEnv(ParallelEnv):
         if len(actions) != 1:
             raise ValueError(f"actions has entries for agents other than {self.agent!r}: "
                              f"{sorted(map(str, actions))} (the opponent is played by the wrapper)")
-        placeholder = 0 if self.opponent_agent == BLUE else 0.0
+        red_turns = self.env.config.red_action_count is None
+        placeholder = 0.0 if self.opponent_agent == RED and red_turns else 0
         both = {self.agent: actions[self.agent], self.opponent_agent: placeholder}
         self.env.check_actions(both)  # raises on a bad action before the opponent acts
         move = np.asarray(self.opponent.act(self._opponent_obs[None, :])).reshape(-1)

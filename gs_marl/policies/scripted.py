@@ -21,7 +21,10 @@ class GreedyShooter:
     """Pure pursuit: turn toward the opponent as far as one's turn limit allows.
 
     Red (the greedy shooter of docs/rules.md, "One time step"): turn
-    ``clip(wrap(bearing - heading), -R, +R)``, clockwise at an exact reversal.
+    ``clip(wrap(bearing - heading), -R, +R)``, clockwise at an exact reversal; under a
+    discrete ``red_actions`` form, the action of red's set whose turn is nearest that one
+    (ties to the lower turn; blue's fast actions under ``"blue"``), as int64 indices. Computed
+    by ``gs_marl.kernel.greedy_red_actions``, the rule of the kernel's built-in greedy red.
     Blue: the same rule with blue's limit ``2 * blue_turn_step``, snapped to the nearest of
     blue's five turns (numpy's round-half-to-even on ties), at ``speed`` ``"fast"`` or ``"slow"``.
     Computed from the side's own paper-form observation by ``gs_marl.kernel.pursuit_turn``.
@@ -38,7 +41,7 @@ class GreedyShooter:
     def act(self, obs: np.ndarray) -> np.ndarray:
         cfg = self.config
         if self.side == "red":
-            return kernel.pursuit_turn(obs, cfg.red_turn_limit)
+            return kernel.greedy_red_actions(obs, cfg)
         turn = kernel.pursuit_turn(obs, 2 * cfg.blue_turn_step)
         steps = np.round(turn / cfg.blue_turn_step) if cfg.blue_turn_step > 0 else 0 * turn
         index = np.clip(steps, -2, 2).astype(np.int64) + 2
@@ -52,7 +55,9 @@ class GreedyShooter:
 
 
 class RandomPolicy:
-    """Uniform random actions from a seeded generator; ``reset()`` restarts the stream."""
+    """Uniform random actions from a seeded generator; ``reset()`` restarts the stream.
+
+    Red's are turns in [-R, R], or indices under a discrete ``red_actions`` form."""
 
     def __init__(self, side: str = "blue", seed: int = 0, config: EngagementConfig | None = None,
                  preset: str = "reference", **overrides) -> None:
@@ -68,6 +73,9 @@ class RandomPolicy:
         n = np.asarray(obs).reshape(-1, 3).shape[0]
         if self.side == "blue":
             return self.rng.integers(0, 10, size=n, dtype=np.int64)
+        count = self.config.red_action_count
+        if count is not None:
+            return self.rng.integers(0, count, size=n, dtype=np.int64)
         limit = self.config.red_turn_limit
         return self.rng.uniform(-limit, limit, size=n)
 

@@ -22,7 +22,7 @@ from gs_marl.rollout import Rollout, play
 from gs_marl.scoring.tracks import Track
 
 OUTCOME_NAMES = {int(Outcome.BLUE_WIN): "blue_win", int(Outcome.RED_WIN): "red_win",
-                 int(Outcome.DRAW): "draw"}
+                 int(Outcome.DRAW): "draw", int(Outcome.TIE): "tie"}
 FINAL_COLUMNS = tuple(f"final_{f}" for f in kernel.STATE_FIELDS)
 ROW_COLUMNS = (
     "submission", "track", "case", "outcome", "steps", *FINAL_COLUMNS, "blue_actions",
