@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "submit": ("gs_marl.scoring.commands", "validate a policy, score every track, update the board"),
     "board": ("gs_marl.scoring.commands", "regenerate the leaderboard README and figures"),
     "show": ("gs_marl.scoring.commands", "draw one engagement to a PNG"),
+    "variants": ("gs_marl.variants", "list the registered variants (ids, what differs, purpose)"),
 }
 
 

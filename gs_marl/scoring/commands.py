@@ -5,6 +5,13 @@
 ``board [--print]``                    regenerate leaderboard/README.md and figures from the CSV
 ``show SPEC --case N [--track T] --out FILE.png``   draw one engagement
 
+``evaluate``, ``show`` and ``submit`` play their tracks under another configuration with
+``--variant ID`` (a variant's id or name, ``gs-marl variants`` lists them) or ``--preset
+NAME``, and ``--set FIELD=VALUE`` (repeatable; the value a Python literal, ``pi`` allowed:
+``--set red_turn_limit=pi/8``); the track is then named ``TRACK@CONFIG``
+(:func:`gs_marl.scoring.tracks.with_config`). ``--red`` replaces the track's opponent. An
+option that would have no effect in combination with the others is an error naming it.
+
 Every policy runs in the sandbox (:mod:`gs_marl.scoring.sandbox`); ``--no-sandbox`` plays it
 in this process instead (same checks, no memory cap: for debugging).
 
@@ -19,15 +26,17 @@ missing its manifest.
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import math
+import operator
 import os
 import sys
 import time
 from pathlib import Path
 
 from gs_marl.scoring import sandbox
-from gs_marl.scoring.tracks import HEADLINE, TRACKS, csv_track, get_track
+from gs_marl.scoring.tracks import HEADLINE, OPPONENTS, TRACKS, csv_track, get_track, with_config
 
 DEFAULT_BOARD = "leaderboard"
 
@@ -40,15 +49,125 @@ def _add_limits(p: argparse.ArgumentParser) -> None:
                    help=f"seconds per act() call on the whole batch (default {d.call_s:g})")
     g.add_argument("--episode-limit", type=float, default=d.episode_s, metavar="S",
                    help=f"seconds in act() per play of a suite (default {d.episode_s:g})")
-    g.add_argument("--memory-limit", type=float, default=d.memory_mb, metavar="MIB",
-                   help=f"MiB of memory the policy may add (default {d.memory_mb:g})")
+    g.add_argument("--memory-limit", type=float, default=None, metavar="MIB",
+                   help=f"MiB of memory the policy may add (default {d.memory_mb:g}; the sandbox "
+                        "only, so not with --no-sandbox)")
     g.add_argument("--no-sandbox", action="store_true",
                    help="play in this process (same checks, no memory cap; for debugging)")
 
 
 def _limits(args) -> sandbox.Limits:
-    return sandbox.Limits(call_s=args.call_limit, episode_s=args.episode_limit,
-                          memory_mb=args.memory_limit)
+    if args.memory_limit is not None and getattr(args, "no_sandbox", False):
+        raise ValueError("--memory-limit has no effect with --no-sandbox (no memory cap in "
+                         "this process): give one of them")
+    memory = sandbox.Limits().memory_mb if args.memory_limit is None else args.memory_limit
+    return sandbox.Limits(call_s=args.call_limit, episode_s=args.episode_limit, memory_mb=memory)
+
+
+def _add_config_options(p: argparse.ArgumentParser, tracks: str = "the track") -> None:
+    g = p.add_argument_group("configuration")
+    which = g.add_mutually_exclusive_group()
+    which.add_argument("--variant", metavar="ID",
+                       help=f"play {tracks} under this variant (id or name; `gs-marl variants` "
+                            "lists them)")
+    which.add_argument("--preset", metavar="NAME",
+                       help=f"play {tracks} under this preset (reference, paper; for --suite the "
+                            "default is reference)")
+    g.add_argument("--set", dest="set_", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override one configuration field (repeatable; VALUE a Python literal, "
+                        "pi allowed: --set red_speed=0.12 --set red_turn_limit=pi/8)")
+
+
+_OPERATORS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+              ast.Div: operator.truediv, ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+
+def parse_value(text: str):
+    """A ``--set`` value: a Python literal (number, tuple, string), with ``pi`` and
+    arithmetic allowed (``pi/8``, ``(0.05, 0.1)``); a bare word is a string."""
+    try:
+        tree = ast.parse(text.strip(), mode="eval").body
+    except SyntaxError:
+        return text
+    if isinstance(tree, ast.Name) and tree.id != "pi":
+        return text
+
+    def value(node):
+        if isinstance(node, ast.Constant):
+            return node.value
+        if isinstance(node, ast.Name) and node.id == "pi":
+            return math.pi
+        if isinstance(node, ast.Tuple | ast.List):
+            return tuple(value(e) for e in node.elts)
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](value(node.operand))
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](value(node.left), value(node.right))
+        raise ValueError(f"--set: cannot read {text!r} (a number, a tuple, a string or pi)")
+
+    return value(tree)
+
+
+def parse_assignments(items) -> dict:
+    """``["red_speed=0.12", ...]`` as a dict of field -> value."""
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--set takes FIELD=VALUE, got {item!r}")
+        name = name.strip()
+        if name in out:
+            raise ValueError(f"--set {name} given twice")
+        if name == "name":
+            raise ValueError("--set name: the configuration's name is not a rule; set a field")
+        out[name] = parse_value(text)
+    return out
+
+
+def split_preset(text: str) -> tuple[str, dict]:
+    """``"reference:red_speed=0.12,max_steps=50"`` as ``("reference", {...})``: a preset with
+    field overrides (the same as ``--preset reference --set red_speed=0.12 ...``)."""
+    name, _, rest = text.partition(":")
+    items, depth, current = [], 0, ""
+    for ch in rest:
+        depth += ch in "([" and 1 or (ch in ")]" and -1 or 0)
+        if ch == "," and depth == 0:
+            items.append(current)
+            current = ""
+        else:
+            current += ch
+    if current.strip():
+        items.append(current)
+    return name.strip(), parse_assignments(items)
+
+
+def _config_args(args) -> tuple[str | None, str | None, dict]:
+    """(variant, preset, overrides) from --variant, --preset NAME[:FIELD=VALUE,...], --set."""
+    preset, overrides = args.preset, {}
+    if preset is not None:
+        preset, overrides = split_preset(preset)
+    sets = parse_assignments(args.set_)
+    both = sorted(set(overrides) & set(sets))
+    if both:
+        raise ValueError(f"{both[0]} is set both in --preset and by --set: give it once")
+    return args.variant, preset, {**overrides, **sets}
+
+
+def _configured(track, args):
+    """``track`` under the command line's --variant / --preset / --set / --red."""
+    variant, preset, overrides = _config_args(args)
+    return with_config(track, variant=variant, preset=preset, overrides=overrides,
+                       red=getattr(args, "red", None))
+
+
+def _track_from_args(args):
+    """The track of ``evaluate`` / ``show``: --track or --suite, then the configuration."""
+    if not args.suite:
+        return _configured(get_track(args.track or HEADLINE), args)
+    variant, preset, overrides = _config_args(args)
+    # a suite brings no configuration of its own: the preset is the track's
+    track = csv_track(args.suite, preset or "reference", args.red or "greedy")
+    return with_config(track, variant=variant, overrides=overrides)
 
 
 def _score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False) -> sandbox.SandboxResult:
@@ -91,12 +210,12 @@ def configure_evaluate(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", metavar="SPEC",
                    help="package.module:attr, FILE.py[:attr], or a submission directory")
     which = p.add_mutually_exclusive_group()
-    which.add_argument("--track", default=HEADLINE, choices=list(TRACKS),
+    which.add_argument("--track", default=None, choices=list(TRACKS),
                        help=f"track to score (default {HEADLINE})")
     which.add_argument("--suite", metavar="FILE.csv", help="score a custom suite from a CSV file")
-    p.add_argument("--preset", default="reference", help="preset for --suite (default reference)")
-    p.add_argument("--red", default="greedy", choices=["greedy", "lead-pursuit"],
-                   help="red opponent for --suite (default greedy)")
+    _add_config_options(p)
+    p.add_argument("--red", default=None, choices=list(OPPONENTS),
+                   help="red opponent (default: the track's; greedy for --suite)")
     p.add_argument("--json", action="store_true",
                    help="print JSON (summary and per-case outcomes and steps) instead of a table")
     _add_limits(p)
@@ -106,8 +225,9 @@ def run_evaluate(args) -> int:
     from gs_marl.scoring import evaluate
 
     try:
-        track = csv_track(args.suite, args.preset, args.red) if args.suite else get_track(args.track)
+        track = _track_from_args(args)
         track.load_suite()
+        _limits(args)
     except (OSError, ValueError) as exc:
         print(f"gs-marl evaluate: {exc}", file=sys.stderr)
         return 2
@@ -178,6 +298,7 @@ def configure_submit(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tracks", nargs="+", choices=list(TRACKS), default=list(TRACKS),
                    metavar="TRACK", help=f"tracks to score (default all: {', '.join(TRACKS)})")
     p.add_argument("--no-figures", action="store_true", help="skip regenerating the figures")
+    _add_config_options(p, "every track")
     _add_limits(p)
 
 
@@ -198,7 +319,12 @@ def classify_spec(spec: str) -> str | None:
 def run_submit(args) -> int:
     from gs_marl.scoring import board
 
-    tracks = [get_track(t) for t in args.tracks]
+    try:
+        tracks = [_configured(get_track(t), args) for t in args.tracks]
+        _limits(args)
+    except ValueError as exc:
+        print(f"gs-marl submit: {exc}", file=sys.stderr)
+        return 2
     board_dir = Path(args.board_dir)
     accepted, failed = [], []
     for spec in args.specs:
@@ -293,10 +419,12 @@ def configure_show(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", metavar="SPEC")
     p.add_argument("--case", type=int, required=True, metavar="N", help="case number")
     which = p.add_mutually_exclusive_group()
-    which.add_argument("--track", default=HEADLINE, choices=list(TRACKS))
-    which.add_argument("--suite", metavar="FILE.csv")
-    p.add_argument("--preset", default="reference", help="preset for --suite")
-    p.add_argument("--red", default="greedy", choices=["greedy", "lead-pursuit"])
+    which.add_argument("--track", default=None, choices=list(TRACKS),
+                       help=f"track of the case (default {HEADLINE})")
+    which.add_argument("--suite", metavar="FILE.csv", help="a custom suite from a CSV file")
+    _add_config_options(p)
+    p.add_argument("--red", default=None, choices=list(OPPONENTS),
+                   help="red opponent (default: the track's; greedy for --suite)")
     p.add_argument("--out", required=True, metavar="FILE.png")
     _add_limits(p)
 
@@ -306,8 +434,9 @@ def run_show(args) -> int:
     from gs_marl.scoring import evaluate, figures
 
     try:
-        track = csv_track(args.suite, args.preset, args.red) if args.suite else get_track(args.track)
+        track = _track_from_args(args)
         suite = track.load_suite()
+        _limits(args)
     except (OSError, ValueError) as exc:
         print(f"gs-marl show: {exc}", file=sys.stderr)
         return 2

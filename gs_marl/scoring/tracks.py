@@ -9,7 +9,10 @@
 
 ``lead-pursuit`` changes only the opponent: a policy that learned the game rather than the
 greedy shooter's habits should keep most of its canonical wins. A custom suite (CSV, see
-:func:`gs_marl.suites.load_csv`) becomes a track with :func:`csv_track`.
+:func:`gs_marl.suites.load_csv`) becomes a track with :func:`csv_track`, and any track is
+played under another configuration (a variant of :mod:`gs_marl.variants`, a preset, field
+overrides) with :func:`with_config`: ``canonical@fast-red`` is the canonical track under the
+``fast-red`` variant.
 
 A track is plain data (names and a path) so that it can be sent to the sandbox process and
 rebuilt there; :meth:`Track.build` makes the suite, the configuration and red.
@@ -17,6 +20,7 @@ rebuilt there; :meth:`Track.build` makes the suite, the configuration and red.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,9 +43,17 @@ class Track:
     suite: str  #: "canonical", "fair:N:SEED" or "csv:PATH"
     red: str = "greedy"
     description: str = ""
+    variant: str = ""  #: a variant's id or name (gs_marl.variants); replaces ``preset``
+    overrides: tuple = ()  #: (field, value) pairs applied on top
 
     def config(self) -> EngagementConfig:
-        return make_config(self.preset)
+        if self.variant:
+            from gs_marl.variants import get_variant
+
+            base = get_variant(self.variant).config()
+        else:
+            base = make_config(self.preset)
+        return make_config(base, **dict(self.overrides)) if self.overrides else base
 
     def load_suite(self) -> pd.DataFrame:
         kind, _, rest = self.suite.partition(":")
@@ -99,3 +111,47 @@ def csv_track(path: str | Path, preset: str = "reference", red: str = "greedy") 
     make_config(preset)  # validates the preset name early
     return Track(f"csv:{path.stem}", preset, f"csv:{path.resolve()}", red=red,
                  description=f"{preset} preset, suite {path}, {red} red")
+
+
+def with_config(track: Track, variant: str | None = None, preset: str | None = None,
+                overrides: dict[str, Any] | None = None, red: str | None = None) -> Track:
+    """``track`` played under a variant or a preset, with field overrides and another red.
+
+    The result is named ``TRACK@CONFIG`` (``canonical@fast-red``,
+    ``canonical@reference+red_speed=0.12``; a different red adds ``/red=NAME``) and its
+    configuration is validated here. ``variant`` and ``preset`` both replace the track's
+    configuration: give at most one.
+    """
+    if variant and preset:
+        raise ValueError("a variant and a preset both give the configuration: give one")
+    if red is not None and red not in OPPONENTS:
+        raise ValueError(f"unknown red opponent {red!r} (known: {', '.join(OPPONENTS)})")
+    if not (variant or preset or overrides or (red and red != track.red)):
+        return track
+    pairs = tuple(sorted((overrides or {}).items()))
+    changes: dict[str, Any] = {}
+    label = track.preset
+    if variant:
+        from gs_marl.variants import get_variant
+
+        v = get_variant(variant)
+        changes.update(variant=v.name, preset=v.preset)
+        label = v.name
+    elif preset:
+        make_config(preset)
+        changes.update(variant="", preset=preset)
+        label = preset
+    elif track.variant:
+        label = track.variant
+    if pairs:
+        changes["overrides"] = tuple(sorted({**dict(track.overrides), **dict(pairs)}.items()))
+        label += "+" + ",".join(f"{k}={v!r}" for k, v in changes["overrides"])
+    new_red = red or track.red
+    name = f"{track.name}@{label}" if (variant or preset or pairs) else track.name
+    if new_red != track.red:
+        name += f"/red={new_red}"
+    derived = dataclasses.replace(track, name=name, red=new_red, **changes)
+    config = derived.config()  # validates the overrides
+    return dataclasses.replace(derived, description=(
+        f"the suite of track {track.name} under {label} (config {config.config_hash()}), "
+        f"{new_red} red"))
