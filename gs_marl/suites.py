@@ -44,7 +44,12 @@ def fair(n: int, seed: int, config: EngagementConfig | None = None,
          min_separation: float = 0.5, max_separation: float = 0.9) -> pd.DataFrame:
     """``n`` starts with red at the origin, separation uniform in [0.5, 0.9] m, blue's
     bearing and both headings uniform in [0, 2*pi); a draw where either side can already
-    fire (under ``config``, the reference preset by default) is redrawn."""
+    fire (under ``config``, the reference preset by default) is redrawn.
+
+    ``config`` is a variant's rules (``gs_marl.get_variant(name).config()``): the suite is
+    fair under them. Under any configuration in which no draw can fire (every range below
+    0.5 m, the registered variants among them) the suite is the reference's, case for case.
+    """
     n = _count("n", n)
     cfg = config or make_config("reference")
     rng = np.random.default_rng(seed)

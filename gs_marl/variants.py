@@ -388,13 +388,14 @@ FAMILY: tuple[Variant, ...] = (
 
 #: Variants on the fields ``ties``, ``red_actions``, ``red_turn_count`` and ``obs_noise_*``.
 FAMILY += (
-    Variant("symmetric", 0, "both sides fly blue's ten actions and a mutual shot is a draw: self-play",
+    Variant("symmetric", 0, "both sides fly blue's ten actions and a mutual shot is a tie: self-play",
             overrides={"red_actions": "blue", "red_speed": 0.1, "red_turn_limit": math.pi / 12,
                        "ties": "draw"}, description=(
                 "Equals on both sides: red flies blue's action set (its speed max(blue_speeds) "
                 "= 0.1 and its turn limit 2 * blue_turn_step = pi/12 are those of the set) and "
-                "a step where both can fire is a draw instead of red's win. The engagement for "
-                "self-play, where one network can play either side.")),
+                "a step where both can fire ends the game as a tie (Outcome.TIE, 0 to both) "
+                "instead of red's win. The engagement for self-play, where one network can "
+                "play either side.")),
     Variant("red-discrete", 0, "red chooses one of 9 evenly spaced turns: a value-based learner can play red",
             overrides={"red_actions": "discrete", "red_turn_count": 9}, description=(
                 "Red's continuous turn in [-R, R] becomes an index into 9 evenly spaced turns "

@@ -302,6 +302,8 @@ def test_fair_draws_with_the_variants_rules():
     assert len(suite) == 300 and not np.any(bf | rf)
     bf, rf = kernel.can_fire(suites.to_states(suites.fair(300, 4)), wide)
     assert np.any(bf | rf)  # the reference's draw has starts that fire under these rules
+    long_range = gs_marl.get_variant("long-range").config()  # no draw can fire within 0.35 m
+    pd.testing.assert_frame_equal(suites.fair(300, 4, config=long_range), suites.fair(300, 4))
 
 
 def test_play_takes_a_suite_table():
