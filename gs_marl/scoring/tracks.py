@@ -43,17 +43,14 @@ class Track:
     suite: str  #: "canonical", "fair:N:SEED" or "csv:PATH"
     red: str = "greedy"
     description: str = ""
-    variant: str = ""  #: a variant's id or name (gs_marl.variants); replaces ``preset``
-    overrides: tuple = ()  #: (field, value) pairs applied on top
+    #: (field, value) pairs over ``preset`` (a variant's overrides and any others)
+    overrides: tuple = ()
+    #: the configuration's name when it is not the preset's (a variant's, ``fast-red+max_steps``)
+    config_name: str = ""
 
     def config(self) -> EngagementConfig:
-        if self.variant:
-            from gs_marl.variants import get_variant
-
-            base = get_variant(self.variant).config()
-        else:
-            base = make_config(self.preset)
-        return make_config(base, **dict(self.overrides)) if self.overrides else base
+        config = make_config(self.preset, **dict(self.overrides))
+        return dataclasses.replace(config, name=self.config_name) if self.config_name else config
 
     def load_suite(self) -> pd.DataFrame:
         kind, _, rest = self.suite.partition(":")
@@ -128,26 +125,24 @@ def with_config(track: Track, variant: str | None = None, preset: str | None = N
         raise ValueError(f"unknown red opponent {red!r} (known: {', '.join(OPPONENTS)})")
     if not (variant or preset or overrides or (red and red != track.red)):
         return track
-    pairs = tuple(sorted((overrides or {}).items()))
-    changes: dict[str, Any] = {}
-    label = track.preset
+    extra = dict(sorted((overrides or {}).items()))
     if variant:
         from gs_marl.variants import get_variant
 
         v = get_variant(variant)
-        changes.update(variant=v.name, preset=v.preset)
-        label = v.name
+        base_preset, base, label = v.preset, dict(v.overrides), v.name
     elif preset:
-        make_config(preset)
-        changes.update(variant="", preset=preset)
-        label = preset
-    elif track.variant:
-        label = track.variant
-    if pairs:
-        changes["overrides"] = tuple(sorted({**dict(track.overrides), **dict(pairs)}.items()))
-        label += "+" + ",".join(f"{k}={v!r}" for k, v in changes["overrides"])
+        make_config(preset)  # validates the preset's name
+        base_preset, base, label = preset, {}, preset
+    else:
+        base_preset, base, label = track.preset, dict(track.overrides), track.config_name or track.preset
+    config_name = label + ("+" + ",".join(extra) if extra else "")
+    if extra:
+        label += "+" + ",".join(f"{k}={x!r}" for k, x in extra.items())
+    changes = {"preset": base_preset, "overrides": tuple({**base, **extra}.items()),
+               "config_name": config_name if (variant or extra or track.config_name) else ""}
     new_red = red or track.red
-    name = f"{track.name}@{label}" if (variant or preset or pairs) else track.name
+    name = f"{track.name}@{label}" if (variant or preset or extra) else track.name
     if new_red != track.red:
         name += f"/red={new_red}"
     derived = dataclasses.replace(track, name=name, red=new_red, **changes)
