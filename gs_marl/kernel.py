@@ -431,9 +431,9 @@ def step_actions_inplace(state, t, outcome, actions, config: EngagementConfig, r
     slow, fast = config.blue_speeds
     _loop("_step_actions_loop", n)(
         state, t, outcome, actions, rt, greedy, config.blue_turn_step, slow, fast,
-        red_form_code(config), config.red_speed, config.red_turn_limit, config.red_turn_count,
-        config.targeting_range, config.targeting_half_angle, config.max_steps,
-        config.ties == "draw", bf, rf, blue_obs, red_obs)
+        _RED_FORM_CODES[config.red_actions], config.red_speed, config.red_turn_limit,
+        config.red_turn_count, config.targeting_range, config.targeting_half_angle,
+        config.max_steps, config.ties == "draw", bf, rf, blue_obs, red_obs)
     return bf, rf, blue_obs, red_obs
 
 
@@ -499,9 +499,12 @@ def blue_controls(actions, config: EngagementConfig) -> tuple[np.ndarray, np.nda
     return turn, speed
 
 
+_RED_FORM_CODES = {form: code for code, form in enumerate(RED_ACTION_FORMS)}
+
+
 def red_form_code(config: EngagementConfig) -> int:
     """``config.red_actions`` as the code the element functions take (:data:`RED_TURN`, ...)."""
-    return RED_ACTION_FORMS.index(config.red_actions)
+    return _RED_FORM_CODES[config.red_actions]
 
 
 def red_controls(actions, config: EngagementConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -455,7 +455,10 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
         game = self._game
         outcome = game.advance(a, r)
         step = game.t.item()
-        obs = self._observations()
+        if self._noisy:
+            obs = self._observations()
+        else:
+            obs = {BLUE: game.blue_row.copy(), RED: game.red_row.copy()}
         infos = {BLUE: {"outcome": outcome, "step": step}, RED: {"outcome": outcome, "step": step}}
         if outcome == 0:
             rewards = {BLUE: 0.0, RED: 0.0}
