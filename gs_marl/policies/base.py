@@ -6,7 +6,10 @@ A policy plays one side (``"blue"`` or ``"red"``) of N games at once::
         side = "blue"                      # optional; "blue" is assumed
         def act(self, obs):                # obs: float64 array (N, 3), paper-form
             return actions                 # blue: int array (N,) in 0..9
-                                           # red:  float64 array (N,) of turns in [-R, +R]
+                                           # red:  float64 array (N,) of turns in [-R, +R],
+                                           #       or int indices under a discrete
+                                           #       red_actions form (docs/rules.md,
+                                           #       "Red's action")
         def reset(self):                   # optional: called before each batch of games
             ...
 
