@@ -384,10 +384,6 @@ FAMILY: tuple[Variant, ...] = (
             overrides={"max_steps": 40}, description=(
                 "Games that are not won within 40 steps are draws: a test of how fast a "
                 "policy converts, where the reference's 100 steps forgive slow play.")),
-)
-
-#: Variants on the fields ``ties``, ``red_actions``, ``red_turn_count`` and ``obs_noise_*``.
-FAMILY += (
     Variant("symmetric", 0, "both sides fly blue's ten actions and a mutual shot is a tie: self-play",
             overrides={"red_actions": "blue", "red_speed": 0.1, "red_turn_limit": math.pi / 12,
                        "ties": "draw"}, description=(
@@ -409,11 +405,8 @@ FAMILY += (
                 "robustness for policies trained on exact observations.")),
 )
 
-_CONFIG_FIELDS = {f.name for f in dataclasses.fields(EngagementConfig)}
 for _variant in FAMILY:
-    # a variant on fields this version of EngagementConfig lacks is left unregistered
-    if set(_variant.overrides) <= _CONFIG_FIELDS:
-        register_variant(_variant)
+    register_variant(_variant)
 
 
 # --------------------------------------------------------------------------- the command

@@ -201,6 +201,13 @@ def test_superseding_can_keep_the_old_id_on_its_old_config(throwaway_registry):
     assert [v.version for v in reg.list()] == [1]
 
 
+def test_without_a_pettingzoo_registry_only_gymnasium_is_registered(throwaway_registry, monkeypatch):
+    monkeypatch.delattr(pettingzoo, "register")  # PettingZoo before 1.27 has no registry
+    env_id = throwaway_registry.register(Variant("old-zoo", 0, "o", overrides={"max_steps": 70}))
+    assert gym.make(env_id).unwrapped.config.max_steps == 70
+    assert env_id not in pettingzoo.parallel_registry and env_id not in pettingzoo.aec_registry
+
+
 # --------------------------------------------------------------------------- making envs by id
 @pytest.mark.parametrize("env_id", IDS)
 def test_every_id_makes_its_config_in_every_registry(env_id):

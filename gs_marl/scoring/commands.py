@@ -30,13 +30,19 @@ import ast
 import json
 import math
 import operator
-import os
 import sys
 import time
 from pathlib import Path
 
 from gs_marl.scoring import sandbox
-from gs_marl.scoring.tracks import HEADLINE, OPPONENTS, TRACKS, csv_track, get_track, with_config
+from gs_marl.scoring.tracks import (
+    HEADLINE,
+    OPPONENTS,
+    TRACKS,
+    csv_track,
+    get_track,
+    with_config,
+)
 
 DEFAULT_BOARD = "leaderboard"
 
