@@ -414,5 +414,11 @@ def test_show_and_submit_take_a_variant(tmp_path, capsys):
                  "wide-sector", "--set", "max_steps=60"]) == 0
     results = pd.read_csv(board_dir / "results.csv")
     assert set(results["track"]) == {"canonical@wide-sector+max_steps=60"}
+    assert main(["submit", "baselines/pure_pursuit", "--board-dir", str(board_dir), "--quiet",
+                 "--no-figures", "--no-sandbox", "--tracks", "canonical", "paper",
+                 "--variant", "long-range"]) == 0
+    assert "note: paper@long-range plays the games of canonical@long-range" in capsys.readouterr().err
+    tracks = set(pd.read_csv(board_dir / "results.csv")["track"])
+    assert "canonical@long-range" in tracks and "paper@long-range" not in tracks
     assert set(results["config_hash"]) == {
         make_config("reference", targeting_half_angle=math.pi / 12, max_steps=60).config_hash()}

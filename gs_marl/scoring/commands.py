@@ -308,6 +308,21 @@ def configure_submit(p: argparse.ArgumentParser) -> None:
     _add_limits(p)
 
 
+def _distinct(tracks: list) -> list:
+    """The tracks less any that plays the same games as an earlier one (under --variant or
+    --preset the ``paper`` track is the canonical cases under that configuration too)."""
+    seen, out = {}, []
+    for track in tracks:
+        key = (track.suite, track.red, track.config().config_hash())
+        if key in seen:
+            print(f"note: {track.name} plays the games of {seen[key]}: scored once, as "
+                  f"{seen[key]}", file=sys.stderr)
+            continue
+        seen[key] = track.name
+        out.append(track)
+    return out
+
+
 def classify_spec(spec: str) -> str | None:
     """None if ``spec`` should be submitted, else the reason to skip it (glob litter)."""
     from gs_marl.scoring.loading import find_manifest
@@ -326,7 +341,7 @@ def run_submit(args) -> int:
     from gs_marl.scoring import board
 
     try:
-        tracks = [_configured(get_track(t), args) for t in args.tracks]
+        tracks = _distinct([_configured(get_track(t), args) for t in args.tracks])
         _limits(args)
     except ValueError as exc:
         print(f"gs-marl submit: {exc}", file=sys.stderr)
