@@ -108,9 +108,12 @@ class EngagementConfig:
     def _check_variant_fields(self) -> None:
         if not isinstance(self.ties, str) or self.ties not in TIE_RULES:
             raise ValueError(f"ties must be one of {TIE_RULES}, got {self.ties!r}")
+        object.__setattr__(self, "ties", str(self.ties))
         form = self.red_actions
         if not isinstance(form, str) or form not in RED_ACTION_FORMS:
             raise ValueError(f"red_actions must be one of {RED_ACTION_FORMS}, got {form!r}")
+        form = str(form)
+        object.__setattr__(self, "red_actions", form)
         count = self.red_turn_count
         if isinstance(count, bool) or not hasattr(count, "__index__"):
             raise ValueError(f"red_turn_count must be an integer >= 2, got {count!r}")
@@ -190,7 +193,7 @@ class EngagementConfig:
         d = self.to_dict()
         d.pop("name")
         for key, default in VARIANT_DEFAULTS.items():
-            if d[key] == default and type(d[key]) is type(default):
+            if d[key] == default:  # the fields are coerced to the defaults' types
                 d.pop(key)
         blob = json.dumps(d, sort_keys=True, default=repr).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
