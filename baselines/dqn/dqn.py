@@ -23,9 +23,9 @@ import dataclasses
 import math
 import random
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
@@ -36,10 +36,14 @@ from gs_marl import import_file, kernel, rollout, suites
 from gs_marl.config import EngagementConfig, make_config
 from gs_marl.policies import as_policy
 
-
 model = import_file(Path(__file__).resolve().parent / "model.py")  # the network, shared with policy.py
 GreedyPolicy, QNetwork, features, load_q_network, save_checkpoint = (
-    model.GreedyPolicy, model.QNetwork, model.features, model.load_q_network, model.save_checkpoint)
+    model.GreedyPolicy,
+    model.QNetwork,
+    model.features,
+    model.load_q_network,
+    model.save_checkpoint,
+)
 
 
 # ===================================================================== hyperparameters
@@ -132,11 +136,32 @@ class Args:
 #: 1e5 (the paper's Table 2; the companion code has 1e4). The loss is not stated; Huber is
 #: DQN's usual one. None of this trainer's additions (mirror images, failure replay, average).
 PAPER_DQN = dict(
-    num_games=1, features="raw", hidden=(64, 64, 64, 64), learning_rate=1e-4, lr_final_fraction=1.0,
-    weight_decay=1e-5, loss_reward=0.0, gamma=0.99, n_step=1, double_q=False, buffer_size=100_000,
-    batch_size=32, train_frequency=1, learning_starts=10_000, tau=1.0, target_sync_every=1000,
-    start_epsilon=1.0, end_epsilon=0.02, exploration_steps=100_000, eval_ema=0.0, eval_every=25_000,
-    mirror=False, hard_starts=0.0, hard_batch=0.0, stop_at_test=True)
+    num_games=1,
+    features="raw",
+    hidden=(64, 64, 64, 64),
+    learning_rate=1e-4,
+    lr_final_fraction=1.0,
+    weight_decay=1e-5,
+    loss_reward=0.0,
+    gamma=0.99,
+    n_step=1,
+    double_q=False,
+    buffer_size=100_000,
+    batch_size=32,
+    train_frequency=1,
+    learning_starts=10_000,
+    tau=1.0,
+    target_sync_every=1000,
+    start_epsilon=1.0,
+    end_epsilon=0.02,
+    exploration_steps=100_000,
+    eval_ema=0.0,
+    eval_every=25_000,
+    mirror=False,
+    hard_starts=0.0,
+    hard_batch=0.0,
+    stop_at_test=True,
+)
 
 #: Named recipes, each a set of ``Args`` overrides, and the engagement preset it is for (None:
 #: any). ``dqn`` and ``dqn_paper`` are the runs that made ``baselines/dqn/weights.pt`` and
@@ -145,10 +170,18 @@ PAPER_DQN = dict(
 RECIPES: dict[str, tuple[dict, str | None]] = {
     "default": ({}, None),
     "paper": (PAPER_DQN, None),
-    "dqn": (dict(total_steps=491_520, buffer_size=200_000, loss_reward=0.0, hard_starts=0.0,
-                 jitter_position=0.003, jitter_heading=0.01), "reference"),
-    "dqn_paper": (dict(total_steps=491_520, buffer_size=200_000, loss_reward=0.0, hard_starts=0.0),
-                  "paper"),
+    "dqn": (
+        dict(
+            total_steps=491_520,
+            buffer_size=200_000,
+            loss_reward=0.0,
+            hard_starts=0.0,
+            jitter_position=0.003,
+            jitter_heading=0.01,
+        ),
+        "reference",
+    ),
+    "dqn_paper": (dict(total_steps=491_520, buffer_size=200_000, loss_reward=0.0, hard_starts=0.0), "paper"),
 }
 
 
@@ -159,8 +192,10 @@ def recipe_args(name: str = "default", **overrides) -> Args:
         raise ValueError(f"recipe must be one of {sorted(RECIPES)}, got {name!r}")
     fields, preset = RECIPES[name]
     if preset is not None and overrides.get("preset", Args.preset) != preset:
-        raise ValueError(f"recipe {name!r} trains on preset {preset!r} (the weights it made), "
-                         f"got preset {overrides.get('preset', Args.preset)!r}: give --preset {preset}")
+        raise ValueError(
+            f"recipe {name!r} trains on preset {preset!r} (the weights it made), "
+            f"got preset {overrides.get('preset', Args.preset)!r}: give --preset {preset}"
+        )
     return Args(**{**fields, **overrides})
 
 
@@ -204,8 +239,13 @@ class ReplayBuffer:
         overwritten since); slot ``added % capacity`` holds those."""
         return added >= self.added - self.size
 
-    def sample(self, batch_size: int, rng: np.random.Generator, marked: np.ndarray | None = None,
-               marked_count: int = 0):
+    def sample(
+        self,
+        batch_size: int,
+        rng: np.random.Generator,
+        marked: np.ndarray | None = None,
+        marked_count: int = 0,
+    ):
         """A uniform batch; with ``marked`` slots (``MarkedTransitions.slots``), its last
         ``marked_count`` rows are drawn from those instead, once there are that many."""
         k = marked_count if marked is not None and marked.size >= marked_count else 0
@@ -216,9 +256,13 @@ class ReplayBuffer:
 
     def batch(self, idx: np.ndarray):
         """The transitions in slots ``idx`` as tensors (obs, action, return, next obs, discount)."""
-        return (torch.from_numpy(self.obs[idx]), torch.from_numpy(self.actions[idx]),
-                torch.from_numpy(self.returns[idx]), torch.from_numpy(self.next_obs[idx]),
-                torch.from_numpy(self.discounts[idx]))
+        return (
+            torch.from_numpy(self.obs[idx]),
+            torch.from_numpy(self.actions[idx]),
+            torch.from_numpy(self.returns[idx]),
+            torch.from_numpy(self.next_obs[idx]),
+            torch.from_numpy(self.discounts[idx]),
+        )
 
 
 class NStepCollector:
@@ -247,17 +291,31 @@ class NStepCollector:
         self.length = np.minimum(self.length + 1, self.n)
         done = terminated | truncated
         full = np.flatnonzero((self.length == self.n) & ~done)
-        out = [(self.obs[full, 0], self.actions[full, 0], self.rewards[full] @ self.weights,
-                next_obs[full], np.full(full.size, self.gamma ** self.n, np.float32))]
+        out = [
+            (
+                self.obs[full, 0],
+                self.actions[full, 0],
+                self.rewards[full] @ self.weights,
+                next_obs[full],
+                np.full(full.size, self.gamma**self.n, np.float32),
+            )
+        ]
         games = [full]
         for g in np.flatnonzero(done):
             held = np.arange(self.n - self.length[g], self.n)
             for i in held.tolist():
                 k = self.n - i
                 ret = self.rewards[g, i:] @ self.weights[:k]
-                disc = 0.0 if terminated[g] else self.gamma ** k
-                out.append((self.obs[g, i][None], self.actions[g, i][None], np.array([ret]),
-                            next_obs[g][None], np.array([disc], np.float32)))
+                disc = 0.0 if terminated[g] else self.gamma**k
+                out.append(
+                    (
+                        self.obs[g, i][None],
+                        self.actions[g, i][None],
+                        np.array([ret]),
+                        next_obs[g][None],
+                        np.array([disc], np.float32),
+                    )
+                )
             games.append(np.full(held.size, g))
             self.length[g] = 0
         self.games = np.concatenate(games)
@@ -292,8 +350,9 @@ def blue_rewards(outcome: np.ndarray, loss_reward: float = 0.0) -> np.ndarray:
 
 
 # ===================================================================== failure replay
-def probe_starts(rng: np.random.Generator, n: int, config: EngagementConfig,
-                 axis_share: float = 0.5) -> np.ndarray:
+def probe_starts(
+    rng: np.random.Generator, n: int, config: EngagementConfig, axis_share: float = 0.5
+) -> np.ndarray:
     """``n`` training starts (:func:`gs_marl.suites.training_starts`), of which a share
     ``axis_share`` is replaced by starts with blue exactly on red's axis, dead ahead or dead
     astern at U(0.3, 1.0) m, both headings uniform: the canonical suite's form.
@@ -307,8 +366,16 @@ def probe_starts(rng: np.random.Generator, n: int, config: EngagementConfig,
     red_heading = rng.uniform(0, 2 * math.pi, k)
     d = rng.uniform(0.3, 1.0, k) * np.where(rng.random(k) < 0.5, 1.0, -1.0)
     blue_heading = rng.uniform(0, 2 * math.pi, k)
-    out[axis] = np.column_stack([d * np.cos(red_heading), d * np.sin(red_heading),
-                                 blue_heading, np.zeros(k), np.zeros(k), red_heading])
+    out[axis] = np.column_stack(
+        [
+            d * np.cos(red_heading),
+            d * np.sin(red_heading),
+            blue_heading,
+            np.zeros(k),
+            np.zeros(k),
+            red_heading,
+        ]
+    )
     return out
 
 
@@ -333,7 +400,7 @@ class HardStarts:
         states = np.concatenate([self.pool, probe])
         lost = rollout.play(states, policy, config).outcome != kernel.Outcome.BLUE_WIN
         self.pool = states[lost][-capacity:]
-        return int(lost[len(states) - len(probe):].sum())
+        return int(lost[len(states) - len(probe) :].sum())
 
     def draw(self, k: int) -> np.ndarray:
         out = self.pool[self.rng.integers(0, len(self.pool), k)].copy()
@@ -351,7 +418,7 @@ class MarkedTransitions:
         self.pos = self.size = 0
 
     def add(self, added: np.ndarray) -> None:
-        added = added[-len(self.ever):]
+        added = added[-len(self.ever) :]
         idx = (self.pos + np.arange(added.size)) % len(self.ever)
         self.ever[idx] = added
         self.pos = (self.pos + added.size) % len(self.ever)
@@ -359,7 +426,7 @@ class MarkedTransitions:
 
     def slots(self, buffer: ReplayBuffer) -> np.ndarray:
         """The buffer slots of the marked transitions the buffer still holds."""
-        ever = self.ever[:self.size]
+        ever = self.ever[: self.size]
         return ever[buffer.held(ever)] % buffer.capacity
 
 
@@ -381,7 +448,7 @@ def td_loss(q_network: nn.Module, target_network: nn.Module, batch, double_q: bo
     shared = all(isinstance(m, QNetwork) and m.kind == q_network.kind for m in (q_network, target_network))
     if shared:
         both = features(torch.cat([obs, next_obs]), q_network.kind)
-        f_obs, f_next = both[:len(obs)], both[len(obs):]
+        f_obs, f_next = both[: len(obs)], both[len(obs) :]
 
     def here(net):  # Q(obs), Q(next_obs) of either network
         return net.from_features(f_obs) if shared else net(obs)
@@ -400,8 +467,9 @@ def td_loss(q_network: nn.Module, target_network: nn.Module, batch, double_q: bo
 def make_optimizer(q_network: nn.Module, args: Args) -> torch.optim.Adam:
     """Adam on the online network; ``foreach``: torch's multi-tensor implementation, the same
     arithmetic as its per-tensor loop in fewer, larger calls."""
-    return torch.optim.Adam(q_network.parameters(), lr=args.learning_rate,
-                            weight_decay=args.weight_decay, foreach=True)
+    return torch.optim.Adam(
+        q_network.parameters(), lr=args.learning_rate, weight_decay=args.weight_decay, foreach=True
+    )
 
 
 @torch.no_grad()
@@ -425,9 +493,13 @@ def evaluate(q_network: nn.Module, starts: np.ndarray, config: EngagementConfig)
     """Greedy play of a suite (one batched rollout): wins, win rate, mean steps of the wins."""
     out = rollout.play(starts, GreedyPolicy(q_network), config)
     win = out.outcome == kernel.Outcome.BLUE_WIN
-    return {"wins": int(win.sum()), "cases": int(win.size), "win_rate": float(win.mean()),
-            "mean_steps": float(out.steps[win].mean()) if win.any() else float("nan"),
-            "lost": " ".join(str(i + 1) for i in np.flatnonzero(~win))}
+    return {
+        "wins": int(win.sum()),
+        "cases": int(win.size),
+        "win_rate": float(win.mean()),
+        "mean_steps": float(out.steps[win].mean()) if win.any() else float("nan"),
+        "lost": " ".join(str(i + 1) for i in np.flatnonzero(~win)),
+    }
 
 
 def validation_suite(args: Args, config: EngagementConfig) -> np.ndarray:
@@ -465,17 +537,25 @@ def check_args(args: Args) -> None:
     if not 0.0 <= args.hard_starts <= 1.0:
         raise ValueError(f"hard_starts must be in [0, 1], got {args.hard_starts!r}")
     if args.hard_starts > 0 and (args.hard_probe < 1 or args.hard_pool < 1 or not args.hard_scale >= 0):
-        raise ValueError(f"failure replay needs hard_probe >= 1, hard_pool >= 1 and hard_scale >= 0, got "
-                         f"hard_probe={args.hard_probe!r}, hard_pool={args.hard_pool!r}, hard_scale={args.hard_scale!r}")
+        raise ValueError(
+            f"failure replay needs hard_probe >= 1, hard_pool >= 1 and hard_scale >= 0, got "
+            f"hard_probe={args.hard_probe!r}, hard_pool={args.hard_pool!r}, hard_scale={args.hard_scale!r}"
+        )
     if not 0.0 <= args.hard_batch < 1.0:
         raise ValueError(f"hard_batch must be in [0, 1), got {args.hard_batch!r}")
     if args.hard_batch > 0 and args.hard_starts > 0 and args.hard_marks < 1:
-        raise ValueError(f"hard_batch needs hard_marks >= 1 (or hard_batch=0), got hard_marks={args.hard_marks!r}")
+        raise ValueError(
+            f"hard_batch needs hard_marks >= 1 (or hard_batch=0), got hard_marks={args.hard_marks!r}"
+        )
 
 
 # ===================================================================== training loop
-def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = None,
-          checkpoint_path=None, snapshot_dir=None) -> dict:
+def train(
+    args: Args,
+    on_progress: Callable[[int, dict | None], None] | None = None,
+    checkpoint_path=None,
+    snapshot_dir=None,
+) -> dict:
     """Train from ``args``; return ``{"log": [eval rows], "best": row, "best_network": net,
     "final_network": net, "warm_up_seconds": s}``.
 
@@ -511,7 +591,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     outcome = np.zeros(n, np.int8)
     blue_obs, red_obs = kernel.observe(state)
     # failure replay draws from its own generator: the other draws are those of a run without it
-    hard = HardStarts(args.hard_scale, np.random.default_rng([args.seed, 1])) if args.hard_starts > 0 else None
+    hard = (
+        HardStarts(args.hard_scale, np.random.default_rng([args.seed, 1])) if args.hard_starts > 0 else None
+    )
     marks = MarkedTransitions(args.hard_marks) if args.hard_batch > 0 and hard is not None else None
     replaying = np.zeros(n, bool)  # which games started from failure replay's pool
     hard_k = int(round(args.hard_batch * args.batch_size))
@@ -548,8 +630,9 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         terminated = (outcome == kernel.Outcome.BLUE_WIN) | (outcome == kernel.Outcome.RED_WIN)
         truncated = outcome == kernel.Outcome.DRAW
         won = outcome == kernel.Outcome.BLUE_WIN
-        batch = collector.push(obs, actions, blue_rewards(outcome, args.loss_reward), blue_obs,
-                               terminated, truncated)
+        batch = collector.push(
+            obs, actions, blue_rewards(outcome, args.loss_reward), blue_obs, terminated, truncated
+        )
         added = buffer.add(*batch)
         if marks is not None:
             marks.add(added[replaying[collector.games]])
@@ -585,8 +668,12 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
             hard_slots = marks.slots(buffer) if marks is not None else None
             while update_debt >= 1.0:
                 update_debt -= 1.0
-                loss = td_loss(q_network, target_network,
-                               buffer.sample(args.batch_size, rng, hard_slots, hard_k), args.double_q)
+                loss = td_loss(
+                    q_network,
+                    target_network,
+                    buffer.sample(args.batch_size, rng, hard_slots, hard_k),
+                    args.double_q,
+                )
                 optimizer.zero_grad()
                 loss.backward()
                 optimizer.step()
@@ -605,17 +692,28 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
             next_eval += args.eval_every
             val = evaluate(eval_network, validation_starts, cfg)
             test = evaluate(eval_network, test_starts, cfg)
-            row = {"steps": steps, "seconds": time.perf_counter() - start,
-                   "cpu_seconds": time.process_time() - cpu_start, "updates": updates,
-                   "episodes": episodes, "epsilon": epsilon, "loss": last_loss,
-                   "train_win_rate": float(np.mean(recent)) if recent else float("nan"),
-                   "val_win_rate": val["win_rate"], "val_mean_steps": val["mean_steps"],
-                   "test_wins": test["wins"], "test_win_rate": test["win_rate"],
-                   "test_mean_steps": test["mean_steps"], "test_lost": test["lost"]}
+            row = {
+                "steps": steps,
+                "seconds": time.perf_counter() - start,
+                "cpu_seconds": time.process_time() - cpu_start,
+                "updates": updates,
+                "episodes": episodes,
+                "epsilon": epsilon,
+                "loss": last_loss,
+                "train_win_rate": float(np.mean(recent)) if recent else float("nan"),
+                "val_win_rate": val["win_rate"],
+                "val_mean_steps": val["mean_steps"],
+                "test_wins": test["wins"],
+                "test_win_rate": test["win_rate"],
+                "test_mean_steps": test["mean_steps"],
+                "test_lost": test["lost"],
+            }
             if hard is not None:
                 probe = probe_starts(hard.rng, args.hard_probe, cfg)
-                row.update(probe_lost=hard.refresh(GreedyPolicy(eval_network), probe, cfg, args.hard_pool),
-                           hard_pool=len(hard))
+                row.update(
+                    probe_lost=hard.refresh(GreedyPolicy(eval_network), probe, cfg, args.hard_pool),
+                    hard_pool=len(hard),
+                )
             if snapshot_dir is not None:
                 save_checkpoint(snapshot_dir / f"step_{steps:07d}.pt", eval_network, eval=row)
             val_key = selection_key(val)
@@ -631,8 +729,13 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         if out_of_time or (args.stop_at_test and row is not None and row["test_win_rate"] == 1.0):
             break
     best = {k: v for k, v in (best or {}).items() if k != "_key"}
-    return {"log": log, "best": best, "best_network": best_network, "final_network": eval_network,
-            "warm_up_seconds": warm_up_seconds}
+    return {
+        "log": log,
+        "best": best,
+        "best_network": best_network,
+        "final_network": eval_network,
+        "warm_up_seconds": warm_up_seconds,
+    }
 
 
 if __name__ == "__main__":  # python baselines/dqn/dqn.py: the options of gs-marl train dqn

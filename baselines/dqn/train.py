@@ -25,17 +25,29 @@ from gs_marl import training  # noqa: E402
 
 def configure(parser: argparse.ArgumentParser) -> None:
     training.add_common_arguments(parser, default_out="runs/dqn")
-    parser.add_argument("--recipe", choices=sorted(dqn.RECIPES), default=None,
-                        help="start from a named recipe of dqn.Args: default; paper (the paper's DQN "
-                             "hyperparameters: 64x4 net, one game, stop at the first 80/80 test); dqn "
-                             "(baselines/dqn/weights.pt, --preset reference); dqn_paper "
-                             "(baselines/dqn_paper/weights.pt, needs --preset paper)")
+    parser.add_argument(
+        "--recipe",
+        choices=sorted(dqn.RECIPES),
+        default=None,
+        help="start from a named recipe of dqn.Args: default; paper (the paper's DQN "
+        "hyperparameters: 64x4 net, one game, stop at the first 80/80 test); dqn "
+        "(baselines/dqn/weights.pt, --preset reference); dqn_paper "
+        "(baselines/dqn_paper/weights.pt, needs --preset paper)",
+    )
     parser.add_argument("--paper", action="store_true", help="the same as --recipe paper")
-    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                        help="override a field of dqn.Args (repeatable), e.g. --set gamma=0.9")
-    parser.add_argument("--snapshots", action="store_true",
-                        help="also keep the evaluated network of every evaluation, as OUT/snapshots/step_N.pt "
-                             "(for benchmarks/dqn_form_losses.py)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a field of dqn.Args (repeatable), e.g. --set gamma=0.9",
+    )
+    parser.add_argument(
+        "--snapshots",
+        action="store_true",
+        help="also keep the evaluated network of every evaluation, as OUT/snapshots/step_N.pt "
+        "(for benchmarks/dqn_form_losses.py)",
+    )
 
 
 def recipe_name(ns: argparse.Namespace) -> str:
@@ -58,12 +70,16 @@ def main(ns: argparse.Namespace) -> int:
     (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
     bar = training.progress_bar(args.total_steps, disable=ns.no_progress, desc=f"dqn seed {args.seed}")
     snapshots = out / "snapshots" if ns.snapshots else None
-    result = dqn.train(args, training.progress_callback(bar), checkpoint_path=out / "best.pt",
-                       snapshot_dir=snapshots)
+    result = dqn.train(
+        args, training.progress_callback(bar), checkpoint_path=out / "best.pt", snapshot_dir=snapshots
+    )
     bar.close()
     dqn.save_checkpoint(out / "final.pt", result["final_network"], args=dataclasses.asdict(args))
     frame = training.save_log(result["log"], out / "log.csv")
-    training.plot_win_rates(frame, out / "win_rate.png",
-                            title=f"DQN ({recipe_name(ns)} recipe), {args.preset} preset, seed {args.seed}")
+    training.plot_win_rates(
+        frame,
+        out / "win_rate.png",
+        title=f"DQN ({recipe_name(ns)} recipe), {args.preset} preset, seed {args.seed}",
+    )
     training.print_selection(result["best"], out)
     return 0

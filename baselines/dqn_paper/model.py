@@ -38,8 +38,21 @@ def features(obs: torch.Tensor, kind: str) -> torch.Tensor:
     # continuous across the tail; this is not, so the network can tell which side red turns to
     # on the line where the dynamics jump.
     signed = torch.where(red_aim > math.pi - SIGNED_BEARING_TOLERANCE, red_aim - 2 * math.pi, red_aim)
-    return torch.stack([x, y, torch.cos(th), torch.sin(th), r, torch.cos(red_aim), torch.sin(red_aim),
-                        torch.cos(blue_aim), torch.sin(blue_aim), signed / math.pi], 1)
+    return torch.stack(
+        [
+            x,
+            y,
+            torch.cos(th),
+            torch.sin(th),
+            r,
+            torch.cos(red_aim),
+            torch.sin(red_aim),
+            torch.cos(blue_aim),
+            torch.sin(blue_aim),
+            signed / math.pi,
+        ],
+        1,
+    )
 
 
 class QNetwork(nn.Module):

@@ -28,9 +28,9 @@ import dataclasses
 import math
 import random
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numba
 import numpy as np
@@ -105,8 +105,13 @@ class Args:
 
 network = import_file(Path(__file__).resolve().parent / "model.py")  # the network, shared with policy.py
 FEATURE_SIZES, ActorCritic, ArgmaxPolicy, features, load_model, save_checkpoint = (
-    network.FEATURE_SIZES, network.ActorCritic, network.ArgmaxPolicy, network.features,
-    network.load_model, network.save_checkpoint)
+    network.FEATURE_SIZES,
+    network.ActorCritic,
+    network.ArgmaxPolicy,
+    network.features,
+    network.load_model,
+    network.save_checkpoint,
+)
 
 
 # ===================================================================== evaluation
@@ -114,8 +119,12 @@ def evaluate(model: ActorCritic, starts: np.ndarray, config: EngagementConfig) -
     """Argmax play of a suite (one batched rollout): wins, win rate, mean steps of the wins."""
     out = rollout.play(starts, ArgmaxPolicy(model), config)
     win = out.outcome == kernel.Outcome.BLUE_WIN
-    return {"wins": int(win.sum()), "cases": int(win.size), "win_rate": float(win.mean()),
-            "mean_steps": float(out.steps[win].mean()) if win.any() else float("nan")}
+    return {
+        "wins": int(win.sum()),
+        "cases": int(win.size),
+        "win_rate": float(win.mean()),
+        "mean_steps": float(out.steps[win].mean()) if win.any() else float("nan"),
+    }
 
 
 def selection_key(result: dict) -> tuple:
@@ -144,8 +153,7 @@ def gae(rewards, values, dones, next_value, gamma: float, lam: float):
     return advantages, advantages + values
 
 
-def ppo_loss(model: ActorCritic, args: Args, obs, actions, old_logprob, advantages, returns,
-             old_values):
+def ppo_loss(model: ActorCritic, args: Args, obs, actions, old_logprob, advantages, returns, old_values):
     """CleanRL's PPO objective on one minibatch: ``(loss, stats)``."""
     _, logprob, entropy, value = model.act_and_value(obs, actions)
     log_ratio = logprob - old_logprob
@@ -155,8 +163,9 @@ def ppo_loss(model: ActorCritic, args: Args, obs, actions, old_logprob, advantag
         clipfrac = ((ratio - 1.0).abs() > args.clip_coef).float().mean()
     if args.norm_adv:
         advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-    pg_loss = torch.max(-advantages * ratio,
-                        -advantages * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
+    pg_loss = torch.max(
+        -advantages * ratio, -advantages * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)
+    ).mean()
     if args.clip_vloss:
         clipped = old_values + (value - old_values).clamp(-args.clip_coef, args.clip_coef)
         v_loss = 0.5 * torch.max((value - returns) ** 2, (clipped - returns) ** 2).mean()
@@ -164,13 +173,19 @@ def ppo_loss(model: ActorCritic, args: Args, obs, actions, old_logprob, advantag
         v_loss = 0.5 * ((value - returns) ** 2).mean()
     ent = entropy.mean()
     loss = pg_loss - args.ent_coef * ent + args.vf_coef * v_loss
-    return loss, {"pg_loss": pg_loss.item(), "v_loss": v_loss.item(), "entropy": ent.item(),
-                  "approx_kl": approx_kl.item(), "clipfrac": clipfrac.item()}
+    return loss, {
+        "pg_loss": pg_loss.item(),
+        "v_loss": v_loss.item(),
+        "entropy": ent.item(),
+        "approx_kl": approx_kl.item(),
+        "clipfrac": clipfrac.item(),
+    }
 
 
 # ===================================================================== training loop
-def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = None,
-          checkpoint_path=None) -> dict:
+def train(
+    args: Args, on_progress: Callable[[int, dict | None], None] | None = None, checkpoint_path=None
+) -> dict:
     """Train from ``args``; return ``{"log": [eval rows], "best": row, "best_model": model}``.
 
     ``on_progress(steps, eval_row_or_None)`` is called after every update. The best model is
@@ -187,8 +202,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
     rng = np.random.default_rng(args.seed)
     cfg = make_config(args.preset)
     test_starts = suites.to_states(suites.canonical())
-    validation_starts = suites.to_states(
-        suites.fair(args.validation_size, args.validation_seed, config=cfg))
+    validation_starts = suites.to_states(suites.fair(args.validation_size, args.validation_seed, config=cfg))
 
     model = ActorCritic(args.features, args.hidden)
     optimizer = torch.optim.Adam(model.parameters(), lr=args.learning_rate, eps=1e-5)
@@ -227,10 +241,13 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
             with torch.no_grad():
                 action, logprob, _, value = model.act_and_value(obs)
             buf_obs[step], buf_actions[step], buf_logprob[step], buf_values[step] = (
-                obs, action, logprob, value)
+                obs,
+                action,
+                logprob,
+                value,
+            )
             actions = action.numpy().astype(np.int64)
-            kernel.step_actions_inplace(state, t, outcome, actions, cfg,
-                                        blue_obs=blue_obs, red_obs=red_obs)
+            kernel.step_actions_inplace(state, t, outcome, actions, cfg, blue_obs=blue_obs, red_obs=red_obs)
             reward = (outcome == kernel.Outcome.BLUE_WIN).astype(np.float32)
             done = outcome != kernel.Outcome.NONE
             truncated = np.flatnonzero(outcome == kernel.Outcome.DRAW)
@@ -256,8 +273,7 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         # --- advantages
         with torch.no_grad():
             next_value = model.value(torch.from_numpy(blue_obs.astype(np.float32)))
-        advantages, returns = gae(buf_rewards, buf_values, buf_dones, next_value,
-                                  args.gamma, args.gae_lambda)
+        advantages, returns = gae(buf_rewards, buf_values, buf_dones, next_value, args.gamma, args.gae_lambda)
 
         # --- learn: update_epochs passes of shuffled minibatches, clipped objective
         b_obs, b_actions = buf_obs.reshape(-1, 3), buf_actions.reshape(-1)
@@ -268,9 +284,17 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
         for _ in range(args.update_epochs):
             order = torch.randperm(batch)
             for lo in range(0, batch, minibatch):
-                idx = order[lo:lo + minibatch]
-                loss, stats = ppo_loss(model, run_args, b_obs[idx], b_actions[idx], b_logprob[idx],
-                                       b_adv[idx], b_returns[idx], b_values[idx])
+                idx = order[lo : lo + minibatch]
+                loss, stats = ppo_loss(
+                    model,
+                    run_args,
+                    b_obs[idx],
+                    b_actions[idx],
+                    b_logprob[idx],
+                    b_adv[idx],
+                    b_returns[idx],
+                    b_values[idx],
+                )
                 optimizer.zero_grad()
                 loss.backward()
                 nn.utils.clip_grad_norm_(model.parameters(), args.max_grad_norm)
@@ -288,22 +312,29 @@ def train(args: Args, on_progress: Callable[[int, dict | None], None] | None = N
             val = evaluate(model, validation_starts, cfg)
             test = evaluate(model, test_starts, cfg)
             won = [s for s, w in zip(recent_steps, recent) if w]
-            row = {"steps": steps, "seconds": time.perf_counter() - start, "updates": updates,
-                   "episodes": episodes, "lr": optimizer.param_groups[0]["lr"],
-                   "ent_coef": run_args.ent_coef, **stats,
-                   "train_win_rate": float(np.mean(recent)) if recent else float("nan"),
-                   "train_mean_steps": float(np.mean(won)) if won else float("nan"),
-                   "val_win_rate": val["win_rate"], "val_mean_steps": val["mean_steps"],
-                   "test_wins": test["wins"], "test_win_rate": test["win_rate"],
-                   "test_mean_steps": test["mean_steps"]}
+            row = {
+                "steps": steps,
+                "seconds": time.perf_counter() - start,
+                "updates": updates,
+                "episodes": episodes,
+                "lr": optimizer.param_groups[0]["lr"],
+                "ent_coef": run_args.ent_coef,
+                **stats,
+                "train_win_rate": float(np.mean(recent)) if recent else float("nan"),
+                "train_mean_steps": float(np.mean(won)) if won else float("nan"),
+                "val_win_rate": val["win_rate"],
+                "val_mean_steps": val["mean_steps"],
+                "test_wins": test["wins"],
+                "test_win_rate": test["win_rate"],
+                "test_mean_steps": test["mean_steps"],
+            }
             val_key = selection_key(val)
             row["selected"] = best is None or val_key > best["_key"]
             if row["selected"]:
                 best = dict(row, _key=val_key)
                 best_model = copy.deepcopy(model)
                 if checkpoint_path is not None:
-                    save_checkpoint(checkpoint_path, best_model, args=dataclasses.asdict(args),
-                                    eval=row)
+                    save_checkpoint(checkpoint_path, best_model, args=dataclasses.asdict(args), eval=row)
             log.append(row)
         if on_progress is not None:
             on_progress(steps, row)

@@ -22,8 +22,13 @@ from gs_marl import training  # noqa: E402
 
 def configure(parser: argparse.ArgumentParser) -> None:
     training.add_common_arguments(parser, default_out="runs/ppo")
-    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                        help="override a field of ppo.Args (repeatable), e.g. --set gamma=0.95")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a field of ppo.Args (repeatable), e.g. --set gamma=0.95",
+    )
 
 
 def build_args(ns: argparse.Namespace) -> ppo.Args:
