@@ -178,8 +178,8 @@ def test_quantized_greedy_shooter_is_the_nearest_turn_and_the_kernels_own(fields
     np.testing.assert_array_equal(outcome, played.outcome)
     np.testing.assert_array_equal(t, played.steps)
     # the Gymnasium env's fused red and GreedyShooter as its red_policy: one game, same steps
-    fused, given = GreedyShooterEnv(preset=cfg), GreedyShooterEnv(preset=cfg,
-                                                                   red_policy=GreedyShooter("red", config=cfg))
+    fused = GreedyShooterEnv(preset=cfg)
+    given = GreedyShooterEnv(preset=cfg, red_policy=GreedyShooter("red", config=cfg))
     o1, _ = fused.reset(seed=3)
     o2, _ = given.reset(seed=3)
     done = False
@@ -332,8 +332,8 @@ def test_noisy_greedy_red_errs_in_the_gymnasium_env_and_rules_stay_true():
     # the fused noisy default plays the same game (same draws, the policy on red's noisy obs)
     default = GreedyShooterEnv(preset=cfg)
     default.reset(seed=8)
-    for state, *rest in steps:
-        *_, info = default.step(7)
+    for state, r, te, tr, info in steps:
+        assert default.step(7)[1:] == (r, te, tr, info)
         np.testing.assert_array_equal(default.state(), state)
     # replayed without noise from the same true start with red's recorded actions
     clean = GreedyShooterEnv(preset="reference", red_policy=_Replay(red.log, "red"))

@@ -72,7 +72,8 @@ class GreedyShooterEnv(gym.Env):
     Under observation noise (``obs_noise_position``, ``obs_noise_heading``) blue's and red's
     observations get Gaussian noise from ``np_random`` (x and y clipped to the bound, the
     heading mod 2*pi); red's policy, the greedy shooter included, acts on red's noisy one,
-    while the rules step the true state. The world 6-vector ``(xb, yb, hb, xr, yr, hr)`` is ``env.unwrapped.state()``.
+    while the rules step the true state. The world 6-vector ``(xb, yb, hb, xr, yr, hr)`` is
+    ``env.unwrapped.state()``.
 
     ## Rewards
 
@@ -189,7 +190,8 @@ class GreedyShooterEnv(gym.Env):
             self._trail.append(game.state[0].copy())
             if self.render_mode == "human":
                 self.render()
-        return (self._observe() if self._noisy else game.blue_row.copy(), self._blue_rewards[outcome],
+        obs = self._observe() if self._noisy else game.blue_row.copy()
+        return (obs, self._blue_rewards[outcome],
                 outcome == _BLUE_WIN or outcome == _RED_WIN or outcome == _TIE, outcome == _DRAW,
                 {"outcome": outcome, "step": game.t.item()})
 
