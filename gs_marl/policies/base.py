@@ -25,7 +25,8 @@ A plain callable taking one observation (3,) and returning one action is accepte
 
 from __future__ import annotations
 
-from typing import Any, Callable, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
