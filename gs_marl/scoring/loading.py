@@ -39,7 +39,7 @@ DEFAULT_ATTRS = ("policy", "make_policy")
 _IGNORED_PARTS = {"__pycache__", ".git", ".ipynb_checkpoints", ".pytest_cache"}
 _IGNORED_SUFFIXES = {".pyc", ".pyo"}
 _MANIFEST_KEYS = {"name", "authors", "side", "entry_point", "description", "link", "preset",
-                  "files"}
+                  "variant", "files"}
 
 
 class SubmissionError(ValueError):
@@ -61,11 +61,14 @@ class Submission:
     description: str = ""
     link: str = ""
     preset: str = ""
+    #: the id of the variant it was trained for (the manifest's ``variant``); "" is reference
+    variant: str = ""
 
     def metadata(self) -> dict[str, Any]:
         return {"name": self.name, "spec": self.spec, "side": self.side, "kind": self.kind,
                 "content_hash": self.content_hash, "authors": list(self.authors),
-                "description": self.description, "link": self.link, "preset": self.preset}
+                "description": self.description, "link": self.link, "preset": self.preset,
+                "variant": self.variant or _trained_variant(None, "")}
 
 
 # --------------------------------------------------------------------------- public API
@@ -149,9 +152,11 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
         raise SubmissionError(f"{manifest}: name {name!r} may not contain , | quotes or newlines")
     entry_point = data["entry_point"].strip()
     files = _manifest_files(directory, data, entry_point) if "files" in data else None
+    variant = _trained_variant(data.get("variant"), data.get("preset", ""), manifest)
     return {"name": name, "entry_point": entry_point, "side": side,
             "authors": authors, "description": data.get("description", ""),
-            "link": data.get("link", ""), "preset": data.get("preset", ""), "files": files}
+            "link": data.get("link", ""), "preset": data.get("preset", ""), "variant": variant,
+            "files": files}
 
 
 def _manifest_files(directory: Path, data: dict[str, Any], entry_point: str) -> list[str]:
@@ -244,7 +249,28 @@ def _load_directory(directory: Path, spec: str, side: str | None) -> Submission:
     return Submission(policy=policy, name=meta["name"], spec=spec, side=meta["side"],
                       content_hash=hash_directory(directory), kind="directory",
                       root=directory.resolve(), authors=meta["authors"],
-                      description=meta["description"], link=meta["link"], preset=meta["preset"])
+                      description=meta["description"], link=meta["link"], preset=meta["preset"],
+                      variant=meta["variant"])
+
+
+def _trained_variant(value: Any, preset: str, manifest: Path | None = None) -> str:
+    """The id of the variant a submission was trained for: the manifest's ``variant`` (a
+    registered variant's name or id); without it the ``preset`` when that names a variant
+    (``preset = "paper"``), else reference."""
+    from gs_marl.variants import get_variant
+
+    if value is None:
+        try:
+            return get_variant(preset or "reference").id
+        except ValueError:
+            return get_variant("reference").id
+    if not isinstance(value, str) or not value.strip():
+        raise SubmissionError(f"{manifest}: 'variant' must be a registered variant's name or id "
+                              f"(`gs-marl variants` lists them), got {value!r}")
+    try:
+        return get_variant(value.strip()).id
+    except ValueError as exc:
+        raise SubmissionError(f"{manifest}: 'variant' = {value!r}: {exc}") from None
 
 
 def _split(text: str) -> tuple[str, str | None]:
