@@ -1,0 +1,67 @@
+"""Train the family DQN (``gs-marl train dqn_family``): the DQN of ``baselines/dqn`` trained with
+each game's variant drawn from the family (``baselines/dqn/dqn_family.py``).
+
+Writes to ``--out`` what ``gs-marl train dqn`` writes: ``log.csv`` (one row per evaluation, with
+each variant's validation win rate as ``val_<variant>``), ``best.pt`` (the checkpoint with the
+best mean validation win rate over the variants), ``final.pt``, ``win_rate.png`` and
+``args.json``. ``--set FIELD=VALUE`` overrides any field of ``dqn_family.FamilyArgs`` (e.g.
+``--set variants=reference,fast-red``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "dqn"))
+import dqn_family  # noqa: E402  (baselines/dqn/dqn_family.py, not a package)
+
+from gs_marl import training  # noqa: E402
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    training.add_common_arguments(parser, default_out="runs/dqn_family")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a field of dqn_family.FamilyArgs (repeatable), e.g. --set variants=reference,noisy",
+    )
+
+
+def build_args(ns: argparse.Namespace) -> dqn_family.FamilyArgs:
+    if ns.preset != "reference":
+        raise SystemExit(
+            "gs-marl train dqn_family: each game plays its variant's rules; --preset has no "
+            f"meaning here (got {ns.preset!r}); choose the variants with --set variants=..."
+        )
+    overrides = training.common_overrides(dqn_family.FamilyArgs, ns)
+    try:
+        args = dqn_family.FamilyArgs(**overrides)
+        dqn_family.variant_names(args)
+    except ValueError as exc:
+        raise SystemExit(f"gs-marl train dqn_family: {exc}") from None
+    return args
+
+
+def main(ns: argparse.Namespace) -> int:
+    args = build_args(ns)
+    out = Path(ns.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
+    bar = training.progress_bar(args.total_steps, disable=ns.no_progress, desc=f"dqn_family seed {args.seed}")
+    result = dqn_family.train(args, training.progress_callback(bar), checkpoint_path=out / "best.pt")
+    bar.close()
+    dqn_family.save_checkpoint(out / "final.pt", result["final_network"], args=dataclasses.asdict(args))
+    frame = training.save_log(result["log"], out / "log.csv")
+    training.plot_win_rates(
+        frame,
+        out / "win_rate.png",
+        title=f"DQN trained on the family ({args.variants}), seed {args.seed}",
+    )
+    training.print_selection(result["best"], out)
+    return 0
