@@ -13,6 +13,14 @@ Optional optimality gap: if ``optimal_capture.csv`` (the planner's output, colum
 board row of a track played on the canonical cases against the greedy shooter gains
 ``gap_mean`` (mean over won cases the planner solved of steps-to-win minus the planner's
 ``found_steps``) and ``optimal_wins`` (cases won in at most the planner's time).
+
+The held-out table (:func:`held_out_table`): per submission its win rate on each
+``held-out@VARIANT`` track, the mean over the variants other than the one it was trained for
+(the rows' ``trained_variant``), and the generalisation gap (its trained variant's win rate
+minus that mean). If ``variant_capture.csv`` (``baselines/planner/variant_capture.py``: the
+planner on the first cases of each variant's held-out suite) sits beside ``results.csv``, the
+table gains the mean steps to win minus the planner's ``found_steps`` over the held-out
+variants' won sample cases, and a table of the planner's own results per variant.
 """
 
 from __future__ import annotations
@@ -21,8 +29,8 @@ import io
 import math
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 import pandas as pd
@@ -30,11 +38,23 @@ from filelock import FileLock
 
 from gs_marl.scoring import evaluate
 from gs_marl.scoring.evaluate import ROW_COLUMNS
-from gs_marl.scoring.tracks import TRACKS, Track, get_track
+from gs_marl.scoring.tracks import (
+    CUSTOM,
+    TRACKS,
+    Track,
+    board_tracks,
+    get_track,
+    is_held_out,
+    variant_ids_by_hash,
+)
 
 RESULTS = "results.csv"
 README = "README.md"
 OPTIMAL = "optimal_capture.csv"
+VARIANT_CAPTURE = "variant_capture.csv"
+#: ``kind`` of a variant_capture.csv row the planner's model covers (the others are "n/a"
+#: with the reason in ``note``, or "not found": no win within the search's budget)
+PLANNED_KINDS = ("certified", "upper bound")
 FIGURES = "figures"
 LOCK = ".results.lock"
 FLOAT_FORMAT = "%.10g"  #: final states for reading; the hashes carry exactness
@@ -49,6 +69,7 @@ def read_results(board_dir: str | Path) -> pd.DataFrame:
     if not path.is_file():
         return pd.DataFrame({c: pd.Series(dtype=_dtype(c)) for c in ROW_COLUMNS})
     frame = pd.read_csv(path, dtype=str, keep_default_na=False)
+    frame = with_variant_columns(frame)
     missing = [c for c in ROW_COLUMNS if c not in frame.columns]
     if missing:
         raise ValueError(f"{path}: missing column {missing[0]!r}")
@@ -57,6 +78,18 @@ def read_results(board_dir: str | Path) -> pd.DataFrame:
     for col in _FLOAT_COLUMNS:
         frame[col] = frame[col].astype(np.float64)
     return frame.loc[:, list(ROW_COLUMNS)]
+
+
+def with_variant_columns(frame: pd.DataFrame) -> pd.DataFrame:
+    """Rows written before the ``variant`` and ``trained_variant`` columns existed, with
+    them: ``variant`` from ``config_hash`` (the registered variant with that hash, else
+    "custom"), ``trained_variant`` empty (unknown until the submission is scored again)."""
+    if "variant" not in frame.columns and "config_hash" in frame.columns:
+        ids = variant_ids_by_hash()
+        frame = frame.assign(variant=[ids.get(h, CUSTOM) for h in frame["config_hash"]])
+    if "trained_variant" not in frame.columns:
+        frame = frame.assign(trained_variant="")
+    return frame
 
 
 def merge(existing: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
@@ -70,7 +103,7 @@ def merge(existing: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
 
 
 def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
-    order = {name: i for i, name in enumerate(TRACKS)}
+    order = {name: i for i, name in enumerate(board_tracks())}
     key = frame["track"].map(lambda t: order.get(t, len(order)))
     return (frame.assign(_track_order=key)
             .sort_values(["_track_order", "track", "submission", "case"], kind="mergesort")
@@ -181,8 +214,8 @@ def stale_rows(table: pd.DataFrame) -> pd.Series:
 
     current = {}
     for name in table["track"].unique():
-        if name in TRACKS:
-            track = TRACKS[name]
+        track = TRACKS.get(name) or (track_for(name) if is_held_out(name) else None)
+        if track is not None:
             current[name] = (suites.suite_hash(track.load_suite()), track.config().config_hash())
     return pd.Series([t in current and (sh, ch) != current[t] for t, sh, ch in
                       zip(table["track"], table["suite_hash"], table["config_hash"])],
@@ -213,6 +246,8 @@ def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) ->
     has_gap = "gap_mean" in table.columns
     parts = []
     for name in _track_names(table):
+        if is_held_out(name):
+            continue  # one table for the family: held_out_markdown
         rows = table[table["track"] == name]
         track = TRACKS.get(name)
         parts.append(f"### `{name}`")
@@ -250,7 +285,7 @@ def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) ->
 
 def _track_names(table: pd.DataFrame) -> list[str]:
     names = list(table["track"].unique())
-    order = {n: i for i, n in enumerate(TRACKS)}
+    order = {n: i for i, n in enumerate(board_tracks())}
     return sorted(names, key=lambda n: (order.get(n, len(order)), n))
 
 
@@ -301,6 +336,9 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None,
                   f"`{OPTIMAL}`, averaged over the won cases it solved; optimal-time wins "
                   "count the cases won in at most the planner's time.", ""]
     lines.append(markdown_tables(table, board_dir))
+    held = held_out_markdown(results, table, board_dir, read_variant_capture(board_dir))
+    if held:
+        lines.append(held)
     lines.append(submissions_section(table, board_dir))
     if figure_lines:
         lines += ["## Figures", ""] + figure_lines
@@ -335,12 +373,16 @@ def submissions_section(table: pd.DataFrame, board_dir: Path) -> str:
     return "\n".join(out) + "\n"
 
 
-def terminal_tables(table: pd.DataFrame) -> str:
-    """The board as plain text, one block per track."""
+def terminal_tables(table: pd.DataFrame, results: pd.DataFrame | None = None,
+                    capture: pd.DataFrame | None = None) -> str:
+    """The board as plain text, one block per track (and the held-out table, given the
+    rows and, for its planner columns, :func:`read_variant_capture`)."""
     if table.empty:
         return "no results yet"
     out = []
     for name in _track_names(table):
+        if is_held_out(name):
+            continue
         rows = table[table["track"] == name]
         view = pd.DataFrame({
             "rank": rows["rank"].astype(int),
@@ -356,7 +398,203 @@ def terminal_tables(table: pd.DataFrame) -> str:
             view["gap"] = [_num(v, 2) for v in rows["gap_mean"]]
             view["optimal"] = [_num(v, 0) for v in rows["optimal_wins"]]
         out.append(f"== {name} ==\n" + view.to_string(index=False))
+    held = held_out_table(results, capture) if results is not None else pd.DataFrame()
+    if not held.empty:
+        out.append(f"== {HELD_OUT_TITLE} ==\n" + held_out_view(held, markdown=False).to_string(index=False))
+        planner_rows = planner_summary(capture)
+        if not planner_rows.empty:
+            out.append("== the planner on each variant's held-out sample ==\n"
+                       + planner_rows.to_string(index=False))
     return "\n\n".join(out)
+
+
+# --------------------------------------------------------------------------- held-out
+HELD_OUT_TITLE = "held-out variants"
+
+
+def read_variant_capture(board_dir: str | Path) -> pd.DataFrame | None:
+    """``variant_capture.csv`` (the planner on each variant's held-out sample), or None.
+
+    Columns ``variant`` (id), ``name``, ``case``, ``found_steps`` (empty where no win is
+    known), ``lower_bound``, ``kind`` ("certified", "upper bound", "not found" or "n/a"),
+    ``note`` (why n/a) and ``actions``."""
+    path = Path(board_dir) / VARIANT_CAPTURE
+    if not path.is_file():
+        return None
+    frame = pd.read_csv(path, dtype=str, keep_default_na=False)
+    missing = [c for c in ("variant", "case", "found_steps", "kind") if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{path}: missing column {missing[0]!r}")
+    frame["case"] = frame["case"].astype(np.int64)
+    frame["found_steps"] = pd.to_numeric(frame["found_steps"], errors="coerce")
+    for col in ("name", "note"):
+        if col not in frame.columns:
+            frame[col] = ""
+    return frame
+
+
+def held_out_table(results: pd.DataFrame, capture: pd.DataFrame | None = None) -> pd.DataFrame:
+    """One row per submission with held-out rows: ``trained_variant``, the win rate on each
+    variant (columns ``win:NAME``), ``held_out_mean`` (over the variants other than the
+    trained one), ``trained_win_rate``, ``gap`` (trained minus held-out mean) and, with the
+    planner's capture table, ``planner_gap`` (mean steps to win minus ``found_steps`` over the
+    held-out variants' won sample cases the planner won) with ``planner_cases`` (how many).
+    Ranked by held-out mean, then name."""
+    held = results[results["track"].map(is_held_out)] if len(results) else results
+    if held.empty:
+        return pd.DataFrame()
+    names = _variant_names(held)
+    won = held["outcome"].eq("blue_win")
+    rates = (held.assign(win=won).groupby(["submission", "variant"])["win"].mean().unstack())
+    trained = held.groupby("submission")["trained_variant"].first()
+    out = []
+    for sub in sorted(rates.index):
+        row = {"submission": sub, "trained_variant": trained[sub]}
+        for vid, name in names.items():
+            row[f"win:{name}"] = rates.loc[sub].get(vid, np.nan)
+        others = [rates.loc[sub].get(v, np.nan) for v in names if v != trained[sub]]
+        others = [r for r in others if not pd.isna(r)]
+        row["held_out_mean"] = float(np.mean(others)) if others else np.nan
+        row["held_out_variants"] = len(others)
+        row["trained_win_rate"] = rates.loc[sub].get(trained[sub], np.nan)
+        row["gap"] = row["trained_win_rate"] - row["held_out_mean"]
+        out.append(row)
+    table = pd.DataFrame(out)
+    if capture is not None:
+        planned = capture[capture["kind"].isin(PLANNED_KINDS) & capture["found_steps"].notna()]
+        w = held[won & held["variant"].ne(held["trained_variant"])]
+        w = w.merge(planned[["variant", "case", "found_steps"]], on=["variant", "case"], how="inner")
+        w = w.assign(d=w["steps"] - w["found_steps"])
+        g = w.groupby("submission")["d"].agg(["mean", "size"])
+        table["planner_gap"] = table["submission"].map(g["mean"])
+        table["planner_cases"] = table["submission"].map(g["size"]).fillna(0).astype(np.int64)
+    key = table.assign(_m=table["held_out_mean"].fillna(-1))
+    key = key.sort_values(["_m", "submission"], ascending=[False, True], kind="mergesort")
+    return key.drop(columns="_m").reset_index(drop=True)
+
+
+def _variant_names(held: pd.DataFrame) -> dict[str, str]:
+    """variant id -> name of the held-out tracks present, in track order."""
+    out = {}
+    for name in sorted(held["track"].unique(), key=_track_order):
+        vid = held.loc[held["track"] == name, "variant"].iloc[0]
+        out.setdefault(vid, name.partition("@")[2])
+    return out
+
+
+def _track_order(name: str):
+    order = {n: i for i, n in enumerate(board_tracks())}
+    return (order.get(name, len(order)), name)
+
+
+def held_out_view(table: pd.DataFrame, markdown: bool = True) -> pd.DataFrame:
+    """The held-out table as display strings (the trained variant's cell marked ``*``)."""
+    names = {c.partition(":")[2]: c for c in table.columns if c.startswith("win:")}
+    ids = {}
+    for vid in table["trained_variant"].unique():
+        ids[vid] = _name_of(vid)
+    view = {"rank": list(range(1, len(table) + 1)), "submission": list(table["submission"]),
+            "trained for": [ids[v] or "?" for v in table["trained_variant"]]}
+    for name, col in names.items():
+        view[name] = [_pct(r) + ("*" if ids[t] == name else "")
+                      for r, t in zip(table[col], table["trained_variant"])]
+    view["held-out mean"] = [_pct(v) for v in table["held_out_mean"]]
+    view["trained"] = [_pct(v) for v in table["trained_win_rate"]]
+    view["gap"] = [_signed(v) for v in table["gap"]]
+    if "planner_gap" in table.columns:
+        label = "steps over planner (upper bound)" if markdown else "over planner"
+        view[label] = [f"{_num(g, 2)} ({n})" if n else "-"
+                       for g, n in zip(table["planner_gap"], table["planner_cases"])]
+    return pd.DataFrame(view)
+
+
+def _name_of(vid: str) -> str:
+    from gs_marl.variants import get_variant
+
+    if not vid:
+        return ""
+    try:
+        return get_variant(vid).name
+    except ValueError:
+        return vid.rsplit("/", 1)[-1]
+
+
+def _pct(value) -> str:
+    return "-" if pd.isna(value) else f"{100 * float(value):.1f}"
+
+
+def _signed(value) -> str:
+    return "-" if pd.isna(value) else f"{100 * float(value):+.1f}"
+
+
+def planner_summary(capture: pd.DataFrame | None) -> pd.DataFrame:
+    """Per variant of ``variant_capture.csv``: the sample's size, the planner's wins there
+    (the best known win rate), the mean and max found steps and the kind of the numbers
+    (or n/a with the reason)."""
+    if capture is None or capture.empty:
+        return pd.DataFrame()
+    out = []
+    for vid, g in capture.groupby("variant", sort=False):
+        name = g["name"].iloc[0] or _name_of(vid)
+        kinds = g["kind"].value_counts()
+        if kinds.get("n/a", 0) == len(g):
+            out.append({"variant": name, "sample": len(g), "planner wins": "n/a",
+                        "mean found steps": "n/a", "max": "n/a",
+                        "kind": "n/a: " + g["note"].iloc[0]})
+            continue
+        found = g["found_steps"].dropna()
+        certified = int(kinds.get("certified", 0))
+        kind = "upper bound" + (f" ({certified} of {len(found)} certified)" if certified else "")
+        out.append({"variant": name, "sample": len(g),
+                    "planner wins": f"{len(found)}/{len(g)} ({100 * len(found) / len(g):.1f}%)",
+                    "mean found steps": _num(found.mean(), 2), "max": _num(found.max(), 0),
+                    "kind": kind})
+    return pd.DataFrame(out)
+
+
+def held_out_markdown(results: pd.DataFrame, table: pd.DataFrame, board_dir: Path,
+                      capture: pd.DataFrame | None = None) -> str:
+    """The held-out section of the README ("" without held-out rows)."""
+    held = held_out_table(results, capture)
+    if held.empty:
+        return ""
+    from gs_marl.scoring.tracks import HELD_OUT_SEED, HELD_OUT_SIZE
+
+    stale = table[table["track"].map(is_held_out)]
+    stale_subs = set(stale.loc[stale_rows(stale), "submission"]) if len(stale) else set()
+    view = held_out_view(held)
+    view["submission"] = [s + (" (stale: re-submit)" if s in stale_subs else "")
+                          for s in view["submission"]]
+    parts = [f"### {HELD_OUT_TITLE} (`held-out@VARIANT`)", "",
+             f"Each submission on every registered variant: `suites.fair({HELD_OUT_SIZE}, "
+             f"seed={HELD_OUT_SEED})` drawn and played under the variant's rules, "
+             f"greedy-shooter red, observation noise seeded with {HELD_OUT_SEED}. Win rates "
+             "in %; `*` marks the variant the submission was trained for (its manifest's "
+             "`variant`), whose win rate is `trained`; `held-out mean` is the mean over the "
+             "other variants and `gap` is trained minus held-out mean (percentage points)."]
+    if "planner_gap" in held.columns:
+        parts[-1] += (" `steps over planner`: mean steps to win minus the planner's steps "
+                      f"(`{VARIANT_CAPTURE}`, upper bounds unless certified) over the won "
+                      "cases of the planner's sample on the held-out variants where its model "
+                      "applies (how many in brackets).")
+    parts.append("")
+    parts.append(_markdown(view))
+    summary = planner_summary(capture)
+    if not summary.empty:
+        parts += ["", f"The planner on each variant's sample (`{VARIANT_CAPTURE}`; "
+                      "`python baselines/planner/variant_capture.py`): its wins there are the "
+                      "best known win rate.", "", _markdown(summary)]
+    return "\n".join(parts) + "\n"
+
+
+def _markdown(frame: pd.DataFrame) -> str:
+    cols = list(frame.columns)
+    lines = ["| " + " | ".join(cols) + " |",
+             "|" + "|".join("---" if c in ("submission", "trained for", "variant", "kind")
+                            else "---:" for c in cols) + "|"]
+    for _, r in frame.iterrows():
+        lines.append("| " + " | ".join(str(r[c]) for c in cols) + " |")
+    return "\n".join(lines)
 
 
 def _dtype(col: str):

@@ -37,8 +37,10 @@ from pathlib import Path
 from gs_marl.scoring import sandbox
 from gs_marl.scoring.tracks import (
     HEADLINE,
+    HELD_OUT,
     OPPONENTS,
     TRACKS,
+    board_tracks,
     csv_track,
     get_track,
     with_config,
@@ -301,8 +303,10 @@ def configure_submit(p: argparse.ArgumentParser) -> None:
                    help="submission directories (or any SPEC form); several allowed")
     p.add_argument("--quiet", action="store_true", help="one line per submission, no progress bars")
     p.add_argument("--board-dir", default=DEFAULT_BOARD, help=f"board directory (default {DEFAULT_BOARD})")
-    p.add_argument("--tracks", nargs="+", choices=list(TRACKS), default=list(TRACKS),
-                   metavar="TRACK", help=f"tracks to score (default all: {', '.join(TRACKS)})")
+    p.add_argument("--tracks", nargs="+", choices=list(board_tracks()), default=None,
+                   metavar="TRACK", help=f"tracks to score (default all: {', '.join(TRACKS)} and "
+                                         f"{HELD_OUT}@VARIANT for every variant; under --variant, "
+                                         "--preset or --set the first four only)")
     p.add_argument("--no-figures", action="store_true", help="skip regenerating the figures")
     _add_config_options(p, "every track")
     _add_limits(p)
@@ -341,7 +345,9 @@ def run_submit(args) -> int:
     from gs_marl.scoring import board
 
     try:
-        tracks = _distinct([_configured(get_track(t), args) for t in args.tracks])
+        configured = bool(args.variant or args.preset or args.set_)
+        names = args.tracks or list(board_tracks(configured=configured))
+        tracks = _distinct([_configured(get_track(t), args) for t in names])
         _limits(args)
     except ValueError as exc:
         print(f"gs-marl submit: {exc}", file=sys.stderr)
@@ -429,7 +435,8 @@ def run_board(args) -> int:
         results = board.read_results(board_dir)
         path = board.generate(board_dir, results, figures=not args.no_figures)
     if args.print_:
-        print(board.terminal_tables(board.board_table(results, board.read_optimal(board_dir))))
+        print(board.terminal_tables(board.board_table(results, board.read_optimal(board_dir)),
+                                    results, board.read_variant_capture(board_dir)))
     else:
         print(f"wrote {path}")
     return 0

@@ -4,7 +4,10 @@ One row per episode (case) with the columns :data:`ROW_COLUMNS`; every summary i
 from the rows with ``groupby`` (:func:`summarize`). Each row is stamped with the package
 version, the suite's hash, the configuration's hash and the submission's content hash, and
 carries blue's actions, so the episode can be replayed from the row alone
-(:func:`replay_row`) and checked against its ``trajectory_hash``.
+(:func:`replay_row`) and checked against its ``trajectory_hash``. ``variant`` is the id of
+the registered variant whose configuration the track played (``"custom"`` for none;
+:func:`gs_marl.scoring.tracks.variant_id`), ``trained_variant`` the id of the variant the
+submission says it was trained for (its manifest's ``variant``; ``reference`` by default).
 """
 
 from __future__ import annotations
@@ -19,25 +22,26 @@ import pandas as pd
 from gs_marl import __version__, kernel, suites
 from gs_marl.kernel import Outcome
 from gs_marl.rollout import Rollout, play
-from gs_marl.scoring.tracks import Track
+from gs_marl.scoring.tracks import Track, variant_id
 
 OUTCOME_NAMES = {int(Outcome.BLUE_WIN): "blue_win", int(Outcome.RED_WIN): "red_win",
                  int(Outcome.DRAW): "draw", int(Outcome.TIE): "tie"}
 FINAL_COLUMNS = tuple(f"final_{f}" for f in kernel.STATE_FIELDS)
 ROW_COLUMNS = (
     "submission", "track", "case", "outcome", "steps", *FINAL_COLUMNS, "blue_actions",
-    "trajectory_hash", "side", "red", "preset", "spec", "link", "package_version",
-    "suite_hash", "config_hash", "submission_hash",
+    "trajectory_hash", "side", "red", "preset", "variant", "trained_variant", "spec", "link",
+    "package_version", "suite_hash", "config_hash", "submission_hash",
 )
 #: Two-sided 95% normal quantile for the Wilson interval.
 Z95 = 1.959963984540054
 
 
 def play_track(policy: Any, track: Track, suite: pd.DataFrame | None = None) -> tuple[pd.DataFrame, Rollout]:
-    """Play every case of the track's suite in one batch (recorded)."""
+    """Play every case of the track's suite in one batch (recorded); observation noise, if
+    the configuration has any, is seeded with the track's ``noise_seed``."""
     suite = track.load_suite() if suite is None else suite
     rollout = play(suites.to_states(suite), policy, track.config(), red=track.red_policy(),
-                   record=True)
+                   record=True, rng=track.noise_seed)
     return suite, rollout
 
 
@@ -74,6 +78,8 @@ def rows(suite: pd.DataFrame, rollout: Rollout, track: Track, submission: dict[s
     frame["side"] = submission.get("side", "blue")
     frame["red"] = track.red
     frame["preset"] = track.preset
+    frame["variant"] = variant_id(track.config())
+    frame["trained_variant"] = submission.get("variant") or reference_variant_id()
     frame["spec"] = submission.get("spec", "")
     frame["link"] = submission.get("link", "")
     frame["package_version"] = __version__
@@ -81,6 +87,13 @@ def rows(suite: pd.DataFrame, rollout: Rollout, track: Track, submission: dict[s
     frame["config_hash"] = track.config().config_hash()
     frame["submission_hash"] = submission.get("content_hash", "")
     return frame.loc[:, list(ROW_COLUMNS)]
+
+
+def reference_variant_id() -> str:
+    """The id of the ``reference`` variant: what a submission was trained for unless it says."""
+    from gs_marl.variants import get_variant
+
+    return get_variant("reference").id
 
 
 def encode_actions(actions) -> str:
@@ -144,14 +157,17 @@ def rank(summary: pd.DataFrame) -> pd.DataFrame:
 def replay_row(row: pd.Series | dict, track: Track, suite: pd.DataFrame | None = None) -> Rollout:
     """Re-play one result row from its recorded actions against the track's red (recorded).
 
-    Red is scripted on every track, so blue's actions determine the whole episode.
+    Red is scripted on every track, so blue's actions determine the whole episode, except
+    under observation noise: the noise is drawn for the whole batch each step, so red's play
+    in a one-game replay differs from the scored game's.
     """
     suite = track.load_suite() if suite is None else suite
     start = suites.to_states(suite[suite["case"] == int(row["case"])])
     if start.shape[0] != 1:
         raise ValueError(f"track {track.name!r} has no case {row['case']}")
     actions = decode_actions(row["blue_actions"])
-    return play(start, _Replay(actions), track.config(), red=track.red_policy(), record=True)
+    return play(start, _Replay(actions), track.config(), red=track.red_policy(), record=True,
+                rng=track.noise_seed)
 
 
 class _Replay:

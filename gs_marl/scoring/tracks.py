@@ -14,6 +14,13 @@ played under another configuration (a variant of :mod:`gs_marl.variants`, a pres
 overrides) with :func:`with_config`: ``canonical@fast-red`` is the canonical track under the
 ``fast-red`` variant.
 
+The ``held-out`` family (:func:`held_out_tracks`) has one track per registered variant,
+``held-out@NAME``: ``suites.fair(HELD_OUT_SIZE, HELD_OUT_SEED)`` drawn under the variant's own
+rules and played under them (observation noise seeded with ``HELD_OUT_SEED``). Every
+submission plays all of them; the board reads its win rate on the variant it was trained for
+(its manifest's ``variant``) against its mean over the others, the generalisation gap.
+:func:`board_tracks` is every track ``gs-marl submit`` scores by default.
+
 A track is plain data (names and a path) so that it can be sent to the sandbox process and
 rebuilt there; :meth:`Track.build` makes the suite, the configuration and red.
 """
@@ -32,6 +39,11 @@ from gs_marl.config import EngagementConfig, make_config
 
 FAIR_SEED = 2019
 FAIR_SIZE = 1000
+#: The held-out family: a track per registered variant, ``held-out@NAME``.
+HELD_OUT = "held-out"
+HELD_OUT_SIZE = 200
+#: The held-out suites' draw and their observation noise (the noisy variant's) share it.
+HELD_OUT_SEED = 2020
 #: Red opponents by name: "greedy" is the spec's greedy shooter (``rollout.play``'s default).
 OPPONENTS = ("greedy", "lead-pursuit")
 
@@ -47,6 +59,9 @@ class Track:
     overrides: tuple = ()
     #: the configuration's name when it is not the preset's (a variant's, ``fast-red+max_steps``)
     config_name: str = ""
+    #: the seed of the observation noise (``rollout.play``'s ``rng``); None is
+    #: ``rollout.DEFAULT_NOISE_SEED``. Only a noisy configuration draws from it.
+    noise_seed: int | None = None
 
     def config(self) -> EngagementConfig:
         config = make_config(self.preset, **dict(self.overrides))
@@ -94,10 +109,69 @@ HEADLINE = "canonical"
 
 
 def get_track(name: str) -> Track:
-    try:
+    """A board track by name: one of :data:`TRACKS` or ``held-out@VARIANT`` (a variant's
+    name or id)."""
+    if name in TRACKS:
         return TRACKS[name]
-    except KeyError:
-        raise ValueError(f"unknown track {name!r} (tracks: {', '.join(TRACKS)})") from None
+    family, sep, variant = name.partition("@")
+    if family == HELD_OUT and sep:
+        return held_out_track(variant)
+    raise ValueError(f"unknown track {name!r} (tracks: {', '.join(TRACKS)}, "
+                     f"{HELD_OUT}@VARIANT)")
+
+
+def held_out_track(variant) -> Track:
+    """The ``held-out`` track of one variant (a :class:`~gs_marl.variants.Variant`, its name
+    or its id): the variant's fair suite under its rules, greedy-shooter red."""
+    from gs_marl.variants import Variant, get_variant
+
+    v = variant if isinstance(variant, Variant) else get_variant(variant)
+    return Track(f"{HELD_OUT}@{v.name}", v.preset, f"fair:{HELD_OUT_SIZE}:{HELD_OUT_SEED}",
+                 overrides=tuple(v.overrides.items()), config_name=v.name,
+                 noise_seed=HELD_OUT_SEED, description=(
+                     f"variant {v.name} ({v.id}), suites.fair({HELD_OUT_SIZE}, "
+                     f"seed={HELD_OUT_SEED}) under its rules, greedy-shooter red"))
+
+
+def held_out_tracks() -> dict[str, Track]:
+    """``held-out@NAME`` for every registered variant, in registration order."""
+    from gs_marl.variants import list_variants
+
+    tracks = (held_out_track(v) for v in list_variants())
+    return {t.name: t for t in tracks}
+
+
+def is_held_out(name: str) -> bool:
+    return str(name).startswith(HELD_OUT + "@")
+
+
+def board_tracks(configured: bool = False) -> dict[str, Track]:
+    """The tracks ``gs-marl submit`` scores by default: :data:`TRACKS` and the held-out
+    family. ``configured``: the submission is played under ``--variant``/``--preset``/
+    ``--set``, which replace a track's configuration and so would make every held-out track
+    the same games; then :data:`TRACKS` only."""
+    return dict(TRACKS) if configured else {**TRACKS, **held_out_tracks()}
+
+
+def variant_id(config: EngagementConfig) -> str:
+    """The id of the registered variant whose configuration this is (by ``config_hash``,
+    the name aside), else ``"custom"``."""
+    return variant_ids_by_hash().get(config.config_hash(), CUSTOM)
+
+
+#: ``variant_id`` of a configuration that is no registered variant's.
+CUSTOM = "custom"
+
+
+def variant_ids_by_hash() -> dict[str, str]:
+    """config_hash -> id of every registered variant (kept old versions too; the first
+    registered wins a shared hash)."""
+    from gs_marl.variants import REGISTRY
+
+    out: dict[str, str] = {}
+    for v in REGISTRY.list(include_superseded=True):
+        out.setdefault(v.config().config_hash(), REGISTRY.id_of(v))
+    return out
 
 
 def csv_track(path: str | Path, preset: str = "reference", red: str = "greedy") -> Track:
