@@ -53,8 +53,9 @@ def not_modelled(config: EngagementConfig) -> str:
     """Why the planner's model does not apply to ``config`` ("" when it does)."""
     reasons = []
     if config.red_actions != "turn":
-        reasons.append(f"red_actions={config.red_actions!r}: red is not the continuous greedy "
-                       "shooter the planner steps")
+        reasons.append(
+            f"red_actions={config.red_actions!r}: red is not the continuous greedy shooter the planner steps"
+        )
     if config.ties != "red":
         reasons.append(f"ties={config.ties!r}: the planner scores a mutual shot as red's win")
     if config.observation_noise:
@@ -72,16 +73,28 @@ def search(start, config: EngagementConfig, budget: int = SEARCH_NODES, grid=cer
         left = budget - nodes
         if left <= 0:
             break
-        p = planner.solve(start, config, cell=cell, cell_heading=cell_heading, max_depth=depth,
-                          limit_depth=depth, max_nodes=left)
+        p = planner.solve(
+            start,
+            config,
+            cell=cell,
+            cell_heading=cell_heading,
+            max_depth=depth,
+            limit_depth=depth,
+            max_nodes=left,
+        )
         nodes += p.nodes
         if p.steps is not None:
             return planner.Plan(p.steps, p.actions, nodes, 0.0)
     return planner.Plan(None, [], nodes, 0.0)
 
 
-def capture_rows(variant, cases: int = SAMPLE_SIZE, budget: int = SEARCH_NODES,
-                 certify_budget: int = CERTIFY_NODES, log=None) -> list[dict]:
+def capture_rows(
+    variant,
+    cases: int = SAMPLE_SIZE,
+    budget: int = SEARCH_NODES,
+    certify_budget: int = CERTIFY_NODES,
+    log=None,
+) -> list[dict]:
     """The rows of one variant (a name, an id or a :class:`~gs_marl.variants.Variant`)."""
     v = get_variant(variant) if isinstance(variant, str) else variant
     config = v.config()
@@ -90,8 +103,16 @@ def capture_rows(variant, cases: int = SAMPLE_SIZE, budget: int = SEARCH_NODES,
     reason = not_modelled(config)
     rows = []
     for case, start in zip(suite["case"].tolist(), starts):
-        row = {"variant": v.id, "name": v.name, "case": int(case), "found_steps": "",
-               "lower_bound": "", "kind": "n/a", "note": reason, "actions": ""}
+        row = {
+            "variant": v.id,
+            "name": v.name,
+            "case": int(case),
+            "found_steps": "",
+            "lower_bound": "",
+            "kind": "n/a",
+            "note": reason,
+            "actions": "",
+        }
         if reason:
             rows.append(row)
             continue
@@ -106,19 +127,23 @@ def capture_rows(variant, cases: int = SAMPLE_SIZE, budget: int = SEARCH_NODES,
             steps, actions = p.steps, p.actions
             cert = certify.certify(start, steps, config, budget=certify_budget)
             if cert.win is not None:
-                if planner.replay(start, cert.win.actions, config) != (planner.BLUE_WIN,
-                                                                        cert.win.steps):
-                    raise AssertionError(f"{v.name} case {case}: a certification win did not "
-                                         "replay as a win")
+                if planner.replay(start, cert.win.actions, config) != (planner.BLUE_WIN, cert.win.steps):
+                    raise AssertionError(f"{v.name} case {case}: a certification win did not replay as a win")
                 steps, actions = cert.win.steps, cert.win.actions
             lower = min(max(lower, cert.lower_bound), steps)
-            row.update(found_steps=steps, lower_bound=lower, note="",
-                       kind="certified" if lower == steps else "upper bound",
-                       actions=" ".join(map(str, actions)))
+            row.update(
+                found_steps=steps,
+                lower_bound=lower,
+                note="",
+                kind="certified" if lower == steps else "upper bound",
+                actions=" ".join(map(str, actions)),
+            )
         rows.append(row)
         if log:
-            log(f"{v.name} case {case}: {row['kind']} {row['found_steps']} (lower bound "
-                f"{row['lower_bound']}; {time.process_time() - t0:.1f} s CPU)")
+            log(
+                f"{v.name} case {case}: {row['kind']} {row['found_steps']} (lower bound "
+                f"{row['lower_bound']}; {time.process_time() - t0:.1f} s CPU)"
+            )
     return rows
 
 
@@ -128,12 +153,17 @@ def summary(table: pd.DataFrame) -> pd.DataFrame:
     for _, g in table.groupby("variant", sort=False):
         found = pd.to_numeric(g["found_steps"], errors="coerce").dropna()
         na = bool(g["kind"].eq("n/a").all())
-        out.append({"variant": g["name"].iloc[0], "cases": len(g),
-                    "wins": "n/a" if na else f"{len(found)}/{len(g)}",
-                    "win rate": "n/a" if na else f"{len(found) / len(g):.1%}",
-                    "mean found": "n/a" if na else f"{found.mean():.2f}",
-                    "certified": "n/a" if na else int(g["kind"].eq("certified").sum()),
-                    "note": g["note"].iloc[0] if na else ""})
+        out.append(
+            {
+                "variant": g["name"].iloc[0],
+                "cases": len(g),
+                "wins": "n/a" if na else f"{len(found)}/{len(g)}",
+                "win rate": "n/a" if na else f"{len(found) / len(g):.1%}",
+                "mean found": "n/a" if na else f"{found.mean():.2f}",
+                "certified": "n/a" if na else int(g["kind"].eq("certified").sum()),
+                "note": g["note"].iloc[0] if na else "",
+            }
+        )
     return pd.DataFrame(out)
 
 
@@ -148,21 +178,37 @@ def _variant_task(task) -> tuple[str, list[dict]]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", type=int, default=SAMPLE_SIZE,
-                    help=f"the first N starts of each variant's held-out suite (default {SAMPLE_SIZE})")
-    ap.add_argument("--variants", default=None,
-                    help="comma-separated variant names or ids (default: every registered one)")
-    ap.add_argument("--budget", type=int, default=SEARCH_NODES,
-                    help=f"BFS states per start (default {SEARCH_NODES})")
-    ap.add_argument("--certify", type=int, default=CERTIFY_NODES,
-                    help=f"certification nodes per start (default {CERTIFY_NODES})")
-    ap.add_argument("--workers", type=int, default=1,
-                    help="processes, one variant at a time each (default 1)")
+    ap.add_argument(
+        "--cases",
+        type=int,
+        default=SAMPLE_SIZE,
+        help=f"the first N starts of each variant's held-out suite (default {SAMPLE_SIZE})",
+    )
+    ap.add_argument(
+        "--variants",
+        default=None,
+        help="comma-separated variant names or ids (default: every registered one)",
+    )
+    ap.add_argument(
+        "--budget", type=int, default=SEARCH_NODES, help=f"BFS states per start (default {SEARCH_NODES})"
+    )
+    ap.add_argument(
+        "--certify",
+        type=int,
+        default=CERTIFY_NODES,
+        help=f"certification nodes per start (default {CERTIFY_NODES})",
+    )
+    ap.add_argument(
+        "--workers", type=int, default=1, help="processes, one variant at a time each (default 1)"
+    )
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
-    variants = ([get_variant(x.strip()).name for x in args.variants.split(",")] if args.variants
-                else [v.name for v in list_variants()])
+    variants = (
+        [get_variant(x.strip()).name for x in args.variants.split(",")]
+        if args.variants
+        else [v.name for v in list_variants()]
+    )
     tasks = [(name, args.cases, args.budget, args.certify, args.quiet) for name in variants]
     if args.workers > 1:
         import multiprocessing as mp

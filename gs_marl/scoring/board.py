@@ -544,7 +544,8 @@ def planner_summary(capture: pd.DataFrame | None) -> pd.DataFrame:
             continue
         found = g["found_steps"].dropna()
         certified = int(kinds.get("certified", 0))
-        kind = "upper bound" + (f" ({certified} of {len(found)} certified)" if certified else "")
+        kind = ("certified" if certified == len(found) else
+                "upper bound" + (f" ({certified} of {len(found)} certified)" if certified else ""))
         out.append({"variant": name, "sample": len(g),
                     "planner wins": f"{len(found)}/{len(g)} ({100 * len(found) / len(g):.1f}%)",
                     "mean found steps": _num(found.mean(), 2), "max": _num(found.max(), 0),
