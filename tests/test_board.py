@@ -188,3 +188,34 @@ def test_board_command_regenerates_readme_and_figures(tmp_path, canonical_rows, 
     old = canonical_rows.assign(suite_hash="0" * 16)
     board.update(board_dir, old, figures=False)
     assert "pursuit](https://e.org) (stale: re-submit)" in (board_dir / "README.md").read_text()
+
+
+def test_held_out_tracks_on_the_board(tmp_path, capsys):
+    """`gs-marl submit --tracks ... held-out@...` lands rows stamped with each track's variant
+    and the submission's trained variant; the README and `board --print` show one held-out
+    table, not a table per held-out track."""
+    board_dir = tmp_path / "leaderboard"
+    sub = make_submission(tmp_path, "fast", GOOD)
+    with (sub / "submission.toml").open("a") as f:
+        f.write('variant = "fast-red"\n')
+    tracks = ["canonical", "held-out@reference", "held-out@fast-red", "held-out@noisy"]
+    assert main(["submit", str(sub), "--board-dir", str(board_dir), "--tracks", *tracks,
+                 "--no-figures", "--quiet"]) == 0
+    results = board.read_results(board_dir)
+    assert sorted(results["track"].unique()) == sorted(tracks)
+    by_track = results.groupby("track")["variant"].unique()
+    assert by_track["held-out@noisy"].tolist() == ["gs_marl/GreedyShooter-NoisePosition0.02-NoiseHeading1deg-v0"]
+    assert by_track["canonical"].tolist() == ["gs_marl/GreedyShooter-v0"]
+    assert set(results["trained_variant"]) == {"gs_marl/GreedyShooter-RedSpeed0.12-v0"}
+    assert len(results[results["track"] == "held-out@reference"]) == 200
+    readme = (board_dir / "README.md").read_text()
+    assert "### held-out variants" in readme and "### `held-out@" not in readme
+    table = board.held_out_table(results).iloc[0]
+    win = {t: results.loc[results["track"] == f"held-out@{t}", "outcome"].eq("blue_win").mean()
+           for t in ("reference", "fast-red", "noisy")}
+    assert table["trained_win_rate"] == win["fast-red"]
+    assert table["held_out_mean"] == pytest.approx((win["reference"] + win["noisy"]) / 2)
+    capsys.readouterr()
+    assert main(["board", "--board-dir", str(board_dir), "--print", "--no-figures"]) == 0
+    out = capsys.readouterr().out
+    assert "== held-out variants ==" in out and "== held-out@" not in out
