@@ -218,7 +218,7 @@ def configure_evaluate(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", metavar="SPEC",
                    help="package.module:attr, FILE.py[:attr], or a submission directory")
     which = p.add_mutually_exclusive_group()
-    which.add_argument("--track", default=None, choices=list(TRACKS),
+    which.add_argument("--track", default=None, choices=list(board_tracks()),
                        help=f"track to score (default {HEADLINE})")
     which.add_argument("--suite", metavar="FILE.csv", help="score a custom suite from a CSV file")
     _add_config_options(p)
@@ -447,7 +447,7 @@ def configure_show(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", metavar="SPEC")
     p.add_argument("--case", type=int, required=True, metavar="N", help="case number")
     which = p.add_mutually_exclusive_group()
-    which.add_argument("--track", default=None, choices=list(TRACKS),
+    which.add_argument("--track", default=None, choices=list(board_tracks()),
                        help=f"track of the case (default {HEADLINE})")
     which.add_argument("--suite", metavar="FILE.csv", help="a custom suite from a CSV file")
     _add_config_options(p)
