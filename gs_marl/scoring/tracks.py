@@ -142,7 +142,10 @@ def held_out_tracks() -> dict[str, Track]:
 
 
 def is_held_out(name: str) -> bool:
-    return str(name).startswith(HELD_OUT + "@")
+    """True for a ``held-out@VARIANT`` track's name (not one replayed under another
+    configuration or red: ``held-out@fast-red@noisy``)."""
+    family, sep, rest = str(name).partition("@")
+    return family == HELD_OUT and bool(sep) and "@" not in rest and "/" not in rest
 
 
 def board_tracks(configured: bool = False) -> dict[str, Track]:
