@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 #: command -> (module, one-line help)
@@ -18,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "submit": ("gs_marl.scoring.commands", "validate a policy, score every track, update the board"),
     "board": ("gs_marl.scoring.commands", "regenerate the leaderboard README and figures"),
     "show": ("gs_marl.scoring.commands", "draw one engagement to a PNG"),
+    "withdraw": ("gs_marl.scoring.commands", "remove a submission's entry from the board"),
     "variants": ("gs_marl.variants", "list the registered variants (ids, what differs, purpose)"),
 }
 
@@ -43,7 +45,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     module = importlib.import_module(COMMANDS[args.command][0])
-    return int(getattr(module, f"run_{args.command}")(args) or 0)
+    try:
+        return int(getattr(module, f"run_{args.command}")(args) or 0)
+    except BrokenPipeError:
+        # The reader went away (`gs-marl evaluate --json | head`): stop quietly, and point
+        # stdout at devnull so that the interpreter's final flush does not raise again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

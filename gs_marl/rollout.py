@@ -13,7 +13,7 @@ import numpy as np
 
 from gs_marl import kernel
 from gs_marl.config import EngagementConfig
-from gs_marl.policies.base import as_policy, reset_policy
+from gs_marl.policies.base import ActionError, as_policy, reset_policy
 from gs_marl.policies.scripted import GreedyShooter
 
 
@@ -34,21 +34,27 @@ DEFAULT_NOISE_SEED = 0
 
 
 def check_blue_actions(actions, n: int) -> np.ndarray:
-    """Blue's actions as int64 (n,), or a ValueError naming what is wrong."""
+    """Blue's actions as int64 (n,), or an :class:`~gs_marl.policies.base.ActionError` (a
+    ValueError) naming what is wrong and, where one game is to blame, which. Strict: an
+    integer dtype only (a float array, even of whole numbers, a bool array or NaN is an
+    error; nothing is cast)."""
     a = np.asarray(actions)
     if a.shape != (n,):
         a = a.reshape(-1) if a.size == n else a
         if a.shape != (n,):
-            raise ValueError(f"blue actions must have shape ({n},), got {np.shape(actions)}")
+            raise ActionError(f"blue actions must have shape ({n},), got {np.shape(actions)}")
     if a.dtype.kind not in "iu":
-        if a.dtype.kind == "f" and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
-            a = a.astype(np.int64)
-        else:
-            raise ValueError(f"blue actions must be integers in 0..9, got dtype {a.dtype}"
-                             f" (first value {a.reshape(-1)[0]!r})")
+        first = 0
+        if a.dtype.kind == "f":
+            bad = np.flatnonzero(~np.isfinite(a) | (a != np.round(a)))
+            first = int(bad[0]) if bad.size else 0
+        value = a[first].item() if a.size else None
+        raise ActionError(f"blue actions must be integers in 0..9, got dtype {a.dtype} "
+                          f"(game {first}: {value!r})", first if a.size else None, value)
     bad = np.flatnonzero((a < 0) | (a > 9))
     if bad.size:
-        raise ValueError(f"blue action out of range 0..9: {a[bad[0]]!r} (game {bad[0]})")
+        raise ActionError(f"blue action out of range 0..9: {a[bad[0]]!r} (game {bad[0]})",
+                          int(bad[0]), a[bad[0]].item())
     return np.ascontiguousarray(a, dtype=np.int64)
 
 
@@ -60,12 +66,12 @@ def check_red_turns(turns, n: int, limit: float) -> np.ndarray:
     if r.shape != (n,):
         raise ValueError(f"red turns must have shape ({n},), got {np.shape(turns)}")
     if r.dtype.kind not in "fiu":
-        raise ValueError(f"red turns must be real numbers, got dtype {r.dtype}")
+        raise ActionError(f"red turns must be real numbers, got dtype {r.dtype}")
     r = r.astype(np.float64)
     bad = np.flatnonzero(~np.isfinite(r) | (np.abs(r) > limit))
     if bad.size:
-        raise ValueError(f"red turn out of range [-{limit:.6g}, {limit:.6g}]: {r[bad[0]]!r} "
-                         f"(game {bad[0]})")
+        raise ActionError(f"red turn out of range [-{limit:.6g}, {limit:.6g}]: {r[bad[0]]!r} "
+                          f"(game {bad[0]})", int(bad[0]), float(r[bad[0]]))
     return np.ascontiguousarray(r)
 
 

@@ -40,8 +40,55 @@ class Policy(Protocol):
     def act(self, obs: np.ndarray) -> np.ndarray: ...
 
 
+class ActionError(ValueError):
+    """An action outside its side's contract. ``game`` is the row of the batch that returned
+    it (None when the whole array is wrong), ``value`` the offending value."""
+
+    def __init__(self, message: str, game: int | None = None, value: Any = None) -> None:
+        super().__init__(message)
+        self.game = game
+        self.value = value
+
+
+def blue_action(value: Any, game: int | None = None) -> int:
+    """One blue action, strictly: an integer (Python or NumPy, not bool) in 0..9. A float,
+    even ``7.0``, a bool, NaN or anything else is an :class:`ActionError`; nothing is cast."""
+    v = _scalar(value)
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise ActionError(f"returned {value!r} ({type(value).__name__}); blue's actions must be "
+                          "integers in 0..9", game, value)
+    if not 0 <= int(v) <= 9:
+        raise ActionError(f"returned action {int(v)!r}, outside 0..9", game, value)
+    return int(v)
+
+
+def red_action(value: Any, game: int | None = None) -> int | float:
+    """One red action, strictly typed: a real number (a turn) or an integer (an index under a
+    discrete ``red_actions`` form); a bool, NaN, infinity or anything else is an
+    :class:`ActionError`. The range is the configuration's, checked by
+    :func:`gs_marl.rollout.check_red_actions`."""
+    v = _scalar(value)
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ActionError(f"returned {value!r} ({type(value).__name__}); red's actions must be "
+                          "real turns or integer indices", game, value)
+    if isinstance(v, (float, np.floating)) and not np.isfinite(v):
+        raise ActionError(f"returned {float(v)!r}, not a finite action", game, value)
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def _scalar(value: Any) -> Any:
+    """A NumPy 0-d or one-element array as its element; anything else unchanged."""
+    if isinstance(value, np.ndarray) and value.size == 1:
+        return value.reshape(-1)[0]
+    return value
+
+
 class PerObservationPolicy:
-    """Wraps a callable ``fn(obs[3]) -> action`` into the batched protocol."""
+    """Wraps a callable ``fn(obs[3]) -> action`` into the batched protocol.
+
+    Each return value is checked like one element of an ``act()`` array (:func:`blue_action`,
+    :func:`red_action`), never cast: ``2.7`` is an :class:`ActionError` naming the game and
+    the value, not action 2."""
 
     def __init__(self, fn: Callable[[np.ndarray], Any], side: str = "blue") -> None:
         self.fn = fn
@@ -49,8 +96,11 @@ class PerObservationPolicy:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64).reshape(-1, 3)
-        dtype = np.int64 if self.side == "blue" else np.float64
-        return np.array([np.asarray(self.fn(o)).reshape(()) for o in obs], dtype=dtype)
+        if self.side == "blue":
+            return np.array([blue_action(self.fn(o), i) for i, o in enumerate(obs)], dtype=np.int64)
+        values = [red_action(self.fn(o), i) for i, o in enumerate(obs)]
+        integral = all(isinstance(v, int) for v in values)
+        return np.array(values, dtype=np.int64 if integral else np.float64)
 
     def reset(self) -> None:
         reset = getattr(self.fn, "reset", None)

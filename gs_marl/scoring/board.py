@@ -26,6 +26,7 @@ variants' won sample cases, and a table of the planner's own results per variant
 from __future__ import annotations
 
 import io
+import json
 import math
 import os
 import tempfile
@@ -57,6 +58,7 @@ VARIANT_CAPTURE = "variant_capture.csv"
 PLANNED_KINDS = ("certified", "upper bound")
 FIGURES = "figures"
 LOCK = ".results.lock"
+SUBMISSIONS = "submissions.json"
 FLOAT_FORMAT = "%.10g"  #: final states for reading; the hashes carry exactness
 _INT_COLUMNS = ("case", "steps")
 _FLOAT_COLUMNS = evaluate.FINAL_COLUMNS
@@ -349,20 +351,52 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None,
     return path
 
 
+def read_submission_notes(board_dir: str | Path) -> dict[str, dict]:
+    """``submissions.json`` beside the board: name -> description and authors, as
+    ``gs-marl submit`` read them (from the manifest, or --name/--authors for a bare file)."""
+    path = Path(board_dir) / SUBMISSIONS
+    if not path.is_file():
+        return {}
+    return json.loads(path.read_text())
+
+
+def write_submission_notes(board_dir: str | Path, notes: dict[str, dict],
+                           remove: Iterable[str] = ()) -> None:
+    """Merge ``notes`` (name -> submission metadata) into ``submissions.json``, dropping the
+    names in ``remove``; the caller holds the board's lock."""
+    merged = read_submission_notes(board_dir)
+    for name, meta in notes.items():
+        merged[name] = {"description": str(meta.get("description") or ""),
+                        "authors": [str(a) for a in meta.get("authors") or []]}
+    for name in remove:
+        merged.pop(name, None)
+    path = Path(board_dir) / SUBMISSIONS
+    if merged or path.is_file():
+        text = json.dumps(dict(sorted(merged.items())), indent=1) + "\n"
+        if not path.is_file() or path.read_text() != text:
+            atomic_write(path, text)
+
+
 def submissions_section(table: pd.DataFrame, board_dir: Path) -> str:
-    """Name, description and authors of each submission, read from its manifest when the
-    spec is a directory beside the board (TOML only: no submission code runs)."""
+    """Name, description and authors of each submission: as recorded at submission
+    (:func:`read_submission_notes`), else read from its manifest when the spec is a
+    directory beside the board (TOML only: no submission code runs)."""
     if table.empty:
         return ""
     from gs_marl.scoring.loading import SubmissionError, read_manifest
 
+    notes = read_submission_notes(board_dir)
     first = table.drop_duplicates("submission").sort_values("submission")
     out = ["## Submissions", "", "| submission | description | authors | spec |", "|---|---|---|---|"]
     for _, r in first.iterrows():
         spec = str(r.get("spec") or "")
+        note = notes.get(str(r["submission"]))
         description, authors = "", ""
+        if note is not None:
+            description = note["description"].replace("|", "/")
+            authors = ", ".join(note["authors"])
         directory = board_dir.parent / spec
-        if spec and not spec.startswith("/") and directory.is_dir():
+        if note is None and spec and not spec.startswith("/") and directory.is_dir():
             try:
                 meta = read_manifest(directory)
                 description = meta["description"].replace("|", "/")

@@ -4,6 +4,11 @@
 ``submit SPEC [SPEC ...] [--quiet]``   validate, score every track, update the board
 ``board [--print]``                    regenerate leaderboard/README.md and figures from the CSV
 ``show SPEC --case N [--track T] --out FILE.png``   draw one engagement
+``withdraw NAME``                      remove a submission's rows and regenerate the board
+
+Every command takes ``--board DIR`` (``--board-dir`` is the same option) and works from any
+directory: the default board is the ``leaderboard/`` of the repository gs_marl runs from (a
+checkout or an editable install), else ``./leaderboard``.
 
 ``evaluate``, ``show`` and ``submit`` play their tracks under another configuration with
 ``--variant ID`` (a variant's id or name, ``gs-marl variants`` lists them) or ``--preset
@@ -12,8 +17,10 @@ NAME``, and ``--set FIELD=VALUE`` (repeatable; the value a Python literal, ``pi`
 (:func:`gs_marl.scoring.tracks.with_config`). ``--red`` replaces the track's opponent. An
 option that would have no effect in combination with the others is an error naming it.
 
-Every policy runs in the sandbox (:mod:`gs_marl.scoring.sandbox`); ``--no-sandbox`` plays it
-in this process instead (same checks, no memory cap: for debugging).
+Every policy runs in the sandbox (:mod:`gs_marl.scoring.sandbox`: contained children, the
+board guarded); ``--no-sandbox`` plays it in this process instead (same checks, the board
+still guarded, but no isolation or memory cap: for debugging). ``--require-isolation``
+refuses to score where the operating system's isolation (Landlock) is unavailable.
 
 ``submit`` with several SPECs (``gs-marl submit baselines/*``) treats each on its own: a
 failed one is reported and changes nothing, the others land, and the exit status is 1 if any
@@ -35,6 +42,7 @@ import time
 from pathlib import Path
 
 from gs_marl.scoring import sandbox
+from gs_marl.scoring.loading import MANIFEST
 from gs_marl.scoring.tracks import (
     HEADLINE,
     HELD_OUT,
@@ -49,6 +57,27 @@ from gs_marl.scoring.tracks import (
 DEFAULT_BOARD = "leaderboard"
 
 
+def default_board() -> Path:
+    """The repository's ``leaderboard/`` when gs_marl runs from a checkout, else
+    ``./leaderboard``."""
+    import gs_marl
+    from gs_marl.scoring.loading import repository_of
+
+    root = repository_of(Path(gs_marl.__file__).parent)
+    if root is not None and (root / DEFAULT_BOARD).is_dir():
+        return root / DEFAULT_BOARD
+    return Path(DEFAULT_BOARD)
+
+
+def _add_board(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--board", "--board-dir", dest="board_dir", type=Path, default=None,
+                   metavar="DIR", help="board directory (default: the repository's leaderboard/)")
+
+
+def _board_dir(args) -> Path:
+    return Path(args.board_dir) if args.board_dir is not None else default_board()
+
+
 # --------------------------------------------------------------------------- shared options
 def _add_limits(p: argparse.ArgumentParser) -> None:
     d = sandbox.Limits()
@@ -61,7 +90,12 @@ def _add_limits(p: argparse.ArgumentParser) -> None:
                    help=f"MiB of memory the policy may add (default {d.memory_mb:g}; the sandbox "
                         "only, so not with --no-sandbox)")
     g.add_argument("--no-sandbox", action="store_true",
-                   help="play in this process (same checks, no memory cap; for debugging)")
+                   help="play in this process (same checks, no isolation or memory cap; for "
+                        "debugging)")
+    g.add_argument("--require-isolation", action="store_true",
+                   help="refuse to score unless the sandbox can isolate the submission "
+                        "(Landlock); without it, where isolation is unavailable, changes to "
+                        "the board are detected and undone")
 
 
 def _limits(args) -> sandbox.Limits:
@@ -198,11 +232,15 @@ def _score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False)
         elif msg[0] == "done":
             bar.update(1)
 
+    board_dir = _board_dir(args)
     try:
         if getattr(args, "no_sandbox", False):
-            result = sandbox.check_and_score(spec, tracks, limits, lambda *m: progress(m), want_rows)
+            result = sandbox.check_and_score(spec, tracks, limits, lambda *m: progress(m), want_rows,
+                                             board_dir=board_dir)
         else:
-            result = sandbox.run(spec, tracks, limits, want_rows, progress)
+            isolation = "require" if getattr(args, "require_isolation", False) else "auto"
+            result = sandbox.run(spec, tracks, limits, want_rows, progress, isolation=isolation,
+                                 board_dir=board_dir)
     finally:
         if bar is not None:
             bar.close()
@@ -226,6 +264,7 @@ def configure_evaluate(p: argparse.ArgumentParser) -> None:
                    help="red opponent (default: the track's; greedy for --suite)")
     p.add_argument("--json", action="store_true",
                    help="print JSON (summary and per-case outcomes and steps) instead of a table")
+    _add_board(p)
     _add_limits(p)
 
 
@@ -236,6 +275,7 @@ def run_evaluate(args) -> int:
         track = _track_from_args(args)
         track.load_suite()
         _limits(args)
+        _check_isolation(args)
     except (OSError, ValueError) as exc:
         print(f"gs-marl evaluate: {exc}", file=sys.stderr)
         return 2
@@ -257,8 +297,9 @@ def run_evaluate(args) -> int:
                 "n", "wins", "losses", "draws", "win_rate", "win_rate_low", "win_rate_high",
                 "mean_steps_to_win", "max_steps_to_win")},
             "act_seconds": list(result.act_seconds.get(track.name, ())),
-            "stamps": {k: str(rows[k].iloc[0]) for k in (
+            "stamps": {**{k: str(rows[k].iloc[0]) for k in (
                 "package_version", "suite_hash", "config_hash", "submission_hash")},
+                "protection": result.verdict.protection},
             "cases": [{"case": int(c), "outcome": o, "steps": int(s), "trajectory_hash": h}
                       for c, o, s, h in zip(rows["case"], rows["outcome"], rows["steps"],
                                             rows["trajectory_hash"])],
@@ -273,7 +314,8 @@ def run_evaluate(args) -> int:
     print(f"  steps to win: mean {_fmt(summary['mean_steps_to_win'], 1)}, "
           f"max {_fmt(summary['max_steps_to_win'], 0)}")
     print(f"  stamps: version {rows['package_version'].iloc[0]}, suite {rows['suite_hash'].iloc[0]}, "
-          f"config {rows['config_hash'].iloc[0]}, submission {rows['submission_hash'].iloc[0]}")
+          f"config {rows['config_hash'].iloc[0]}, submission {rows['submission_hash'].iloc[0]}; "
+          f"sandbox {result.verdict.protection}")
     acts = result.act_seconds.get(track.name, ())
     print(f"  {result.verdict}  ({result.seconds:.1f} s in all; the policy's act() took "
           f"{' and '.join(f'{a:.2f} s' for a in acts)} in the two plays)")
@@ -282,7 +324,18 @@ def run_evaluate(args) -> int:
 
 def _verdict_dict(v: sandbox.Verdict) -> dict:
     return {"status": v.status, "message": v.message, "track": v.track, "case": v.case,
-            "step": v.step}
+            "step": v.step, "check": v.check, "protection": v.protection}
+
+
+def _check_isolation(args) -> None:
+    if not getattr(args, "require_isolation", False):
+        return
+    if getattr(args, "no_sandbox", False):
+        raise ValueError("--require-isolation and --no-sandbox contradict each other: give one")
+    if not sandbox.isolation_available():
+        raise ValueError("--require-isolation: the sandbox cannot isolate a submission here "
+                         "(no Landlock: Linux 5.13 or later with Landlock enabled); refusing to "
+                         "score")
 
 
 def _plain(value):
@@ -302,7 +355,12 @@ def configure_submit(p: argparse.ArgumentParser) -> None:
     p.add_argument("specs", nargs="+", metavar="SPEC",
                    help="submission directories (or any SPEC form); several allowed")
     p.add_argument("--quiet", action="store_true", help="one line per submission, no progress bars")
-    p.add_argument("--board-dir", default=DEFAULT_BOARD, help=f"board directory (default {DEFAULT_BOARD})")
+    _add_board(p)
+    p.add_argument("--name", default=None,
+                   help="the board name of a bare file or module (required for one; a "
+                        "directory's name is its manifest's)")
+    p.add_argument("--authors", default=None, metavar="A[,B]",
+                   help="the authors of a bare file or module (comma-separated; required for one)")
     p.add_argument("--tracks", nargs="+", choices=list(board_tracks()), default=None,
                    metavar="TRACK", help=f"tracks to score (default all: {', '.join(TRACKS)} and "
                                          f"{HELD_OUT}@VARIANT for every variant; under --variant, "
@@ -349,11 +407,22 @@ def run_submit(args) -> int:
         names = args.tracks or list(board_tracks(configured=configured))
         tracks = _distinct([_configured(get_track(t), args) for t in names])
         _limits(args)
+        _check_isolation(args)
+        identity = _bare_identity(args)
     except ValueError as exc:
         print(f"gs-marl submit: {exc}", file=sys.stderr)
         return 2
-    board_dir = Path(args.board_dir)
-    accepted, failed = [], []
+    board_dir = _board_dir(args)
+    accepted, failed, notes = [], [], {}
+    bare = [s for s in args.specs if not Path(s).is_dir() and not classify_spec(s)]
+    if bare and not identity:
+        print(f"gs-marl submit: {bare[0]} is a bare file or module (no {MANIFEST}): give "
+              "--name and --authors, or make it a submission directory", file=sys.stderr)
+        return 2
+    if identity and len(bare) != 1:
+        print("gs-marl submit: --name and --authors name one bare file or module; "
+              f"{len(bare)} given", file=sys.stderr)
+        return 2
     for spec in args.specs:
         reason = classify_spec(spec)
         if reason:
@@ -367,10 +436,19 @@ def run_submit(args) -> int:
             continue
         rows = result.rows.copy()
         rows["spec"] = _relative_spec(spec, board_dir)
+        meta = dict(result.submission or {})
+        if meta.get("kind") != "directory":
+            meta.update(identity)
+            rows["submission"] = meta["name"]
         accepted.append(rows)
+        if meta.get("kind") != "directory" or not rows["spec"].iloc[0]:
+            notes[meta["name"]] = meta  # no manifest beside the board to read them from
         print(_line(spec, result, rows, time.perf_counter() - start))
     if accepted:
         _note_replacements(board.read_results(board_dir), accepted)
+        if notes:
+            with board.lock(board_dir):
+                board.write_submission_notes(board_dir, notes)
         board.update(board_dir, accepted, figures=not args.no_figures)
         print(f"board updated: {board_dir / board.RESULTS} ({len(accepted)} submission(s))")
     if failed:
@@ -396,13 +474,29 @@ def _note_replacements(existing, accepted) -> None:
                   f"{old['submission_hash']}", file=sys.stderr)
 
 
+def _bare_identity(args) -> dict:
+    """``{"name", "authors"}`` from --name and --authors (both or neither), validated."""
+    from gs_marl.scoring.loading import valid_name
+
+    if args.name is None and args.authors is None:
+        return {}
+    if not args.name or not args.authors:
+        raise ValueError("--name and --authors go together: give both")
+    authors = [a.strip() for a in args.authors.split(",") if a.strip()]
+    if not authors:
+        raise ValueError("--authors: give at least one name")
+    return {"name": valid_name(args.name), "authors": authors}
+
+
 def _relative_spec(spec: str, board_dir: Path) -> str:
-    """A path spec relative to the board's parent (the repository root), for README links."""
-    from gs_marl.scoring.loading import _split
+    """A path spec relative to the board's parent (the repository root), for README links;
+    "" for anything outside the repository (the board never records such a path: the row's
+    name and content hash identify the submission)."""
+    from gs_marl.scoring.loading import split_spec
 
     path, attr = Path(spec), None
     if not path.exists():
-        head, attr = _split(spec)
+        head, attr = split_spec(spec)
         path = Path(head)
         if not path.exists():
             return spec  # package.module:attr
@@ -410,7 +504,7 @@ def _relative_spec(spec: str, board_dir: Path) -> str:
     try:
         return path.resolve().relative_to(board_dir.resolve().parent).as_posix() + suffix
     except ValueError:
-        return str(path.resolve()) + suffix
+        return ""
 
 
 def _line(spec: str, result, rows, seconds: float) -> str:
@@ -422,7 +516,7 @@ def _line(spec: str, result, rows, seconds: float) -> str:
 
 # --------------------------------------------------------------------------- board
 def configure_board(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--board-dir", default=DEFAULT_BOARD, help=f"board directory (default {DEFAULT_BOARD})")
+    _add_board(p)
     p.add_argument("--print", dest="print_", action="store_true", help="print the tables")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
 
@@ -430,7 +524,7 @@ def configure_board(p: argparse.ArgumentParser) -> None:
 def run_board(args) -> int:
     from gs_marl.scoring import board
 
-    board_dir = Path(args.board_dir)
+    board_dir = _board_dir(args)
     with board.lock(board_dir):
         results = board.read_results(board_dir)
         path = board.generate(board_dir, results, figures=not args.no_figures)
@@ -454,6 +548,7 @@ def configure_show(p: argparse.ArgumentParser) -> None:
     p.add_argument("--red", default=None, choices=list(OPPONENTS),
                    help="red opponent (default: the track's; greedy for --suite)")
     p.add_argument("--out", required=True, metavar="FILE.png")
+    _add_board(p)
     _add_limits(p)
 
 
@@ -465,6 +560,7 @@ def run_show(args) -> int:
         track = _track_from_args(args)
         suite = track.load_suite()
         _limits(args)
+        _check_isolation(args)
     except (OSError, ValueError) as exc:
         print(f"gs-marl show: {exc}", file=sys.stderr)
         return 2
@@ -483,4 +579,38 @@ def run_show(args) -> int:
                                     int(rollout.steps[0]), track.config(), title, Path(args.out),
                                     red=track.red)
     print(f"wrote {out}: {row['outcome']} in {row['steps']} steps")
+    return 0
+
+
+# --------------------------------------------------------------------------- withdraw
+def configure_withdraw(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", metavar="NAME", help="the submission's board name")
+    _add_board(p)
+    p.add_argument("--no-figures", action="store_true", help="skip regenerating the figures")
+
+
+def run_withdraw(args) -> int:
+    """Remove every row of NAME from results.csv (atomically, under the lock), then
+    regenerate the README and figures."""
+    from gs_marl.scoring import board
+
+    board_dir = _board_dir(args)
+    if not (board_dir / board.RESULTS).is_file():
+        print(f"gs-marl withdraw: no board at {board_dir} (no {board.RESULTS})", file=sys.stderr)
+        return 2
+    with board.lock(board_dir):
+        results = board.read_results(board_dir)
+        mine = results["submission"] == args.name
+        if not mine.any():
+            names = ", ".join(sorted(results["submission"].unique())) or "none"
+            print(f"gs-marl withdraw: no entry named {args.name!r} on {board_dir} "
+                  f"(entries: {names})", file=sys.stderr)
+            return 1
+        kept = results.loc[~mine].reset_index(drop=True)
+        board.atomic_write(board_dir / board.RESULTS, board.results_text(kept))
+        board.write_submission_notes(board_dir, {}, remove=[args.name])
+        board.generate(board_dir, kept, figures=not args.no_figures)
+    tracks = results.loc[mine, "track"].nunique()
+    print(f"withdrew {args.name}: {int(mine.sum())} row(s) on {tracks} track(s) removed from "
+          f"{board_dir / board.RESULTS}")
     return 0

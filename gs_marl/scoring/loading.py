@@ -39,7 +39,7 @@ DEFAULT_ATTRS = ("policy", "make_policy")
 _IGNORED_PARTS = {"__pycache__", ".git", ".ipynb_checkpoints", ".pytest_cache"}
 _IGNORED_SUFFIXES = {".pyc", ".pyo"}
 _MANIFEST_KEYS = {"name", "authors", "side", "entry_point", "description", "link", "preset",
-                  "variant", "files"}
+                  "variant", "files", "reads"}
 
 
 class SubmissionError(ValueError):
@@ -83,7 +83,7 @@ def load_submission(spec: str | Path, side: str | None = None) -> Submission:
     path = Path(text)
     if path.is_dir():
         return _load_directory(path, text, side)
-    file_part, attr = _split(text)
+    file_part, attr = split_spec(text)
     if file_part.endswith(".py"):
         file_path = Path(file_part)
         if not file_path.is_file():
@@ -147,16 +147,77 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
     for key in ("description", "link", "preset"):
         if not isinstance(data.get(key, ""), str):
             raise SubmissionError(f"{manifest}: {key!r} must be a string")
-    name = data["name"].strip()
-    if any(c in name for c in ",\n\r\"|"):
-        raise SubmissionError(f"{manifest}: name {name!r} may not contain , | quotes or newlines")
+    try:
+        name = valid_name(data["name"])
+    except ValueError as exc:
+        raise SubmissionError(f"{manifest}: {exc}") from None
     entry_point = data["entry_point"].strip()
     files = _manifest_files(directory, data, entry_point) if "files" in data else None
     variant = _trained_variant(data.get("variant"), data.get("preset", ""), manifest)
+    reads = _manifest_reads(directory, data.get("reads", []))
     return {"name": name, "entry_point": entry_point, "side": side,
             "authors": authors, "description": data.get("description", ""),
             "link": data.get("link", ""), "preset": data.get("preset", ""), "variant": variant,
-            "files": files}
+            "files": files, "reads": reads}
+
+
+def valid_name(name: str) -> str:
+    """A board name, stripped: non-empty, without , | quotes or newlines (a ValueError)."""
+    name = name.strip()
+    if not name or any(c in name for c in ",\n\r\"|"):
+        raise ValueError(f"name {name!r} must be non-empty, without , | quotes or newlines")
+    return name
+
+
+def repository_of(path: str | Path) -> Path | None:
+    """The nearest directory at or above ``path`` holding ``.git`` or ``pyproject.toml``."""
+    path = Path(path).resolve()
+    for candidate in (path, *path.parents):
+        if (candidate / ".git").exists() or (candidate / "pyproject.toml").is_file():
+            return candidate
+    return None
+
+
+def _manifest_reads(directory: Path, reads: Any) -> list[Path]:
+    """The manifest's ``reads``: paths (relative to the directory) the submission reads
+    outside its folder, read-only under isolation; each must exist inside the submission's
+    repository (:func:`repository_of`), so a manifest cannot open the rest of the machine."""
+    manifest = directory / MANIFEST
+    if not isinstance(reads, list) or not all(isinstance(r, str) and r.strip() for r in reads):
+        raise SubmissionError(f"{manifest}: 'reads' must be a list of paths relative to the "
+                              f"submission directory, got {reads!r}")
+    repository = repository_of(directory)
+    out = []
+    for entry in reads:
+        target = (directory / entry.strip()).resolve()
+        if repository is None or not target.is_relative_to(repository) or not target.exists():
+            raise SubmissionError(f"{manifest}: 'reads' entry {entry!r} must name an existing "
+                                  f"path inside the submission's repository ({repository})")
+        out.append(target)
+    return out
+
+
+def submission_reads(spec: str | Path) -> list[Path]:
+    """What a submission may read when isolated (:mod:`gs_marl.scoring.isolation`): its
+    directory and the manifest's ``reads``, a file's directory, or an importable module's
+    package. Reads TOML only and imports nothing (a module is found, not imported)."""
+    text = str(spec)
+    path = Path(text)
+    if path.is_dir():
+        return [path.resolve(), *read_manifest(path)["reads"]]
+    file_part, _ = split_spec(text)
+    if file_part.endswith(".py"):
+        return [Path(file_part).resolve().parent]
+    top = file_part.split(".")[0]
+    try:
+        found = importlib.util.find_spec(top) if _looks_like_module(top) else None
+    except (ImportError, ValueError):
+        found = None
+    if found is None:
+        return []
+    if found.submodule_search_locations:
+        return [Path(p).resolve() for p in found.submodule_search_locations]
+    return [Path(found.origin).resolve().parent] if found.origin else []
 
 
 def _manifest_files(directory: Path, data: dict[str, Any], entry_point: str) -> list[str]:
@@ -178,7 +239,7 @@ def _manifest_files(directory: Path, data: dict[str, Any], entry_point: str) -> 
         if not (directory / relative).is_file():
             raise SubmissionError(f"{manifest}: 'files' entry {entry!r} is not a file in {directory}")
         out.append(relative.as_posix())
-    entry_file, _ = _split(entry_point)
+    entry_file, _ = split_spec(entry_point)
     if entry_file.endswith(".py") and PurePosixPath(entry_file).as_posix() not in out:
         raise SubmissionError(f"{manifest}: 'files' must list the entry point's file {entry_file!r} "
                               f"(got {files!r})")
@@ -227,7 +288,7 @@ def _load_directory(directory: Path, spec: str, side: str | None) -> Submission:
     if side is not None and meta["side"] != side:
         raise SubmissionError(f"{spec}: manifest says side {meta['side']!r}, {side!r} was asked for")
     entry = meta["entry_point"]
-    file_part, attr = _split(entry)
+    file_part, attr = split_spec(entry)
     if file_part.endswith(".py"):
         target = directory / file_part
         if not target.is_file():
@@ -273,7 +334,8 @@ def _trained_variant(value: Any, preset: str, manifest: Path | None = None) -> s
         raise SubmissionError(f"{manifest}: 'variant' = {value!r}: {exc}") from None
 
 
-def _split(text: str) -> tuple[str, str | None]:
+def split_spec(text: str) -> tuple[str, str | None]:
+    """``"path/file.py:attr"`` as ``("path/file.py", "attr")``; no attribute is None."""
     # A Windows drive letter ("C:\\...") is not an attribute separator.
     head, sep, tail = text.rpartition(":")
     if not sep or not tail or "/" in tail or "\\" in tail or (len(head) == 1 and head.isalpha()):

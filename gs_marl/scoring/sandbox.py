@@ -1,41 +1,66 @@
-"""Validation and scoring in a separate process, under limits: a bad policy gets a verdict.
+"""Validation and scoring in contained child processes: a bad policy gets a verdict.
 
-The runner starts one child process per submission (multiprocessing, ``forkserver`` or
-``spawn``: a fresh interpreter, never a fork of the runner) that loads
-the policy and plays each requested track twice through :func:`gs_marl.rollout.play`, every
-``act`` call going through a guard. The verdicts:
+The runner starts two fresh interpreters per submission (``python -c``, never a fork of the
+runner), with a reduced environment and different ``PYTHONHASHSEED`` values. Each loads the
+policy and plays every requested track through :func:`gs_marl.rollout.play`, every ``act``
+call going through a guard: the first child plays each track twice, the second once, and
+all three plays must give the same trajectories. The verdicts:
 
 - ``VALID``: every check passed (the rows are returned);
 - ``INVALID``: the policy ran but broke the contract: actions of the wrong shape, dtype or
-  range, NaN, a side other than blue, or two plays of a suite that differ (nondeterminism,
-  compared by trajectory hash);
+  range, NaN, a side other than blue, plays that differ (nondeterminism, within one process
+  or across the two, compared by trajectory hash), a change to the board's files, or
+  processes left running after the play;
 - ``ERROR``: the policy could not be loaded, raised, ran out of memory, or its process died;
 - ``TIMEOUT``: one ``act`` call took longer than ``Limits.call_s``, one play of a suite (the
   longest episode: all its cases run in one batch) spent more than ``Limits.episode_s`` in
   ``act``, or the process stopped answering.
 
+Containment (:func:`run_contained`, the one entry point for "load this spec and do X in a
+contained child"; scoring is one such task, and self-play, exploit or sweep tools that load
+policies are meant to use it too): before the child imports anything of the submission's
+it caps its memory (``RLIMIT_DATA``), becomes the reaper of every process the submission
+starts (killed after the task; any left is a verdict) and, on Linux with Landlock, applies
+the ruleset of :mod:`gs_marl.scoring.isolation` (reads limited to the submission, the
+Python environment and gs_marl; writes to a scratch folder that is deleted afterwards; no
+``execve``, no TCP). Everywhere, the board's files are hashed before and compared after
+(:class:`BoardGuard`, under the board's lock): a change is INVALID, the files are restored
+and nothing of the run is kept. Each verdict says which protection applied
+(``isolated (Landlock ABI N)`` or ``detected only``).
+
 Each verdict names the track, the first offending case (where one case is to blame) and the
-step, with the message. The child's memory is capped with ``resource.setrlimit(RLIMIT_DATA)``
-(``Limits.memory_mb`` above what it holds at start); the parent enforces the time limits
-from outside as well, killing a child that hangs in native code, so nothing a policy does
-takes the runner down.
+step, with the message. The parent enforces the time limits from outside as well, killing a
+child (and its process group) that hangs in native code, so nothing a policy does takes the
+runner down. What a child reports travels as JSON, never as a pickle.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import multiprocessing as mp
+import hashlib
+import importlib
+import json
 import os
+import pickle
+import queue
+import shutil
 import signal
+import subprocess
 import sys
+import tempfile
+import threading
 import time
 import traceback
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from gs_marl.policies.base import ActionError
 
 VALID, INVALID, ERROR, TIMEOUT = "VALID", "INVALID", "ERROR", "TIMEOUT"
 #: Seconds a fresh child may take to import gs_marl and report in.
@@ -60,6 +85,12 @@ class Verdict:
     track: str | None = None
     case: int | None = None
     step: int | None = None
+    #: which check decided: load, actions, time, memory, determinism, board, processes,
+    #: isolation, process (the child died or stopped answering), or "" for VALID
+    check: str = ""
+    #: the protection the run had: ``isolated (Landlock ABI N)``, ``detected only``, or
+    #: ``none`` (in-process, ``--no-sandbox``)
+    protection: str = ""
 
     @property
     def ok(self) -> bool:
@@ -87,6 +118,11 @@ class SandboxResult:
     seconds: float = 0.0
     #: track -> seconds spent in the policy's ``act`` in each of the two plays
     act_seconds: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+    #: track -> per-case trajectory hashes and encoded blue actions of the child's first play
+    hashes: dict[str, list[str]] = dataclasses.field(default_factory=dict)
+    actions: dict[str, list[str]] = dataclasses.field(default_factory=dict)
+    #: what a task other than scoring returns (:func:`run_contained`), JSON-compatible
+    value: Any = None
 
 
 class PolicyFault(Exception):
@@ -143,9 +179,11 @@ class GuardedPolicy:
             return fn()
         except _CallTimeout:
             self._fault(TIMEOUT, f"{what} did not return within {limit:g} s (limit per call)")
+        except ActionError as exc:
+            self._fault(INVALID, f"{what}: {exc}", exc.game, check="actions")
         except MemoryError as exc:
             self._fault(ERROR, f"{what} ran out of memory (limit {self.limits.memory_mb:g} MiB "
-                               f"above the sandbox's start): {exc}")
+                               f"above the sandbox's start): {exc}", check="memory")
         except (Exception, SystemExit) as exc:
             self._fault(ERROR, f"{what} raised {type(exc).__name__}: {exc}")
         finally:
@@ -155,27 +193,37 @@ class GuardedPolicy:
         try:
             a = np.asarray(out)
         except Exception as exc:
-            self._fault(INVALID, f"act() returned {type(out).__name__}, not an array: {exc}")
+            self._fault(INVALID, f"act() returned {type(out).__name__}, not an array: {exc}",
+                        check="actions")
         if a.shape != (n,):
             self._fault(INVALID, f"act() returned shape {a.shape}, expected ({n},) for {n} "
-                                 "observations")
+                                 "observations", check="actions")
         if a.dtype.kind == "f":
             nan = np.flatnonzero(~np.isfinite(a))
             if nan.size:
                 i = int(nan[0])
-                self._fault(INVALID, f"act() returned {a[i].item()!r}, not a finite action", i)
+                self._fault(INVALID, f"act() returned {a[i].item()!r}, not a finite action", i,
+                            check="actions")
         if a.dtype.kind not in "iu":
-            self._fault(INVALID, f"act() returned dtype {a.dtype}; blue's actions must be "
-                                 "integers in 0..9")
+            first = 0
+            if a.dtype.kind == "f":
+                fractional = np.flatnonzero(a != np.round(a))
+                first = int(fractional[0]) if fractional.size else 0
+            value = a[first].item() if a.size else None
+            self._fault(INVALID, f"act() returned dtype {a.dtype} (first value {value!r}); "
+                                 "blue's actions must be integers in 0..9", first if a.size else None,
+                        check="actions")
         bad = np.flatnonzero((a < 0) | (a > 9))
         if bad.size:
             i = int(bad[0])
-            self._fault(INVALID, f"act() returned action {a[i].item()!r}, outside 0..9", i)
+            self._fault(INVALID, f"act() returned action {a[i].item()!r}, outside 0..9", i,
+                        check="actions")
         return np.ascontiguousarray(a, dtype=np.int64)
 
-    def _fault(self, status: str, message: str, game: int | None = None):
-        case = int(self.cases[game]) if game is not None else None
-        raise PolicyFault(Verdict(status, message, self.track, case, self.step))
+    def _fault(self, status: str, message: str, game: int | None = None, check: str = ""):
+        case = int(self.cases[game]) if game is not None and game < len(self.cases) else None
+        check = check or {TIMEOUT: "time", ERROR: "error"}.get(status, "actions")
+        raise PolicyFault(Verdict(status, message, self.track, case, self.step, check=check))
 
 
 def _on_alarm(signum, frame):
@@ -200,74 +248,104 @@ def _disarm_alarm(previous) -> None:
     signal.signal(signal.SIGALRM, previous)
 
 
-# --------------------------------------------------------------------------- the child's work
-def check_and_score(spec: str, tracks: Sequence, limits: Limits,
-                    report: Callable[..., None] = lambda *a: None,
-                    want_rows: bool = True) -> SandboxResult:
-    """The whole validation, in the current process: load, then play each track twice.
-
-    The sandbox child runs this; it is also the in-process path (``--no-sandbox``), which has
-    the same checks but no memory cap and no protection against a hang in native code.
-    """
-    from gs_marl.scoring import evaluate
+# --------------------------------------------------------------------------- the plays
+def load_guarded(spec: str, limits: Limits):
+    """``(submission, None)`` or ``(None, verdict)``: the spec loaded under the load limit."""
     from gs_marl.scoring.loading import SubmissionError, load_submission
 
-    start = time.perf_counter()
-    report("phase", "load", limits.load_s)
     previous = _arm_alarm(limits.load_s)
     try:
-        sub = load_submission(spec)
+        return load_submission(spec), None
     except _CallTimeout:
-        return SandboxResult(Verdict(TIMEOUT, f"loading took longer than {limits.load_s:g} s"))
+        return None, Verdict(TIMEOUT, f"loading took longer than {limits.load_s:g} s", check="time")
     except MemoryError as exc:
-        return SandboxResult(Verdict(ERROR, f"loading ran out of memory: {exc}"))
+        return None, Verdict(ERROR, f"loading ran out of memory: {exc}", check="memory")
     except SubmissionError as exc:
-        return SandboxResult(Verdict(ERROR, f"cannot load: {exc}" + _where(exc.__cause__)))
-    except Exception as exc:
-        return SandboxResult(Verdict(ERROR, f"cannot load {spec}: {type(exc).__name__}: {exc}"
-                                     + _where(exc)))
+        return None, Verdict(ERROR, f"cannot load: {exc}" + _where(exc.__cause__), check="load")
+    except (Exception, SystemExit) as exc:
+        return None, Verdict(ERROR, f"cannot load {spec}: {type(exc).__name__}: {exc}"
+                             + _where(exc), check="load")
     finally:
         _disarm_alarm(previous)
+
+
+def play_tracks(sub, tracks: Sequence, limits: Limits, report: Callable[..., None] = lambda *a: None,
+                want_rows: bool = True, plays: int = 2,
+                suites_by_track: dict | None = None) -> SandboxResult:
+    """Play each track ``plays`` times with the loaded submission ``sub`` (guarded); the
+    plays must agree. The first play's hashes and actions are returned per track."""
+    from gs_marl.scoring import evaluate
+
     meta = sub.metadata()
     if sub.side != "blue":
         return SandboxResult(Verdict(INVALID, f"side {sub.side!r}: every track scores a blue "
-                                     "policy against a scripted red"), submission=meta)
-    frames = []
-    timings: dict[str, tuple] = {}
+                                     "policy against a scripted red", check="actions"),
+                             submission=meta)
+    frames, timings, hashes, actions = [], {}, {}, {}
     for track in tracks:
         try:
-            suite = track.load_suite()
+            suite = (suites_by_track or {}).get(track.name)
+            suite = track.load_suite() if suite is None else suite
             cases = suite["case"].to_numpy()
-            plays, act_times = [], []
-            for attempt in (1, 2):
+            results, act_times = [], []
+            for attempt in range(1, plays + 1):
                 report("phase", f"{track.name} play {attempt}", limits.episode_s)
                 guard = GuardedPolicy(sub.policy, cases, limits, track.name)
                 _, rollout = evaluate.play_track(guard, track, suite)
-                plays.append((rollout, evaluate.trajectory_hashes(rollout)))
+                results.append((rollout, evaluate.trajectory_hashes(rollout)))
                 act_times.append(guard.act_seconds)
-            (first, h1), (second, h2) = plays
-            if h1 != h2:
-                i = next(k for k in range(len(h1)) if h1[k] != h2[k])
-                step = _divergence(first, second, i)
-                return SandboxResult(Verdict(
-                    INVALID, "nondeterministic: two plays of the suite gave different "
-                    f"trajectories (first difference after step {step}); seed any randomness "
-                    "in reset()", track.name, int(cases[i]), step), submission=meta)
+            first, h1 = results[0]
+            for second, h2 in results[1:]:
+                if h1 != h2:
+                    i = next(k for k in range(len(h1)) if h1[k] != h2[k])
+                    step = _divergence(first, second, i)
+                    return SandboxResult(Verdict(
+                        INVALID, "nondeterministic: two plays of the suite in one process gave "
+                        f"different trajectories (first difference after step {step}); seed any "
+                        "randomness in reset()", track.name, int(cases[i]), step,
+                        check="determinism"), submission=meta)
             if want_rows:
                 frames.append(evaluate.rows(suite, first, track, meta, h1))
+            hashes[track.name] = h1
+            actions[track.name] = [evaluate.encode_actions(first.blue_actions[: int(first.steps[i]), i])
+                                   for i in range(len(cases))]
             timings[track.name] = tuple(act_times)
             report("done", track.name, len(cases))
         except PolicyFault as fault:
             return SandboxResult(fault.verdict, submission=meta)
+        except ActionError as exc:  # a check of gs_marl.rollout.play (red's, or blue's)
+            case = int(cases[exc.game]) if exc.game is not None else None
+            return SandboxResult(Verdict(INVALID, str(exc), track.name, case, check="actions"),
+                                 submission=meta)
         except MemoryError as exc:
-            return SandboxResult(Verdict(ERROR, f"out of memory: {exc}", track.name), submission=meta)
+            return SandboxResult(Verdict(ERROR, f"out of memory: {exc}", track.name, check="memory"),
+                                 submission=meta)
         except Exception as exc:
             return SandboxResult(Verdict(ERROR, f"{type(exc).__name__}: {exc}" + _where(exc),
-                                         track.name), submission=meta)
+                                         track.name, check="error"), submission=meta)
     table = pd.concat(frames, ignore_index=True) if frames else None
-    return SandboxResult(Verdict(VALID, f"{len(tracks)} track(s) played twice, identically"),
-                         rows=table, submission=meta, seconds=time.perf_counter() - start,
-                         act_seconds=timings)
+    return SandboxResult(Verdict(VALID, f"{len(tracks)} track(s) played {plays} times, identically"),
+                         rows=table, submission=meta, act_seconds=timings, hashes=hashes,
+                         actions=actions)
+
+
+def check_and_score(spec: str, tracks: Sequence, limits: Limits,
+                    report: Callable[..., None] = lambda *a: None,
+                    want_rows: bool = True, board_dir: str | Path | None = None) -> SandboxResult:
+    """The whole validation in the current process (``--no-sandbox``): load, then play each
+    track twice. The same checks as the sandbox's first child, but no isolation, no memory
+    cap, no cross-process replay and no protection against a hang in native code; with
+    ``board_dir`` the board is still guarded (:class:`BoardGuard`)."""
+    start = time.perf_counter()
+    with BoardGuard(board_dir) as board:
+        report("phase", "load", limits.load_s)
+        sub, verdict = load_guarded(spec, limits)
+        result = (SandboxResult(verdict) if sub is None
+                  else play_tracks(sub, tracks, limits, report, want_rows))
+        board.judge(result)
+    result.verdict.protection = "none" if board_dir is None else "detected only"
+    result.seconds = time.perf_counter() - start
+    return result
 
 
 def _divergence(a, b, i: int) -> int:
@@ -290,29 +368,163 @@ def _where(exc: BaseException | None) -> str:
     return f" [{frame.filename}:{frame.lineno}]"
 
 
-def _child_main(conn, spec: str, track_dicts: list[dict], limits_dict: dict, want_rows: bool) -> None:
+# --------------------------------------------------------------------------- the scoring task
+def score_task(sub, prepared: dict, limits: Limits, report: Callable[..., None]) -> SandboxResult:
+    """The sandbox's scoring, as a :func:`run_contained` task."""
+    return play_tracks(sub, prepared["tracks"], limits, report, prepared["want_rows"],
+                       prepared["plays"], prepared["suites"])
+
+
+def _prepare_score(payload: dict) -> dict:
+    """Before isolation (trusted): the tracks rebuilt, their suites read (a CSV suite may be
+    anywhere) and the kernel compiled or loaded from numba's cache by one play of each suite
+    with a fixed policy, so nothing needs writing to gs_marl's cache afterwards."""
+    from gs_marl import suites as suites_module
+    from gs_marl.rollout import play
     from gs_marl.scoring.tracks import Track
 
-    limits = Limits(**limits_dict)
-    # Spin-waiting OpenMP threads (numba's default layer) collapse on a shared machine, and
-    # the 1,000-game tracks run the kernel in parallel; the setting only changes speed.
-    # Read when the threading layer starts, at the child's first parallel call.
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    _cap_memory(limits.memory_mb)
+    tracks = [Track(**t) for t in payload["tracks"]]
+    loaded = {}
+    for track in tracks:
+        suite = track.load_suite()
+        loaded[track.name] = suite
+        starts = suites_module.to_states(suite)
+        play(starts, _Straight(), track.config(), red=track.red_policy(), rng=track.noise_seed)
+    return {"tracks": tracks, "suites": loaded, "want_rows": payload["want_rows"],
+            "plays": payload["plays"]}
 
-    def report(*msg):
-        conn.send(msg)
+
+score_task.prepare = _prepare_score  # type: ignore[attr-defined]
+
+
+class _Straight:
+    """Blue flying straight at its slow speed (the kernel's warm-up)."""
+
+    side = "blue"
+
+    def act(self, obs):
+        return np.full(np.asarray(obs).shape[0], 1, np.int64)
+
+
+# --------------------------------------------------------------------------- the child
+#: Environment variables a child keeps (speed or locale only); everything else is dropped.
+KEPT_ENVIRONMENT = ("PATH", "LANG", "LC_ALL", "LC_CTYPE", "SYSTEMROOT", "PYTHONPATH",
+                    "OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "NUMBA_THREADING_LAYER",
+                    "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY")
+_PR_SET_CHILD_SUBREAPER = 36
+
+
+def child_main() -> None:
+    """A contained child: the request (pickled by the trusted parent) on stdin, messages as
+    JSON lines on the original stdout; the policy's own prints go to stderr."""
+    channel = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
+    request = pickle.load(sys.stdin.buffer)
+
+    def send(*msg):
+        channel.write(json.dumps(msg) + "\n")
 
     try:
-        tracks = [Track(**t) for t in track_dicts]
-        result = check_and_score(spec, tracks, limits, report, want_rows)
+        result = _contained_task(request, send)
     except BaseException as exc:  # the last line of defence: report, never hang the parent
-        result = SandboxResult(Verdict(ERROR, f"sandbox failure: {type(exc).__name__}: {exc}"))
+        result = SandboxResult(Verdict(ERROR, f"sandbox failure: {type(exc).__name__}: {exc}",
+                                       check="process"))
+    send("result", result_to_json(result))
+    channel.close()
+    os._exit(0)  # no interpreter shutdown: atexit hooks and threads of the submission's
+
+
+def _contained_task(request: dict, send: Callable[..., None]) -> SandboxResult:
+    limits = Limits(**request["limits"])
+    scratch = request["scratch"]
+    _become_reaper()
+    module, _, name = request["task"].partition(":")
+    task = getattr(importlib.import_module(module), name)
+    prepare = getattr(task, "prepare", None)
+    prepared = prepare(request["payload"]) if prepare is not None else request["payload"]
+    _read_only_numba_cache(scratch)
+    protection = "detected only"
+    if request["isolate"]:
+        from gs_marl.scoring import isolation
+        from gs_marl.scoring.loading import SubmissionError, submission_reads
+
+        try:
+            reads = submission_reads(request["spec"])
+        except SubmissionError as exc:
+            return SandboxResult(Verdict(ERROR, f"cannot load: {exc}", check="load",
+                                         protection=protection))
+        version = isolation.abi()
+        try:
+            isolation.restrict(isolation.ruleset(reads, scratch), version)
+            protection = isolation.describe(version)
+        except OSError as exc:
+            if request["isolate"] == "require":
+                return SandboxResult(Verdict(ERROR, f"isolation required but unavailable: {exc}",
+                                             check="isolation", protection=protection))
+    _cap_memory(limits.memory_mb)
+    send("phase", "load", limits.load_s)
     try:
-        conn.send(("result", result))
-    except MemoryError:
-        conn.send(("result", SandboxResult(Verdict(ERROR, "out of memory sending the results"))))
-    conn.close()
+        sub, verdict = load_guarded(request["spec"], limits)
+        result = SandboxResult(verdict) if sub is None else task(sub, prepared, limits, send)
+    finally:
+        leftover = _kill_descendants()
+    if leftover and result.verdict.ok:
+        result = SandboxResult(Verdict(
+            INVALID, f"the submission started {leftover} process(es) that were still running "
+            "after its play (killed)", check="processes"), submission=result.submission)
+    result.verdict.protection = protection
+    return result
+
+
+def _become_reaper() -> None:
+    """On Linux, the reaper of every orphaned descendant, so that a process the submission
+    forks cannot slip away (the child also leads its own session: the parent kills the
+    group)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None).prctl(_PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
+
+
+def _children() -> list[int]:
+    pids = []
+    for task_dir in Path(f"/proc/{os.getpid()}/task").glob("*"):
+        with contextlib.suppress(OSError):
+            pids += [int(p) for p in (task_dir / "children").read_text().split()]
+    return pids
+
+
+def _kill_descendants() -> int:
+    """SIGKILL every process below this one (orphans come back to this reaper); how many."""
+    killed = set()
+    for _ in range(100):
+        pids = _children()
+        if not pids:
+            break
+        for pid in pids:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+            killed.add(pid)
+        for pid in pids:
+            with contextlib.suppress(OSError):
+                os.waitpid(pid, 0)
+    return len(killed)
+
+
+def _read_only_numba_cache(scratch: str) -> None:
+    """numba's cache is read, never written, from here on (gs_marl's cached kernels are
+    loaded by the task's ``prepare``; a submission's own cache goes to the scratch folder)."""
+    os.environ["NUMBA_CACHE_DIR"] = os.path.join(scratch, "numba")
+    numba = sys.modules.get("numba")
+    if numba is None:
+        return
+    numba.get_num_threads()  # starts the threading layer now: it takes a lock in /dev/shm
+    numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+    from numba.core import caching
+
+    caching.Cache.save_overload = lambda self, sig, data: None
 
 
 def _cap_memory(memory_mb: float) -> None:
@@ -336,83 +548,165 @@ def _cap_memory(memory_mb: float) -> None:
     resource.setrlimit(resource.RLIMIT_DATA, (limit, hard))
 
 
+# --------------------------------------------------------------------------- results as JSON
+def result_to_json(result: SandboxResult) -> dict:
+    rows = None
+    if result.rows is not None:
+        rows = {c: result.rows[c].tolist() for c in result.rows.columns}
+    return {"verdict": dataclasses.asdict(result.verdict), "rows": rows,
+            "submission": result.submission, "seconds": result.seconds,
+            "act_seconds": {k: list(v) for k, v in result.act_seconds.items()},
+            "hashes": result.hashes, "actions": result.actions, "value": result.value}
+
+
+def result_from_json(data: dict) -> SandboxResult:
+    """A child's report, read as plain data (a compromised child can lie, never run code
+    here). Fields of the wrong type make the report a process ERROR."""
+    verdict = Verdict(**{k: data["verdict"].get(k) for k in
+                         ("status", "message", "track", "case", "step", "check", "protection")
+                         if k in data["verdict"]})
+    if verdict.status not in (VALID, INVALID, ERROR, TIMEOUT):
+        raise ValueError(f"unknown verdict {verdict.status!r}")
+    rows = pd.DataFrame(data["rows"]) if data.get("rows") is not None else None
+    return SandboxResult(verdict, rows=rows, submission=data.get("submission"),
+                         seconds=float(data.get("seconds") or 0.0),
+                         act_seconds={k: tuple(v) for k, v in (data.get("act_seconds") or {}).items()},
+                         hashes=dict(data.get("hashes") or {}), actions=dict(data.get("actions") or {}),
+                         value=data.get("value"))
+
+
+# --------------------------------------------------------------------------- the board guard
+class BoardGuard:
+    """The board's files hashed before a submission runs and checked after, under the
+    board's lock. :meth:`judge` turns a change into an INVALID verdict (rows dropped) and
+    restores every file from the copy kept here. ``None`` guards nothing."""
+
+    def __init__(self, board_dir: str | Path | None) -> None:
+        self.board_dir = Path(board_dir) if board_dir is not None else None
+        self.copy: dict[str, bytes] = {}
+        self._lock = None
+
+    def __enter__(self) -> BoardGuard:
+        if self.board_dir is None or not self.board_dir.is_dir():
+            self.board_dir = None
+            return self
+        from gs_marl.scoring import board
+
+        self._lock = board.lock(self.board_dir)
+        self._lock.acquire()
+        self.copy = self._files()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._lock is not None:
+            self._lock.release()
+
+    def _files(self) -> dict[str, bytes]:
+        from gs_marl.scoring import board
+
+        out = {}
+        for path in sorted(self.board_dir.rglob("*")):
+            if path.is_file() and path.name != board.LOCK:
+                with contextlib.suppress(OSError):
+                    out[path.relative_to(self.board_dir).as_posix()] = path.read_bytes()
+        return out
+
+    def changed(self) -> list[str]:
+        if self.board_dir is None:
+            return []
+        now = self._files()
+        digest = lambda b: hashlib.sha256(b).digest()  # noqa: E731
+        return sorted(k for k in set(now) | set(self.copy)
+                      if k not in now or k not in self.copy or digest(now[k]) != digest(self.copy[k]))
+
+    def restore(self, names: Sequence[str]) -> None:
+        from gs_marl.scoring import board
+
+        for name in names:
+            path = self.board_dir / name
+            if name in self.copy:
+                board.atomic_write(path, self.copy[name])
+            elif path.exists() or path.is_symlink():
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path)
+                else:
+                    path.unlink()
+
+    def judge(self, result: SandboxResult) -> SandboxResult:
+        """INVALID, with the files restored, if the board changed during the run."""
+        changed = self.changed()
+        if changed:
+            self.restore(changed)
+            result.verdict = Verdict(INVALID, "the submission modified the board: "
+                                     f"{', '.join(changed)} (restored)", check="board")
+            result.rows = None
+        return result
+
+
 # --------------------------------------------------------------------------- the parent
-def _context():
-    """A fresh-interpreter start method: ``forkserver`` where there is one (a clean server
-    process that has imported gs_marl once forks each child, so a child starts in well
-    under a second), else ``spawn``. Never plain ``fork``: the child must not inherit the
-    runner's state."""
-    if "forkserver" in mp.get_all_start_methods():
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["gs_marl.scoring.sandbox", "gs_marl.scoring.evaluate"])
-        return ctx
-    return mp.get_context("spawn")
+#: The two children's hash seeds: two plays under different string-hash orders.
+HASH_SEEDS = (1, 2)
 
 
-def _absolute(spec: str) -> str:
-    """Path specs made absolute: the child's working directory is not guaranteed."""
-    from gs_marl.scoring.loading import _split
+def child_environment(scratch: str, hash_seed: int) -> dict[str, str]:
+    """The reduced environment of a child: locale, paths and thread counts, a scratch
+    ``HOME``/``TMPDIR``, and its own ``PYTHONHASHSEED``."""
+    env = {k: os.environ[k] for k in KEPT_ENVIRONMENT if k in os.environ}
+    env.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # spin-waiting threads collapse when shared
+    env.update(HOME=scratch, TMPDIR=scratch, PYTHONHASHSEED=str(hash_seed),
+               PYTHONDONTWRITEBYTECODE="1", PYTHONNOUSERSITE="1", MPLBACKEND="Agg",
+               XDG_CACHE_HOME=os.path.join(scratch, ".cache"))
+    return env
 
-    if Path(spec).exists():
-        return str(Path(spec).resolve())
-    head, attr = _split(spec)
-    if attr and Path(head).exists():
-        return f"{Path(head).resolve()}:{attr}"
-    return spec
+
+def isolation_available() -> bool:
+    from gs_marl.scoring import isolation
+
+    return isolation.abi() > 0
 
 
-def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool = True,
-        progress: Callable[[tuple], None] | None = None) -> SandboxResult:
-    """Validate (and score) ``spec`` on ``tracks`` in a child process; never raises for the
-    policy's faults. ``progress`` receives the child's ``("phase", name, limit)`` and
-    ``("done", track, n)`` messages."""
+def run_contained(spec: str, task: str, payload: Any = None, limits: Limits = Limits(), *,
+                  isolation: str = "auto", hash_seed: int = HASH_SEEDS[0], progress: Callable[[tuple], None] | None = None,
+                  cancel: threading.Event | None = None) -> SandboxResult:
+    """Load ``spec`` in a contained child and run ``task`` on it: the one entry point for
+    anything that runs a submission's code (scoring; self-play, exploit and sweep tools).
+
+    ``task`` is ``"module:function"``, a trusted function ``(submission, payload, limits,
+    report) -> SandboxResult`` (its ``value`` JSON-compatible), with an optional
+    ``function.prepare(payload)`` run before isolation (it reads what the submission may
+    not). ``isolation``: ``"auto"`` (Landlock where available, else detection only),
+    ``"require"`` (an ERROR verdict where unavailable) or ``"off"``. Never raises for the
+    policy's faults.
+    """
     start = time.monotonic()
-    ctx = _context()
-    receiver, sender = ctx.Pipe(duplex=False)
+    scratch = tempfile.mkdtemp(prefix="gs-marl-sandbox-")
     absolute = _absolute(str(spec))
-    proc = ctx.Process(target=_child_main, name=f"gs-marl-sandbox[{spec}]", daemon=True,
-                       args=(sender, absolute, [dataclasses.asdict(t) for t in tracks],
-                             dataclasses.asdict(limits), want_rows))
-    proc.start()
-    sender.close()
-    deadline = time.monotonic() + STARTUP_S
-    phase = "start-up"
-    result: SandboxResult | None = None
-    unresponsive = False
+    request = {"spec": absolute, "task": task, "payload": payload,
+               "limits": dataclasses.asdict(limits), "scratch": scratch,
+               "isolate": {"auto": True, "require": "require", "off": False}[isolation]}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from gs_marl.scoring.sandbox import child_main; child_main()"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=scratch,
+        env=child_environment(scratch, hash_seed), start_new_session=True)
+    messages: queue.Queue = queue.Queue()
+
+    def read() -> None:
+        for line in proc.stdout:
+            messages.put(line)
+        messages.put(None)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
     try:
-        while result is None:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                result = SandboxResult(Verdict(TIMEOUT, f"the sandbox stopped answering during "
-                                               f"{phase} (killed)"))
-                unresponsive = True
-                break
-            try:
-                ready = receiver.poll(min(remaining, 0.25))
-                msg = receiver.recv() if ready else None
-            except (EOFError, OSError):
-                msg, ready = None, False
-                proc.join(2.0)
-                result = SandboxResult(_death(proc, phase))
-                break
-            if msg is None:
-                if not proc.is_alive() and not receiver.poll(0.05):
-                    result = SandboxResult(_death(proc, phase))
-                continue
-            if msg[0] == "phase":
-                phase = msg[1]
-                deadline = time.monotonic() + float(msg[2]) + limits.grace_s
-            elif msg[0] == "result":
-                result = msg[1]
-            if progress is not None and msg[0] != "result":
-                progress(msg)
-    finally:
-        if proc.is_alive() and not unresponsive:
-            proc.join(10.0)  # it has answered: let it exit cleanly
-        if proc.is_alive():
-            proc.kill()
-            proc.join(5.0)
-        receiver.close()
+        proc.stdin.write(pickle.dumps(request))
+        proc.stdin.close()
+    except OSError:
+        pass
+    result = _supervise(proc, messages, limits, progress, cancel)
+    reader.join(5.0)
+    with contextlib.suppress(OSError):
+        os.killpg(proc.pid, signal.SIGKILL)  # whatever of its group is left
+    shutil.rmtree(scratch, ignore_errors=True)
     if absolute != str(spec):
         result.verdict.message = result.verdict.message.replace(absolute, str(spec))
     if result.submission is not None:
@@ -423,8 +717,127 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
     return result
 
 
+def _supervise(proc, messages: queue.Queue, limits: Limits, progress, cancel) -> SandboxResult:
+    deadline = time.monotonic() + STARTUP_S
+    phase = "start-up"
+    result: SandboxResult | None = None
+    try:
+        while result is None:
+            if cancel is not None and cancel.is_set():
+                result = SandboxResult(Verdict(ERROR, "cancelled", check="process"))
+                break
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                result = SandboxResult(Verdict(TIMEOUT, f"the sandbox stopped answering during "
+                                               f"{phase} (killed)", check="time"))
+                break
+            try:
+                line = messages.get(timeout=min(remaining, 0.25))
+            except queue.Empty:
+                continue
+            if line is None:  # the channel closed without a result
+                proc.wait(5.0)
+                result = SandboxResult(_death(proc, phase))
+                break
+            try:
+                msg = json.loads(line)
+                if msg[0] == "phase":
+                    phase = str(msg[1])
+                    deadline = time.monotonic() + float(msg[2]) + limits.grace_s
+                elif msg[0] == "result":
+                    result = result_from_json(msg[1])
+                    break
+                if progress is not None:
+                    progress(tuple(msg))
+            except (ValueError, TypeError, KeyError, IndexError) as exc:
+                result = SandboxResult(Verdict(ERROR, f"the sandbox sent an unreadable report "
+                                               f"during {phase}: {exc}", check="process"))
+    finally:
+        if proc.poll() is None and result is not None and result.verdict.check not in ("time",):
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(10.0)  # it has answered: let it exit
+        if proc.poll() is None:
+            with contextlib.suppress(OSError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.kill()
+            proc.wait(5.0)
+    return result
+
+
+def _absolute(spec: str) -> str:
+    """Path specs made absolute: the child's working directory is its scratch folder."""
+    from gs_marl.scoring.loading import split_spec
+
+    if Path(spec).exists():
+        return str(Path(spec).resolve())
+    head, attr = split_spec(spec)
+    if attr and Path(head).exists():
+        return f"{Path(head).resolve()}:{attr}"
+    return spec
+
+
+def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool = True,
+        progress: Callable[[tuple], None] | None = None, *, isolation: str = "auto",
+        board_dir: str | Path | None = None) -> SandboxResult:
+    """Validate (and score) ``spec`` on ``tracks`` in two contained children; never raises
+    for the policy's faults. ``progress`` receives the first child's ``("phase", name,
+    limit)`` and ``("done", track, n)`` messages. ``board_dir``: the board guarded during
+    the run (:class:`BoardGuard`)."""
+    start = time.monotonic()
+    track_dicts = [dataclasses.asdict(t) for t in tracks]
+    cancel = threading.Event()
+    outcomes: dict[int, SandboxResult] = {}
+
+    def child(index: int, plays: int, rows: bool, report) -> None:
+        payload = {"tracks": track_dicts, "want_rows": rows, "plays": plays}
+        outcome = run_contained(spec, f"{__name__}:score_task", payload, limits,
+                                isolation=isolation, hash_seed=HASH_SEEDS[index], progress=report, cancel=cancel)
+        outcomes[index] = outcome
+        if index == 0 and not outcome.verdict.ok:
+            cancel.set()  # the replay is moot
+
+    with BoardGuard(board_dir) as board:
+        second = threading.Thread(target=child, args=(1, 1, False, None), daemon=True)
+        second.start()
+        child(0, 2, want_rows, progress)
+        second.join()
+        result = outcomes[0]
+        replay = outcomes[1]
+        if result.verdict.ok and not replay.verdict.ok:
+            result = replay
+            result.verdict.message = ("in the second process (PYTHONHASHSEED="
+                                      f"{HASH_SEEDS[1]}): {result.verdict.message}")
+        elif result.verdict.ok:
+            _compare_processes(result, replay, tracks)
+        protection = result.verdict.protection
+        board.judge(result)
+        result.verdict.protection = protection
+    result.seconds = time.monotonic() - start
+    return result
+
+
+def _compare_processes(first: SandboxResult, second: SandboxResult, tracks: Sequence) -> None:
+    for track in tracks:
+        h1, h2 = first.hashes.get(track.name), second.hashes.get(track.name)
+        if h1 == h2:
+            continue
+        cases = track.load_suite()["case"].to_numpy()
+        i = next((k for k in range(min(len(h1 or []), len(h2 or []))) if h1[k] != h2[k]), 0)
+        a1, a2 = first.actions[track.name][i], second.actions[track.name][i]
+        step = next((k + 1 for k in range(min(len(a1), len(a2))) if a1[k] != a2[k]),
+                    min(len(a1), len(a2)) + 1)
+        first.verdict = Verdict(
+            INVALID, "nondeterministic across processes: the plays under PYTHONHASHSEED="
+            f"{HASH_SEEDS[0]} and {HASH_SEEDS[1]} differ (first different action at step "
+            f"{step}); do not depend on string hashing, set iteration order, the process or "
+            "the clock", track.name, int(cases[i]), step, check="determinism",
+            protection=first.verdict.protection)
+        first.rows = None
+        return
+
+
 def _death(proc, phase: str) -> Verdict:
-    code = proc.exitcode
+    code = proc.returncode
     if code is not None and code < 0:
         try:
             name = signal.Signals(-code).name
@@ -435,4 +848,4 @@ def _death(proc, phase: str) -> Verdict:
             how += " (out of memory?)"
     else:
         how = f"exited with code {code}"
-    return Verdict(ERROR, f"the policy's process {how} during {phase}")
+    return Verdict(ERROR, f"the policy's process {how} during {phase}", check="process")
