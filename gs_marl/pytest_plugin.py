@@ -1,24 +1,123 @@
 """pytest plugin (entry point ``pytest11: gs_marl``): ``pytest --gs-policy SPEC``.
 
-Fixtures: ``gs_policy_spec`` (the SPEC given; tests using it are skipped without the
-option) and ``gs_policy`` (the policy loaded from it). ``gs_policy_valid`` runs the submit
-validation once per session on the headline track and fails the test with the verdict.
-See :mod:`gs_marl.testing`.
+With ``--gs-policy SPEC`` the plugin adds the acceptance checks of ``gs-marl submit`` as
+collected tests, so the command answers "will it be accepted?" on its own (no test file
+needed)::
+
+    gs-policy[SPEC]::load                       the spec loads in the sandbox (manifest, entry
+                                                point, side blue)
+    gs-policy[SPEC]::play[TRACK]                two sandboxed plays of the track run to the end
+                                                (no error, time limit, board change or process
+                                                left behind)
+    gs-policy[SPEC]::actions[TRACK]             every action was valid
+    gs-policy[SPEC]::determinism[TRACK]         the plays agree, in one process and across two
+                                                (different PYTHONHASHSEED)
+
+``--gs-tracks`` narrows the tracks (comma-separated; default ``all``: every track submit
+scores). A failure is reported as the sandbox's verdict; the checks of a track that cannot
+be reached (its play failed) are skipped with the reason.
+
+For users who write their own tests, the fixtures stay: ``gs_policy_spec`` (the SPEC; tests
+using it are skipped without the option), ``gs_policy`` (the policy loaded from it, in this
+process) and ``gs_policy_valid`` (the verdict of the submit validation; the test fails
+unless VALID). See :mod:`gs_marl.testing`.
 """
 
 from __future__ import annotations
 
 import pytest
 
+#: Which acceptance item reports a failed check (Verdict.check); any other is the play's.
+_ITEM_OF_CHECK = {"actions": "actions", "determinism": "determinism"}
+
 
 def pytest_addoption(parser) -> None:
     group = parser.getgroup("gs_marl", "gs-marl submission checks")
     group.addoption("--gs-policy", action="store", default=None, metavar="SPEC",
-                    help="a gs-marl policy spec (package.module:attr, FILE.py[:attr] or a "
-                         "submission directory) for the gs_policy fixtures")
-    group.addoption("--gs-tracks", action="store", default="canonical", metavar="T[,T]",
-                    help="tracks gs_policy_valid checks (comma-separated; 'all' for every "
-                         "board track, as submit does; default canonical)")
+                    help="run the gs-marl acceptance checks on SPEC (package.module:attr, "
+                         "FILE.py[:attr] or a submission directory) and give it to the "
+                         "gs_policy fixtures")
+    group.addoption("--gs-tracks", action="store", default="all", metavar="T[,T]",
+                    help="tracks the acceptance checks play (comma-separated; default 'all': "
+                         "every track gs-marl submit scores)")
+
+
+def _tracks(config) -> list[str]:
+    from gs_marl.scoring.tracks import board_tracks
+
+    option = config.getoption("--gs-tracks")
+    if option == "all":
+        return list(board_tracks())
+    return [t.strip() for t in option.split(",") if t.strip()]
+
+
+class AcceptanceFailure(Exception):
+    """A rejected check; its text is the sandbox's verdict."""
+
+
+class AcceptanceItem(pytest.Item):
+    """One acceptance check of ``--gs-policy SPEC`` (see the module docstring)."""
+
+    def __init__(self, *, spec: str, check: str, track: str | None, results: dict, **kwargs):
+        super().__init__(**kwargs)
+        self.spec, self.check, self.track, self.results = spec, check, track, results
+
+    def runtest(self) -> None:
+        from gs_marl.testing import load_in_sandbox
+
+        if self.check == "load":
+            verdict = self.results.setdefault("load", load_in_sandbox(self.spec))
+            if not verdict.ok:
+                raise AcceptanceFailure(f"{self.spec} does not load: {verdict}")
+            return
+        loaded = self.results.get("load")
+        if loaded is not None and not loaded.ok:
+            pytest.skip("not reached: the submission does not load")
+        verdict = self._track_verdict()
+        owner = _ITEM_OF_CHECK.get(verdict.check, "play") if not verdict.ok else None
+        if owner == self.check:
+            raise AcceptanceFailure(f"{self.spec} would be rejected: {verdict}")
+        order = ("play", "actions", "determinism")
+        if owner is not None and order.index(owner) < order.index(self.check):
+            pytest.skip(f"not reached: the {owner} check of track {self.track} failed")
+
+    def _track_verdict(self):
+        from gs_marl.testing import check_policy
+
+        key = ("track", self.track)
+        if key not in self.results:
+            self.results[key] = check_policy(self.spec, [self.track])
+        return self.results[key]
+
+    def repr_failure(self, excinfo, style=None):
+        if isinstance(excinfo.value, AcceptanceFailure):
+            return str(excinfo.value)
+        return super().repr_failure(excinfo)
+
+    def reportinfo(self):
+        return self.path, None, self.name
+
+
+def pytest_collection_modifyitems(session, config, items) -> None:
+    spec = config.getoption("--gs-policy")
+    if not spec:
+        return
+    from gs_marl.scoring.tracks import get_track
+
+    tracks = _tracks(config)
+    for name in tracks:
+        get_track(name)  # an unknown track is a usage error, before anything runs
+    results: dict = {}
+    prefix = f"gs-policy[{spec}]"
+
+    def item(name: str, check: str, track: str | None):
+        return AcceptanceItem.from_parent(session, name=name, nodeid=f"{prefix}::{name}",
+                                          spec=spec, check=check, track=track, results=results)
+
+    items.append(item("load", "load", None))
+    for track in tracks:
+        for check in ("play", "actions", "determinism"):
+            items.append(item(f"{check}[{track}]", check, track))
 
 
 @pytest.fixture(scope="session")
@@ -41,9 +140,7 @@ def gs_policy_valid(request, gs_policy_spec):
     """The verdict of the submit validation; the test fails unless it is VALID."""
     from gs_marl.testing import check_policy
 
-    option = request.config.getoption("--gs-tracks")
-    tracks = None if option == "all" else [t.strip() for t in option.split(",") if t.strip()]
-    verdict = check_policy(gs_policy_spec, tracks)
+    verdict = check_policy(gs_policy_spec, _tracks(request.config))
     if not verdict.ok:
         pytest.fail(f"{gs_policy_spec} would be rejected: {verdict}", pytrace=False)
     return verdict

@@ -53,7 +53,7 @@ def check_blue_actions(actions, n: int) -> np.ndarray:
                           f"(game {first}: {value!r})", first if a.size else None, value)
     bad = np.flatnonzero((a < 0) | (a > 9))
     if bad.size:
-        raise ActionError(f"blue action out of range 0..9: {a[bad[0]]!r} (game {bad[0]})",
+        raise ActionError(f"blue action out of range 0..9: {a[bad[0]].item()!r} (game {bad[0]})",
                           int(bad[0]), a[bad[0]].item())
     return np.ascontiguousarray(a, dtype=np.int64)
 

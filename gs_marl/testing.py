@@ -1,16 +1,17 @@
 """Compliance checks for users: will my policy be accepted, does my configuration's env pass?
 
 ``check_policy(spec)`` runs exactly the validation ``gs-marl submit`` runs (the sandbox: load,
-play each track twice, check every action and the time and memory limits) and returns the
-:class:`~gs_marl.scoring.sandbox.Verdict`; ``assert_policy_valid(spec)`` raises on anything
-but VALID. ``check_env(config)`` runs the env API battery (PettingZoo's ``parallel_api_test``
-and ``api_test``, Gymnasium's ``check_env``, and a native vector env round) on any
-configuration.
+play each track in two contained processes, check every action, the determinism and the
+time and memory limits) and returns the :class:`~gs_marl.scoring.sandbox.Verdict`;
+``assert_policy_valid(spec)`` raises on anything but VALID. ``check_env(config)`` runs the env
+API battery (PettingZoo's ``parallel_api_test`` and ``api_test``, Gymnasium's ``check_env``,
+and a native vector env round) on any configuration.
 
-The pytest plugin (registered through the ``pytest11`` entry point as ``gs_marl``) adds
-``pytest --gs-policy SPEC`` and the fixtures ``gs_policy_spec`` (the SPEC; the test is
-skipped without the option) and ``gs_policy`` (the loaded policy), so a submission's own
-tests can say::
+The pytest plugin (registered through the ``pytest11`` entry point as ``gs_marl``) makes
+``pytest --gs-policy SPEC`` run these acceptance checks as collected tests (load, then per
+track: play, actions, determinism; :mod:`gs_marl.pytest_plugin`), and offers the fixtures
+``gs_policy_spec`` (the SPEC; the test is skipped without the option), ``gs_policy`` (the
+loaded policy) and ``gs_policy_valid``, so a submission's own tests can say::
 
     from gs_marl.testing import assert_policy_valid
 
@@ -28,15 +29,36 @@ from gs_marl.config import EngagementConfig, make_config
 def check_policy(spec: str, tracks: Sequence[str] | None = None, limits=None,
                  sandboxed: bool = True):
     """The submit validation of ``spec``: a Verdict (``.ok``, ``.status``, ``.message``,
-    ``.track``, ``.case``, ``.step``). ``tracks`` defaults to every board track, as submit."""
+    ``.track``, ``.case``, ``.step``, ``.check``, ``.protection``). ``tracks`` defaults to
+    every track submit scores."""
     from gs_marl.scoring import sandbox
-    from gs_marl.scoring.tracks import TRACKS, get_track
+    from gs_marl.scoring.tracks import board_tracks, get_track
 
-    chosen = [get_track(t) for t in (tracks if tracks is not None else list(TRACKS))]
+    chosen = [get_track(t) for t in (tracks if tracks is not None else list(board_tracks()))]
     limits = limits or sandbox.Limits()
     if sandboxed:
         return sandbox.run(str(spec), chosen, limits, want_rows=False).verdict
     return sandbox.check_and_score(str(spec), chosen, limits, want_rows=False).verdict
+
+
+def load_task(sub, payload, limits, report):
+    """A :func:`~gs_marl.scoring.sandbox.run_contained` task: nothing beyond the load."""
+    from gs_marl.scoring.sandbox import SandboxResult, Verdict
+
+    meta = sub.metadata()
+    if sub.side != "blue":
+        return SandboxResult(Verdict("INVALID", f"side {sub.side!r}: every track scores a blue "
+                                     "policy", check="actions"), submission=meta)
+    return SandboxResult(Verdict("VALID", f"loaded {meta['name']} ({meta['kind']}, content "
+                                 f"{meta['content_hash']})"), submission=meta)
+
+
+def load_in_sandbox(spec: str, limits=None):
+    """The verdict of loading ``spec`` in a contained child (no play)."""
+    from gs_marl.scoring import sandbox
+
+    return sandbox.run_contained(str(spec), "gs_marl.testing:load_task", None,
+                                 limits or sandbox.Limits()).verdict
 
 
 def assert_policy_valid(spec: str, tracks: Sequence[str] | None = None, limits=None) -> None:

@@ -150,3 +150,50 @@ def test_wrapper_bad_action_changes_nothing():
         with pytest.raises(ValueError):
             env.step(bad)
     assert _snapshot(base) == before and calls == []
+
+
+# ------------------------------------------------------------------ strict actions in play
+from gs_marl.policies.base import ActionError, PerObservationPolicy  # noqa: E402
+from gs_marl.rollout import check_blue_actions, check_red_actions, play  # noqa: E402
+
+
+@pytest.mark.parametrize("actions, message", [
+    (np.array([7.0, 2.0]), r"dtype float64 \(game 0: 7\.0\)"),
+    (np.array([7.0, 2.5]), r"game 1: 2\.5"),
+    (np.array([7.0, math.nan]), r"game 1: nan"),
+    (np.array([True, False]), r"dtype bool"),
+    (np.array([3, 10]), r"out of range 0\.\.9: 10"),
+])
+def test_blue_actions_are_never_cast(actions, message):
+    with pytest.raises(ActionError, match=message) as caught:
+        check_blue_actions(actions, 2)
+    assert isinstance(caught.value, ValueError)
+
+
+@pytest.mark.parametrize("value", [2.7, 9.99, 7.0, math.nan, True, np.float64(3.0), "3", None])
+def test_per_observation_blue_is_strict(value):
+    policy = PerObservationPolicy(lambda obs: value, "blue")
+    with pytest.raises(ActionError) as caught:
+        policy.act(np.zeros((2, 3)))
+    assert caught.value.game == 0 and "integers in 0..9" in str(caught.value)
+
+
+def test_per_observation_blue_accepts_integers():
+    policy = PerObservationPolicy(lambda obs: np.array([3]), "blue")
+    assert policy.act(np.zeros((2, 3))).tolist() == [3, 3]
+
+
+@pytest.mark.parametrize("value, message", [(math.nan, "not a finite"), (True, "bool"),
+                                            ("left", "str")])
+def test_per_observation_red_is_strict(value, message):
+    with pytest.raises(ActionError, match=message):
+        PerObservationPolicy(lambda obs: value, "red").act(np.zeros((1, 3)))
+
+
+def test_red_turns_checked_on_the_play_path():
+    config = gs_marl.make_config("reference")
+    starts = np.array([[0.6, 0.1, 1.0, 0.0, 0.0, 0.3]])
+    with pytest.raises(ActionError, match="red turn out of range"):
+        play(starts, lambda obs: 2, config, red=lambda obs: 10 * R)
+    with pytest.raises(ValueError, match="dtype float64"):
+        check_red_actions(np.array([1.0]), 1, gs_marl.make_config("reference", red_actions="discrete"))

@@ -187,3 +187,85 @@ def test_child_hang_is_killed_as_timeout(env):
     r = spawned(env, "HangsUninterruptibly", call_s=0.2, episode_s=0.5, grace_s=1.0)
     assert r.verdict.status == TIMEOUT and "killed" in r.verdict.message
     assert r.seconds < 30
+
+
+# ------------------------------------------------------------------ plain callables: strict
+CALLABLES = """
+import math
+import numpy as np
+
+def rounds_down(obs):
+    return 2.7
+
+def rounds_up(obs):
+    return 9.99
+
+def whole_float(obs):
+    return 7.0
+
+def not_a_number(obs):
+    return math.nan
+
+def boolean(obs):
+    return True
+
+def second_game_floats(obs):
+    return 2.5 if obs[0] == SECOND else 7
+
+def fine(obs):
+    return np.int64(7)
+"""
+
+
+@pytest.fixture(scope="module")
+def callables(env, tmp_path_factory):
+    root = tmp_path_factory.mktemp("callables")
+    second = suites.to_states(suites.canonical().set_index("case").loc[[25]].reset_index())
+    from gs_marl import kernel
+
+    obs, _ = kernel.observe(second)
+    path = root / "callables.py"
+    path.write_text(CALLABLES.replace("SECOND", repr(float(obs[0, 0]))))
+    return path, env[1]
+
+
+@pytest.mark.parametrize("name, value", [("rounds_down", "2.7"), ("rounds_up", "9.99"),
+                                         ("whole_float", "7.0"), ("not_a_number", "nan"),
+                                         ("boolean", "True")])
+def test_plain_callable_returns_are_never_cast(callables, name, value):
+    path, track = callables
+    v = sandbox.check_and_score(f"{path}:{name}", [track], Limits()).verdict
+    assert (v.status, v.check, v.case, v.step) == (INVALID, "actions", CASES[0], 1)
+    assert f"returned {value}" in v.message and "integers in 0..9" in v.message
+    assert "-9223372036854775808" not in v.message
+
+
+def test_plain_callable_names_the_game_that_returned_a_float(callables):
+    path, track = callables
+    v = sandbox.check_and_score(f"{path}:second_game_floats", [track], Limits()).verdict
+    assert (v.status, v.case, v.step) == (INVALID, 25, 1) and "returned 2.5" in v.message
+
+
+def test_plain_callable_strict_in_the_child_too(callables):
+    path, track = callables
+    r = sandbox.run(f"{path}:rounds_up", [track])
+    assert (r.verdict.status, r.verdict.case, r.verdict.step) == (INVALID, CASES[0], 1)
+    assert "returned 9.99" in r.verdict.message and r.rows is None
+    assert sandbox.run(f"{path}:fine", [track]).verdict.ok
+
+
+def test_fractional_float_array_names_its_case(env, tmp_path):
+    path = tmp_path / "frac.py"
+    path.write_text("import numpy as np\nclass P:\n    def act(self, obs):\n"
+                    "        a = np.full(len(obs), 7.0)\n        a[1] = 2.5\n        return a\n"
+                    "policy = P()\n")
+    v = sandbox.check_and_score(str(path), [env[1]], Limits()).verdict
+    assert (v.status, v.case) == (INVALID, 25) and "first value 2.5" in v.message
+
+
+def test_verdict_json_round_trip():
+    result = sandbox.SandboxResult(sandbox.Verdict(INVALID, "x", "canonical", 3, 4, check="actions",
+                                                   protection="detected only"),
+                                   hashes={"canonical": ["ab"]}, actions={"canonical": ["77"]})
+    back = sandbox.result_from_json(sandbox.result_to_json(result))
+    assert back.verdict == result.verdict and back.hashes == result.hashes

@@ -40,7 +40,33 @@ def test_pytest_plugin_option_and_fixtures(pytester):
             assert gs_policy_valid.ok
     """))
     spec = str(Path(__file__).resolve().parents[1] / "baselines" / "pure_pursuit")
-    result = pytester.runpytest("--gs-policy", spec, "-p", "no:cacheprovider")
-    result.assert_outcomes(passed=2)
+    result = pytester.runpytest("--gs-policy", spec, "--gs-tracks", "canonical",
+                                "-p", "no:cacheprovider")
+    result.assert_outcomes(passed=2 + 4)  # the user's two tests and the acceptance checks
     skipped = pytester.runpytest("-p", "no:cacheprovider")
     skipped.assert_outcomes(skipped=2)
+
+
+def test_pytest_plugin_runs_the_acceptance_checks_itself(pytester):
+    """No test file: `pytest --gs-policy SPEC` collects the checks, named, and fails with
+    the verdict (it used to collect nothing and exit 5)."""
+    spec = str(Path(__file__).resolve().parents[1] / "baselines" / "pure_pursuit")
+    good = pytester.runpytest("--gs-policy", spec, "--gs-tracks", "canonical,paper", "-v",
+                              "-p", "no:cacheprovider")
+    good.assert_outcomes(passed=7)
+    good.stdout.fnmatch_lines(["*::load PASSED*", "*::play?canonical? PASSED*",
+                               "*::actions?paper? PASSED*", "*::determinism?paper? PASSED*"])
+    bad = pytester.path / "rounds.py"
+    bad.write_text("def policy(obs):\n    return 2.7\n")
+    rejected = pytester.runpytest("--gs-policy", str(bad), "--gs-tracks", "canonical",
+                                  "-p", "no:cacheprovider")
+    rejected.assert_outcomes(passed=2, failed=1, skipped=1)
+    rejected.stdout.fnmatch_lines(["*would be rejected: INVALID (track canonical, case 1, "
+                                   "step 1)*returned 2.7 (float)*"])
+    assert rejected.ret == 1
+    broken = pytester.path / "broken.py"
+    broken.write_text("raise ImportError('no such weights')\n")
+    failed = pytester.runpytest("--gs-policy", str(broken), "--gs-tracks", "canonical",
+                                "-p", "no:cacheprovider")
+    failed.assert_outcomes(failed=1, skipped=3)
+    failed.stdout.fnmatch_lines(["*does not load: ERROR*no such weights*"])
