@@ -21,7 +21,8 @@ loaded policy) and ``gs_policy_valid``, so a submission's own tests can say::
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from gs_marl.config import EngagementConfig, make_config
 

@@ -7,7 +7,6 @@ interrupt, the runner surviving a crash) spawns one. Suites are three cases.
 
 import textwrap
 
-import numpy as np
 import pytest
 
 from gs_marl import suites
