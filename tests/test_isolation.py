@@ -294,3 +294,64 @@ def test_ruleset_is_listed_plainly(tmp_path):
     text = "\n".join(map(str, isolation.ruleset([folder], scratch)))
     assert f"read {folder.resolve()}\n" in text and f"read+write {scratch.resolve()}" in text
     assert "read+write /dev/null" in text and "read /\n" not in text
+
+
+# ------------------------------------------------------------------ the commands: board hygiene
+FAST = ["--tracks", "canonical", "--quiet", "--no-figures"]
+
+
+def test_evaluate_refuses_a_board_write_and_keeps_the_board(world, monkeypatch, capsys):
+    from gs_marl.cli import main
+
+    folder = submission(world, "board_at_import")
+    monkeypatch.chdir(world["repo"].parent)  # not the repository root
+    assert main(["evaluate", str(folder), "--board", str(world["board"]), "--no-sandbox"]) == 1
+    assert "the submission modified the board" in capsys.readouterr().err
+    assert board_bytes(world) == expected_board()
+
+
+def test_submit_names_bare_files_and_never_records_outside_paths(tmp_path, monkeypatch, capsys):
+    from gs_marl.cli import main
+    from gs_marl.scoring import board
+
+    repo = tmp_path / "repo"
+    board_dir = repo / "leaderboard"
+    outside = tmp_path / "elsewhere"
+    (outside / "mine").mkdir(parents=True)
+    (outside / "mine" / "policy.py").write_text("def policy(obs):\n    return 7\n")
+    (outside / "mine" / "submission.toml").write_text(
+        'name = "mine"\nauthors = ["A. Person"]\nentry_point = "policy.py:policy"\n'
+        'description = "flies straight, fast"\n')
+    bare = outside / "bare.py"
+    bare.write_text("def policy(obs):\n    return 2\n")
+    monkeypatch.chdir(tmp_path)  # works from any directory
+    assert main(["submit", str(bare), "--board", str(board_dir), *FAST]) == 2
+    assert "give --name and --authors" in capsys.readouterr().err
+    assert main(["submit", str(bare), "--name", "straight", "--authors", "B. One, C. Two",
+                 "--board", str(board_dir), *FAST]) == 0
+    assert main(["submit", str(outside / "mine"), "--board", str(board_dir), *FAST]) == 0
+    readme = (board_dir / "README.md").read_text()
+    assert "| straight |  | B. One, C. Two |" in readme
+    assert "| mine | flies straight, fast | A. Person |" in readme
+    for text in (readme, (board_dir / "results.csv").read_text()):
+        assert str(tmp_path) not in text
+    results = board.read_results(board_dir)
+    assert set(results["submission"]) == {"straight", "mine"} and set(results["spec"]) == {""}
+
+    assert main(["withdraw", "straight", "--board", str(board_dir), "--no-figures"]) == 0
+    assert set(board.read_results(board_dir)["submission"]) == {"mine"}
+    assert "| straight |" not in (board_dir / "README.md").read_text()
+    assert main(["withdraw", "straight", "--board", str(board_dir)]) == 1
+    assert "no entry named 'straight'" in capsys.readouterr().err
+
+
+def test_evaluate_json_into_a_closed_pipe_ends_quietly(tmp_path):
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        f"{sys.executable} -m gs_marl.cli evaluate baselines/pure_pursuit --json --no-sandbox "
+        "| head -c 20", shell=True, capture_output=True, text=True,
+        cwd=Path(__file__).resolve().parents[1])
+    assert done.stdout.startswith("{") and "Traceback" not in done.stderr
+    assert "BrokenPipe" not in done.stderr

@@ -297,9 +297,9 @@ def run_evaluate(args) -> int:
                 "n", "wins", "losses", "draws", "win_rate", "win_rate_low", "win_rate_high",
                 "mean_steps_to_win", "max_steps_to_win")},
             "act_seconds": list(result.act_seconds.get(track.name, ())),
-            "stamps": {**{k: str(rows[k].iloc[0]) for k in (
+            "stamps": {k: str(rows[k].iloc[0]) for k in (
                 "package_version", "suite_hash", "config_hash", "submission_hash")},
-                "protection": result.verdict.protection},
+            "protection": result.verdict.protection,
             "cases": [{"case": int(c), "outcome": o, "steps": int(s), "trajectory_hash": h}
                       for c, o, s, h in zip(rows["case"], rows["outcome"], rows["steps"],
                                             rows["trajectory_hash"])],
@@ -511,7 +511,7 @@ def _line(spec: str, result, rows, seconds: float) -> str:
     parts = []
     for name, g in rows.groupby("track", sort=False):
         parts.append(f"{name} {int(g['outcome'].eq('blue_win').sum())}/{len(g)}")
-    return f"ok   {result.submission['name']} ({spec}): {', '.join(parts)}  [{seconds:.1f} s]"
+    return f"ok   {rows['submission'].iloc[0]} ({spec}): {', '.join(parts)}  [{seconds:.1f} s]"
 
 
 # --------------------------------------------------------------------------- board

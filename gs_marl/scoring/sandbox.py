@@ -808,6 +808,8 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
             result.verdict.message = ("in the second process (PYTHONHASHSEED="
                                       f"{HASH_SEEDS[1]}): {result.verdict.message}")
         elif result.verdict.ok:
+            result.verdict.message = (f"{len(tracks)} track(s) played twice in one process and "
+                                      "once in another, identically")
             _compare_processes(result, replay, tracks)
         protection = result.verdict.protection
         board.judge(result)
