@@ -268,3 +268,24 @@ def test_verdict_json_round_trip():
                                    hashes={"canonical": ["ab"]}, actions={"canonical": ["77"]})
     back = sandbox.result_from_json(sandbox.result_to_json(result))
     assert back.verdict == result.verdict and back.hashes == result.hashes
+
+
+def test_reported_rows_are_checked_by_replay(env):
+    path, track = env
+    good = sandbox.check_and_score(f"{path}:Fine", [track], Limits())
+    sandbox.verify_by_replay(good, [track])
+    assert good.verdict.ok
+    forged = sandbox.check_and_score(f"{path}:Fine", [track], Limits())
+    forged.rows.loc[1, "outcome"] = "blue_win" if forged.rows.loc[1, "outcome"] != "blue_win" else "draw"
+    sandbox.verify_by_replay(forged, [track])
+    assert (forged.verdict.status, forged.verdict.check) == (INVALID, "report")
+    assert "case 25 does not replay" in forged.verdict.message and forged.rows is None
+
+
+def test_replay_check_passes_on_every_kind_of_track():
+    from gs_marl.scoring.tracks import board_tracks
+
+    tracks = [t for name, t in board_tracks().items()
+              if name in ("lead-pursuit", "held-out@noisy", "held-out@red-discrete")]
+    r = sandbox.run("baselines/pure_pursuit", tracks)
+    assert r.verdict.ok, r.verdict

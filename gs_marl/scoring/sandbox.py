@@ -9,8 +9,8 @@ all three plays must give the same trajectories. The verdicts:
 - ``VALID``: every check passed (the rows are returned);
 - ``INVALID``: the policy ran but broke the contract: actions of the wrong shape, dtype or
   range, NaN, a side other than blue, plays that differ (nondeterminism, within one process
-  or across the two, compared by trajectory hash), a change to the board's files, or
-  processes left running after the play;
+  or across the two, compared by trajectory hash), a change to the board's files,
+  processes left running after the play, or reported rows that do not replay;
 - ``ERROR``: the policy could not be loaded, raised, ran out of memory, or its process died;
 - ``TIMEOUT``: one ``act`` call took longer than ``Limits.call_s``, one play of a suite (the
   longest episode: all its cases run in one batch) spent more than ``Limits.episode_s`` in
@@ -31,7 +31,8 @@ and nothing of the run is kept. Each verdict says which protection applied
 Each verdict names the track, the first offending case (where one case is to blame) and the
 step, with the message. The parent enforces the time limits from outside as well, killing a
 child (and its process group) that hangs in native code, so nothing a policy does takes the
-runner down. What a child reports travels as JSON, never as a pickle.
+runner down. What a child reports travels as JSON, never as a pickle, and the runner
+re-plays every returned row from its recorded actions (:func:`verify_by_replay`).
 """
 
 from __future__ import annotations
@@ -811,11 +812,62 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
             result.verdict.message = (f"{len(tracks)} track(s) played twice in one process and "
                                       "once in another, identically")
             _compare_processes(result, replay, tracks)
+        if result.verdict.ok and result.rows is not None:
+            verify_by_replay(result, tracks)
         protection = result.verdict.protection
         board.judge(result)
         result.verdict.protection = protection
     result.seconds = time.monotonic() - start
     return result
+
+
+class _RecordedActions:
+    """Blue replaying the recorded actions of every game of a batch (a digit string each)."""
+
+    side = "blue"
+
+    def __init__(self, encoded: Sequence[str]) -> None:
+        longest = max((len(e) for e in encoded), default=0)
+        self.actions = np.full((longest + 1, len(encoded)), 2, np.int64)
+        for i, text in enumerate(encoded):
+            self.actions[: len(text), i] = [int(c) for c in text]
+        self.t = 0
+
+    def reset(self) -> None:
+        self.t = 0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        row = self.actions[min(self.t, self.actions.shape[0] - 1)]
+        self.t += 1
+        return row.copy()
+
+
+def verify_by_replay(result: SandboxResult, tracks: Sequence) -> None:
+    """Re-play every returned row here from its recorded actions (no submission code runs)
+    and check its outcome, steps and trajectory hash: a child that reports games it did not
+    play is INVALID."""
+    from gs_marl.scoring import evaluate
+
+    rows = result.rows
+    for track in tracks:
+        mine = rows[rows["track"] == track.name]
+        suite = track.load_suite()
+        if list(mine["case"]) != list(suite["case"]):
+            problem = "its rows do not list the track's cases"
+        else:
+            _, rollout = evaluate.play_track(_RecordedActions(list(mine["blue_actions"])), track, suite)
+            hashes = evaluate.trajectory_hashes(rollout)
+            outcomes = [evaluate.OUTCOME_NAMES[int(o)] for o in rollout.outcome]
+            bad = [k for k in range(len(hashes)) if hashes[k] != mine["trajectory_hash"].iloc[k]
+                   or outcomes[k] != mine["outcome"].iloc[k]
+                   or int(rollout.steps[k]) != int(mine["steps"].iloc[k])]
+            problem = f"case {int(suite['case'].iloc[bad[0]])} does not replay" if bad else ""
+        if problem:
+            result.verdict = Verdict(INVALID, f"the sandbox's report does not check out: {problem} "
+                                     "from its recorded actions", track.name, check="report",
+                                     protection=result.verdict.protection)
+            result.rows = None
+            return
 
 
 def _compare_processes(first: SandboxResult, second: SandboxResult, tracks: Sequence) -> None:
