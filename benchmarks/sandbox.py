@@ -46,23 +46,29 @@ def main(argv: list[str] | None = None) -> int:
 
     track = get_track("canonical")
     limits = sandbox.Limits()
-    print(f"protection here: {isolation.describe()}; canonical track (80 cases); "
-          f"median of {args.repeats}")
+    print(f"protection here: {isolation.describe()}; canonical track (80 cases); median of {args.repeats}")
     sandbox.check_and_score(args.specs[0], [track], limits)  # imports and kernel, once
 
     print("\nin one process (s per submission)")
-    print(f"| {'submission':<28} | in process | sandbox, isolated | sandbox, detection only "
-          "| isolated minus in process |")
+    print(
+        f"| {'submission':<28} | in process | sandbox, isolated | sandbox, detection only "
+        "| isolated minus in process |"
+    )
     print("|---|---:|---:|---:|---:|")
     for spec in args.specs:
-        direct = _median_seconds(lambda spec=spec: sandbox.check_and_score(spec, [track], limits).verdict.ok,
-                                 args.repeats)
-        isolated = _median_seconds(lambda spec=spec: sandbox.run(spec, [track], limits).verdict.ok,
-                                   args.repeats)
+        direct = _median_seconds(
+            lambda spec=spec: sandbox.check_and_score(spec, [track], limits).verdict.ok, args.repeats
+        )
+        isolated = _median_seconds(
+            lambda spec=spec: sandbox.run(spec, [track], limits).verdict.ok, args.repeats
+        )
         detected = _median_seconds(
-            lambda spec=spec: sandbox.run(spec, [track], limits, isolation="off").verdict.ok, args.repeats)
-        print(f"| {spec:<28} | {direct:10.2f} | {isolated:17.2f} | {detected:23.2f} | "
-              f"{isolated - direct:+25.2f} |")
+            lambda spec=spec: sandbox.run(spec, [track], limits, isolation="off").verdict.ok, args.repeats
+        )
+        print(
+            f"| {spec:<28} | {direct:10.2f} | {isolated:17.2f} | {detected:23.2f} | "
+            f"{isolated - direct:+25.2f} |"
+        )
 
     exe = Path(sys.executable).parent / "gs-marl"
     command = [str(exe)] if exe.exists() else [sys.executable, "-m", "gs_marl.cli"]
@@ -70,9 +76,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| {'submission':<28} | --no-sandbox | sandbox | added by the sandbox |")
     print("|---|---:|---:|---:|")
     for spec in args.specs:
+
         def cli(*extra, spec=spec):
-            done = subprocess.run([*command, "evaluate", spec, *extra], cwd=ROOT,
-                                  capture_output=True, text=True)
+            done = subprocess.run(
+                [*command, "evaluate", spec, *extra], cwd=ROOT, capture_output=True, text=True
+            )
             return done.returncode == 0
 
         plain = _median_seconds(lambda: cli("--no-sandbox"), args.repeats)

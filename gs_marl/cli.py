@@ -26,7 +26,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = argparse.ArgumentParser(prog="gs-marl", description="gs-marl: the greedy-shooter benchmark suite")
+    parser = argparse.ArgumentParser(
+        prog="gs-marl", description="gs-marl: the greedy-shooter benchmark suite"
+    )
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     wanted = argv[0] if argv and argv[0] in COMMANDS else None

@@ -33,13 +33,23 @@ _ITEM_OF_CHECK = {"actions": "actions", "determinism": "determinism"}
 
 def pytest_addoption(parser) -> None:
     group = parser.getgroup("gs_marl", "gs-marl submission checks")
-    group.addoption("--gs-policy", action="store", default=None, metavar="SPEC",
-                    help="run the gs-marl acceptance checks on SPEC (package.module:attr, "
-                         "FILE.py[:attr] or a submission directory) and give it to the "
-                         "gs_policy fixtures")
-    group.addoption("--gs-tracks", action="store", default="all", metavar="T[,T]",
-                    help="tracks the acceptance checks play (comma-separated; default 'all': "
-                         "every track gs-marl submit scores)")
+    group.addoption(
+        "--gs-policy",
+        action="store",
+        default=None,
+        metavar="SPEC",
+        help="run the gs-marl acceptance checks on SPEC (package.module:attr, "
+        "FILE.py[:attr] or a submission directory) and give it to the "
+        "gs_policy fixtures",
+    )
+    group.addoption(
+        "--gs-tracks",
+        action="store",
+        default="all",
+        metavar="T[,T]",
+        help="tracks the acceptance checks play (comma-separated; default 'all': "
+        "every track gs-marl submit scores)",
+    )
 
 
 def _tracks(config) -> list[str]:
@@ -111,8 +121,15 @@ def pytest_collection_modifyitems(session, config, items) -> None:
     prefix = f"gs-policy[{spec}]"
 
     def item(name: str, check: str, track: str | None):
-        return AcceptanceItem.from_parent(session, name=name, nodeid=f"{prefix}::{name}",
-                                          spec=spec, check=check, track=track, results=results)
+        return AcceptanceItem.from_parent(
+            session,
+            name=name,
+            nodeid=f"{prefix}::{name}",
+            spec=spec,
+            check=check,
+            track=track,
+            results=results,
+        )
 
     items.append(item("load", "load", None))
     for track in tracks:

@@ -49,12 +49,18 @@ def check_blue_actions(actions, n: int) -> np.ndarray:
             bad = np.flatnonzero(~np.isfinite(a) | (a != np.round(a)))
             first = int(bad[0]) if bad.size else 0
         value = a[first].item() if a.size else None
-        raise ActionError(f"blue actions must be integers in 0..9, got dtype {a.dtype} "
-                          f"(game {first}: {value!r})", first if a.size else None, value)
+        raise ActionError(
+            f"blue actions must be integers in 0..9, got dtype {a.dtype} (game {first}: {value!r})",
+            first if a.size else None,
+            value,
+        )
     bad = np.flatnonzero((a < 0) | (a > 9))
     if bad.size:
-        raise ActionError(f"blue action out of range 0..9: {a[bad[0]].item()!r} (game {bad[0]})",
-                          int(bad[0]), a[bad[0]].item())
+        raise ActionError(
+            f"blue action out of range 0..9: {a[bad[0]].item()!r} (game {bad[0]})",
+            int(bad[0]),
+            a[bad[0]].item(),
+        )
     return np.ascontiguousarray(a, dtype=np.int64)
 
 
@@ -70,8 +76,11 @@ def check_red_turns(turns, n: int, limit: float) -> np.ndarray:
     r = r.astype(np.float64)
     bad = np.flatnonzero(~np.isfinite(r) | (np.abs(r) > limit))
     if bad.size:
-        raise ActionError(f"red turn out of range [-{limit:.6g}, {limit:.6g}]: {r[bad[0]]!r} "
-                          f"(game {bad[0]})", int(bad[0]), float(r[bad[0]]))
+        raise ActionError(
+            f"red turn out of range [-{limit:.6g}, {limit:.6g}]: {r[bad[0]]!r} (game {bad[0]})",
+            int(bad[0]),
+            float(r[bad[0]]),
+        )
     return np.ascontiguousarray(r)
 
 
@@ -89,16 +98,24 @@ def check_red_actions(actions, n: int, config: EngagementConfig) -> np.ndarray:
         raise ValueError(f"red actions must have shape ({n},), got {np.shape(actions)}")
     if a.dtype.kind not in "iu":
         first = a.reshape(-1)[0] if a.size else None
-        raise ValueError(f"red actions must be integers in 0..{count - 1} (red_actions="
-                         f"{config.red_actions!r}), got dtype {a.dtype} (first value {first!r})")
+        raise ValueError(
+            f"red actions must be integers in 0..{count - 1} (red_actions="
+            f"{config.red_actions!r}), got dtype {a.dtype} (first value {first!r})"
+        )
     bad = np.flatnonzero((a < 0) | (a >= count))
     if bad.size:
         raise ValueError(f"red action out of range 0..{count - 1}: {a[bad[0]]!r} (game {bad[0]})")
     return np.ascontiguousarray(a, dtype=np.int64)
 
 
-def play(starts, blue, config: EngagementConfig, red=None, record: bool = False,
-         rng: np.random.Generator | int | None = None) -> Rollout:
+def play(
+    starts,
+    blue,
+    config: EngagementConfig,
+    red=None,
+    record: bool = False,
+    rng: np.random.Generator | int | None = None,
+) -> Rollout:
     """Play every start to its end. ``red=None`` is the greedy shooter of ``config``.
 
     Both policies are ``reset()`` first and then asked for all N games every step.
@@ -137,14 +154,18 @@ def play(starts, blue, config: EngagementConfig, red=None, record: bool = False,
             blue_seen, red_seen = kernel.noisy_observations(blue_obs, red_obs, config, noise)
         a = check_blue_actions(blue.act(blue_seen), n)
         r = check_red_actions(red.act(red_seen), n, config)
-        kernel.step_actions_inplace(state, t, outcome, a, config, red_turn=r,
-                                    blue_obs=blue_obs, red_obs=red_obs)
+        kernel.step_actions_inplace(
+            state, t, outcome, a, config, red_turn=r, blue_obs=blue_obs, red_obs=red_obs
+        )
         if record:
             states.append(state.copy())
             blue_log.append(a)
             red_log.append(r)
     return Rollout(
-        outcome=outcome, steps=t, final_state=state,
+        outcome=outcome,
+        steps=t,
+        final_state=state,
         states=np.stack(states) if record else None,
         blue_actions=np.stack(blue_log) if record else None,
-        red_actions=np.stack(red_log) if record else None)
+        red_actions=np.stack(red_log) if record else None,
+    )

@@ -27,8 +27,7 @@ from typing import Any
 from gs_marl.config import EngagementConfig, make_config
 
 
-def check_policy(spec: str, tracks: Sequence[str] | None = None, limits=None,
-                 sandboxed: bool = True):
+def check_policy(spec: str, tracks: Sequence[str] | None = None, limits=None, sandboxed: bool = True):
     """The submit validation of ``spec``: a Verdict (``.ok``, ``.status``, ``.message``,
     ``.track``, ``.case``, ``.step``, ``.check``, ``.protection``). ``tracks`` defaults to
     every track submit scores."""
@@ -48,18 +47,23 @@ def load_task(sub, payload, limits, report):
 
     meta = sub.metadata()
     if sub.side != "blue":
-        return SandboxResult(Verdict("INVALID", f"side {sub.side!r}: every track scores a blue "
-                                     "policy", check="actions"), submission=meta)
-    return SandboxResult(Verdict("VALID", f"loaded {meta['name']} ({meta['kind']}, content "
-                                 f"{meta['content_hash']})"), submission=meta)
+        return SandboxResult(
+            Verdict("INVALID", f"side {sub.side!r}: every track scores a blue policy", check="actions"),
+            submission=meta,
+        )
+    return SandboxResult(
+        Verdict("VALID", f"loaded {meta['name']} ({meta['kind']}, content {meta['content_hash']})"),
+        submission=meta,
+    )
 
 
 def load_in_sandbox(spec: str, limits=None):
     """The verdict of loading ``spec`` in a contained child (no play)."""
     from gs_marl.scoring import sandbox
 
-    return sandbox.run_contained(str(spec), "gs_marl.testing:load_task", None,
-                                 limits or sandbox.Limits()).verdict
+    return sandbox.run_contained(
+        str(spec), "gs_marl.testing:load_task", None, limits or sandbox.Limits()
+    ).verdict
 
 
 def assert_policy_valid(spec: str, tracks: Sequence[str] | None = None, limits=None) -> None:
@@ -75,8 +79,9 @@ def _config(config: Any, overrides: dict) -> EngagementConfig:
     return make_config(config, **overrides)
 
 
-def check_env(config: str | EngagementConfig | dict = "reference", num_cycles: int = 200,
-              **overrides: Any) -> list[str]:
+def check_env(
+    config: str | EngagementConfig | dict = "reference", num_cycles: int = 200, **overrides: Any
+) -> list[str]:
     """Run the env API battery on a configuration; return the names of the checks passed.
 
     ``config`` is a preset name, an :class:`EngagementConfig` or a dict of fields (over the
@@ -101,8 +106,7 @@ def check_env(config: str | EngagementConfig | dict = "reference", num_cycles: i
     finally:
         env.close()
     passed.append("gymnasium.check_env")
-    venv = gym.make_vec(gs_marl.GYMNASIUM_ID, num_envs=8, vectorization_mode="vector_entry_point",
-                        preset=cfg)
+    venv = gym.make_vec(gs_marl.GYMNASIUM_ID, num_envs=8, vectorization_mode="vector_entry_point", preset=cfg)
     try:
         obs, _ = venv.reset(seed=0)
         assert venv.observation_space.contains(obs), "vector env: reset observation out of space"

@@ -17,8 +17,9 @@ R = gs_marl.make_config("reference").red_turn_limit
 
 def _snapshot(env):
     """Everything observable about a ParallelEnv, including its generator."""
-    return pickle.dumps((env.state(), env.agents, env.steps, int(env.outcome),
-                         env.np_random.bit_generator.state))
+    return pickle.dumps(
+        (env.state(), env.agents, env.steps, int(env.outcome), env.np_random.bit_generator.state)
+    )
 
 
 def _fresh():
@@ -68,17 +69,20 @@ def test_bad_red_action_does_not_move_blue_either():
     np.testing.assert_array_equal(env.state(), before)
 
 
-@pytest.mark.parametrize("options, message", [
-    ({"blue": (math.nan, 0.0, 0.0), "red": (0.0, 0.0, 0.0)}, r"options\['blue'\].*finite"),
-    ({"blue": (0.5, 0.0, 0.0), "red": (0.0, math.inf, 0.0)}, r"options\['red'\].*finite"),
-    ({"blue": (0.5, 0.0), "red": (0.0, 0.0, 0.0)}, r"options\['blue'\].*shape"),
-    ({"blue": (0.5, 0.0, 0.0, 1.0), "red": (0.0, 0.0, 0.0)}, r"options\['blue'\].*shape"),
-    ({"blue": ("a", 0.0, 0.0), "red": (0.0, 0.0, 0.0)}, r"options\['blue'\]"),
-    ({"blue": (0.5, 0.0, 0.0)}, r"give both"),
-    ({"blue": (0.1, 0.0, math.pi), "red": (0.0, 0.0, 0.0)}, r"firing state \(red and blue"),
-    ({"blue": (6.0, 0.0, 0.0), "red": (0.0, 0.0, 0.0)}, r"max_start_separation"),
-    ({"blue": (100.0, 0.0, 0.0), "red": (99.0, 0.0, 0.0)}, r"position_bound"),
-])
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"blue": (math.nan, 0.0, 0.0), "red": (0.0, 0.0, 0.0)}, r"options\['blue'\].*finite"),
+        ({"blue": (0.5, 0.0, 0.0), "red": (0.0, math.inf, 0.0)}, r"options\['red'\].*finite"),
+        ({"blue": (0.5, 0.0), "red": (0.0, 0.0, 0.0)}, r"options\['blue'\].*shape"),
+        ({"blue": (0.5, 0.0, 0.0, 1.0), "red": (0.0, 0.0, 0.0)}, r"options\['blue'\].*shape"),
+        ({"blue": ("a", 0.0, 0.0), "red": (0.0, 0.0, 0.0)}, r"options\['blue'\]"),
+        ({"blue": (0.5, 0.0, 0.0)}, r"give both"),
+        ({"blue": (0.1, 0.0, math.pi), "red": (0.0, 0.0, 0.0)}, r"firing state \(red and blue"),
+        ({"blue": (6.0, 0.0, 0.0), "red": (0.0, 0.0, 0.0)}, r"max_start_separation"),
+        ({"blue": (100.0, 0.0, 0.0), "red": (99.0, 0.0, 0.0)}, r"position_bound"),
+    ],
+)
 def test_bad_start_is_clear_and_changes_nothing(options, message):
     env = _fresh()
     before = _snapshot(env)
@@ -122,8 +126,9 @@ def test_stepping_after_the_end():
     np.testing.assert_array_equal(gym_env.state(), state)
 
 
-@pytest.mark.parametrize("action, exc", [(10, ValueError), (1.5, TypeError), ("a", TypeError),
-                                         (None, TypeError)])
+@pytest.mark.parametrize(
+    "action, exc", [(10, ValueError), (1.5, TypeError), ("a", TypeError), (None, TypeError)]
+)
 def test_gymnasium_bad_action(action, exc):
     env = GreedyShooterEnv()
     env.reset(seed=0, options=START)
@@ -157,13 +162,16 @@ from gs_marl.policies.base import ActionError, PerObservationPolicy  # noqa: E40
 from gs_marl.rollout import check_blue_actions, check_red_actions, play  # noqa: E402
 
 
-@pytest.mark.parametrize("actions, message", [
-    (np.array([7.0, 2.0]), r"dtype float64 \(game 0: 7\.0\)"),
-    (np.array([7.0, 2.5]), r"game 1: 2\.5"),
-    (np.array([7.0, math.nan]), r"game 1: nan"),
-    (np.array([True, False]), r"dtype bool"),
-    (np.array([3, 10]), r"out of range 0\.\.9: 10"),
-])
+@pytest.mark.parametrize(
+    "actions, message",
+    [
+        (np.array([7.0, 2.0]), r"dtype float64 \(game 0: 7\.0\)"),
+        (np.array([7.0, 2.5]), r"game 1: 2\.5"),
+        (np.array([7.0, math.nan]), r"game 1: nan"),
+        (np.array([True, False]), r"dtype bool"),
+        (np.array([3, 10]), r"out of range 0\.\.9: 10"),
+    ],
+)
 def test_blue_actions_are_never_cast(actions, message):
     with pytest.raises(ActionError, match=message) as caught:
         check_blue_actions(actions, 2)
@@ -183,8 +191,7 @@ def test_per_observation_blue_accepts_integers():
     assert policy.act(np.zeros((2, 3))).tolist() == [3, 3]
 
 
-@pytest.mark.parametrize("value, message", [(math.nan, "not a finite"), (True, "bool"),
-                                            ("left", "str")])
+@pytest.mark.parametrize("value, message", [(math.nan, "not a finite"), (True, "bool"), ("left", "str")])
 def test_per_observation_red_is_strict(value, message):
     with pytest.raises(ActionError, match=message):
         PerObservationPolicy(lambda obs: value, "red").act(np.zeros((1, 3)))

@@ -21,8 +21,10 @@ from gs_marl.scoring.tracks import csv_track, get_track
 
 ISOLATED = isolation.abi() > 0
 needs_landlock = pytest.mark.skipif(not ISOLATED, reason="Landlock is not available here")
-BOARD_FILES = {"results.csv": "submission,track,case\nsomeone,canonical,1\n",
-               "README.md": "# board\n\n| rank | submission |\n|---|---|\n| 1 | someone |\n"}
+BOARD_FILES = {
+    "results.csv": "submission,track,case\nsomeone,canonical,1\n",
+    "README.md": "# board\n\n| rank | submission |\n|---|---|\n| 1 | someone |\n",
+}
 
 HEADER = """
 import os, socket, subprocess, time
@@ -144,31 +146,44 @@ def world(tmp_path):
     suite = suites.canonical()
     track = csv_track(suites.save_csv(suite[suite["case"].isin([1, 25, 41])], tmp_path / "three.csv"))
     listener = Listener()
-    yield {"repo": repo, "board": board, "secret": secret, "marker": tmp_path / "marker",
-           "listener": listener, "track": track}
+    yield {
+        "repo": repo,
+        "board": board,
+        "secret": secret,
+        "marker": tmp_path / "marker",
+        "listener": listener,
+        "track": track,
+    }
     listener.close()
 
 
 def submission(world, kind: str) -> Path:
     folder = world["repo"] / kind
     folder.mkdir()
-    code = HEADER.format(board=str(world["board"]), secret=str(world["secret"]),
-                         marker=str(world["marker"]), port=world["listener"].port)
+    code = HEADER.format(
+        board=str(world["board"]),
+        secret=str(world["secret"]),
+        marker=str(world["marker"]),
+        port=world["listener"].port,
+    )
     (folder / "policy.py").write_text(textwrap.dedent(code) + textwrap.dedent(HOSTILE[kind]))
     (folder / "submission.toml").write_text(
-        f'name = "{kind}"\nauthors = ["Mallory"]\nentry_point = "policy.py:policy"\n')
+        f'name = "{kind}"\nauthors = ["Mallory"]\nentry_point = "policy.py:policy"\n'
+    )
     return folder
 
 
 def board_bytes(world) -> dict:
-    return {p.name: p.read_bytes() for p in sorted(world["board"].iterdir()) if p.is_file()
-            and not p.name.startswith(".")}
+    return {
+        p.name: p.read_bytes()
+        for p in sorted(world["board"].iterdir())
+        if p.is_file() and not p.name.startswith(".")
+    }
 
 
 def score(world, kind: str, isolation: str = "auto"):
     folder = submission(world, kind)
-    return sandbox.run(str(folder), [world["track"]], Limits(), isolation=isolation,
-                       board_dir=world["board"])
+    return sandbox.run(str(folder), [world["track"]], Limits(), isolation=isolation, board_dir=world["board"])
 
 
 def expected_board() -> dict:
@@ -271,9 +286,11 @@ def test_sandbox_leaves_a_good_score_unchanged():
 def test_nondeterminism_across_processes_is_invalid(tmp_path):
     path = tmp_path / "hashy.py"
     # the same within one process, different under another PYTHONHASHSEED
-    path.write_text("import numpy as np\n"
-                    "ACTION = sorted(range(10), key=lambda a: hash(f'gs-marl {a}'))[0]\n"
-                    "def policy(obs):\n    return ACTION\n")
+    path.write_text(
+        "import numpy as np\n"
+        "ACTION = sorted(range(10), key=lambda a: hash(f'gs-marl {a}'))[0]\n"
+        "def policy(obs):\n    return ACTION\n"
+    )
     r = sandbox.run(str(path), [get_track("canonical")])
     assert (r.verdict.status, r.verdict.check) == (INVALID, "determinism")
     assert "across processes" in r.verdict.message and r.verdict.case == 1
@@ -321,14 +338,29 @@ def test_submit_names_bare_files_and_never_records_outside_paths(tmp_path, monke
     (outside / "mine" / "policy.py").write_text("def policy(obs):\n    return 7\n")
     (outside / "mine" / "submission.toml").write_text(
         'name = "mine"\nauthors = ["A. Person"]\nentry_point = "policy.py:policy"\n'
-        'description = "flies straight, fast"\n')
+        'description = "flies straight, fast"\n'
+    )
     bare = outside / "bare.py"
     bare.write_text("def policy(obs):\n    return 2\n")
     monkeypatch.chdir(tmp_path)  # works from any directory
     assert main(["submit", str(bare), "--board", str(board_dir), *FAST]) == 2
     assert "give --name and --authors" in capsys.readouterr().err
-    assert main(["submit", str(bare), "--name", "straight", "--authors", "B. One, C. Two",
-                 "--board", str(board_dir), *FAST]) == 0
+    assert (
+        main(
+            [
+                "submit",
+                str(bare),
+                "--name",
+                "straight",
+                "--authors",
+                "B. One, C. Two",
+                "--board",
+                str(board_dir),
+                *FAST,
+            ]
+        )
+        == 0
+    )
     assert main(["submit", str(outside / "mine"), "--board", str(board_dir), *FAST]) == 0
     readme = (board_dir / "README.md").read_text()
     assert "| straight |  | B. One, C. Two |" in readme
@@ -350,8 +382,11 @@ def test_evaluate_json_into_a_closed_pipe_ends_quietly(tmp_path):
     import sys
 
     done = subprocess.run(
-        f"{sys.executable} -m gs_marl.cli evaluate baselines/pure_pursuit --json --no-sandbox "
-        "| head -c 20", shell=True, capture_output=True, text=True,
-        cwd=Path(__file__).resolve().parents[1])
+        f"{sys.executable} -m gs_marl.cli evaluate baselines/pure_pursuit --json --no-sandbox | head -c 20",
+        shell=True,
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
     assert done.stdout.startswith("{") and "Traceback" not in done.stderr
     assert "BrokenPipe" not in done.stderr

@@ -228,9 +228,16 @@ def callables(env, tmp_path_factory):
     return path, env[1]
 
 
-@pytest.mark.parametrize("name, value", [("rounds_down", "2.7"), ("rounds_up", "9.99"),
-                                         ("whole_float", "7.0"), ("not_a_number", "nan"),
-                                         ("boolean", "True")])
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("rounds_down", "2.7"),
+        ("rounds_up", "9.99"),
+        ("whole_float", "7.0"),
+        ("not_a_number", "nan"),
+        ("boolean", "True"),
+    ],
+)
 def test_plain_callable_returns_are_never_cast(callables, name, value):
     path, track = callables
     v = sandbox.check_and_score(f"{path}:{name}", [track], Limits()).verdict
@@ -255,17 +262,21 @@ def test_plain_callable_strict_in_the_child_too(callables):
 
 def test_fractional_float_array_names_its_case(env, tmp_path):
     path = tmp_path / "frac.py"
-    path.write_text("import numpy as np\nclass P:\n    def act(self, obs):\n"
-                    "        a = np.full(len(obs), 7.0)\n        a[1] = 2.5\n        return a\n"
-                    "policy = P()\n")
+    path.write_text(
+        "import numpy as np\nclass P:\n    def act(self, obs):\n"
+        "        a = np.full(len(obs), 7.0)\n        a[1] = 2.5\n        return a\n"
+        "policy = P()\n"
+    )
     v = sandbox.check_and_score(str(path), [env[1]], Limits()).verdict
     assert (v.status, v.case) == (INVALID, 25) and "first value 2.5" in v.message
 
 
 def test_verdict_json_round_trip():
-    result = sandbox.SandboxResult(sandbox.Verdict(INVALID, "x", "canonical", 3, 4, check="actions",
-                                                   protection="detected only"),
-                                   hashes={"canonical": ["ab"]}, actions={"canonical": ["77"]})
+    result = sandbox.SandboxResult(
+        sandbox.Verdict(INVALID, "x", "canonical", 3, 4, check="actions", protection="detected only"),
+        hashes={"canonical": ["ab"]},
+        actions={"canonical": ["77"]},
+    )
     back = sandbox.result_from_json(sandbox.result_to_json(result))
     assert back.verdict == result.verdict and back.hashes == result.hashes
 
@@ -285,7 +296,10 @@ def test_reported_rows_are_checked_by_replay(env):
 def test_replay_check_passes_on_every_kind_of_track():
     from gs_marl.scoring.tracks import board_tracks
 
-    tracks = [t for name, t in board_tracks().items()
-              if name in ("lead-pursuit", "held-out@noisy", "held-out@red-discrete")]
+    tracks = [
+        t
+        for name, t in board_tracks().items()
+        if name in ("lead-pursuit", "held-out@noisy", "held-out@red-discrete")
+    ]
     r = sandbox.run("baselines/pure_pursuit", tracks)
     assert r.verdict.ok, r.verdict

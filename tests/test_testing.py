@@ -14,8 +14,7 @@ pytest_plugins = ["pytester"]
 def test_check_policy_is_the_submit_validation(tmp_path):
     assert check_policy("baselines/pure_pursuit", tracks=["canonical"]).ok
     bad = tmp_path / "bad.py"
-    bad.write_text("import numpy as np\n"
-                   "def policy(obs):\n    return np.nan\n")
+    bad.write_text("import numpy as np\ndef policy(obs):\n    return np.nan\n")
     verdict = check_policy(str(bad), tracks=["canonical"], sandboxed=False)
     assert verdict.status == "INVALID" and verdict.case == 1
     with pytest.raises(AssertionError, match="would be rejected: INVALID"):
@@ -25,23 +24,28 @@ def test_check_policy_is_the_submit_validation(tmp_path):
 def test_check_env_on_a_custom_configuration():
     cfg = make_config("paper", red_speed=0.12, max_steps=30, reward_scheme="zero_sum")
     passed = check_env(cfg, num_cycles=60)
-    assert passed == ["pettingzoo.parallel_api_test", "pettingzoo.api_test",
-                      "gymnasium.check_env", "vector env round"]
+    assert passed == [
+        "pettingzoo.parallel_api_test",
+        "pettingzoo.api_test",
+        "gymnasium.check_env",
+        "vector env round",
+    ]
     assert check_env({"targeting_range": 0.3}, num_cycles=20, max_steps=10)
 
 
 def test_pytest_plugin_option_and_fixtures(pytester):
-    pytester.makepyfile(test_mine=textwrap.dedent("""
+    pytester.makepyfile(
+        test_mine=textwrap.dedent("""
         def test_loaded(gs_policy, gs_policy_spec):
             assert gs_policy_spec.endswith("pure_pursuit")
             assert gs_policy.act([[0.5, 0.0, 0.0]]).shape == (1,)
 
         def test_valid(gs_policy_valid):
             assert gs_policy_valid.ok
-    """))
+    """)
+    )
     spec = str(Path(__file__).resolve().parents[1] / "baselines" / "pure_pursuit")
-    result = pytester.runpytest("--gs-policy", spec, "--gs-tracks", "canonical",
-                                "-p", "no:cacheprovider")
+    result = pytester.runpytest("--gs-policy", spec, "--gs-tracks", "canonical", "-p", "no:cacheprovider")
     result.assert_outcomes(passed=2 + 4)  # the user's two tests and the acceptance checks
     skipped = pytester.runpytest("-p", "no:cacheprovider")
     skipped.assert_outcomes(skipped=2)
@@ -51,22 +55,32 @@ def test_pytest_plugin_runs_the_acceptance_checks_itself(pytester):
     """No test file: `pytest --gs-policy SPEC` collects the checks, named, and fails with
     the verdict (it used to collect nothing and exit 5)."""
     spec = str(Path(__file__).resolve().parents[1] / "baselines" / "pure_pursuit")
-    good = pytester.runpytest("--gs-policy", spec, "--gs-tracks", "canonical,paper", "-v",
-                              "-p", "no:cacheprovider")
+    good = pytester.runpytest(
+        "--gs-policy", spec, "--gs-tracks", "canonical,paper", "-v", "-p", "no:cacheprovider"
+    )
     good.assert_outcomes(passed=7)
-    good.stdout.fnmatch_lines(["*::load PASSED*", "*::play?canonical? PASSED*",
-                               "*::actions?paper? PASSED*", "*::determinism?paper? PASSED*"])
+    good.stdout.fnmatch_lines(
+        [
+            "*::load PASSED*",
+            "*::play?canonical? PASSED*",
+            "*::actions?paper? PASSED*",
+            "*::determinism?paper? PASSED*",
+        ]
+    )
     bad = pytester.path / "rounds.py"
     bad.write_text("def policy(obs):\n    return 2.7\n")
-    rejected = pytester.runpytest("--gs-policy", str(bad), "--gs-tracks", "canonical",
-                                  "-p", "no:cacheprovider")
+    rejected = pytester.runpytest(
+        "--gs-policy", str(bad), "--gs-tracks", "canonical", "-p", "no:cacheprovider"
+    )
     rejected.assert_outcomes(passed=2, failed=1, skipped=1)
-    rejected.stdout.fnmatch_lines(["*would be rejected: INVALID (track canonical, case 1, "
-                                   "step 1)*returned 2.7 (float)*"])
+    rejected.stdout.fnmatch_lines(
+        ["*would be rejected: INVALID (track canonical, case 1, step 1)*returned 2.7 (float)*"]
+    )
     assert rejected.ret == 1
     broken = pytester.path / "broken.py"
     broken.write_text("raise ImportError('no such weights')\n")
-    failed = pytester.runpytest("--gs-policy", str(broken), "--gs-tracks", "canonical",
-                                "-p", "no:cacheprovider")
+    failed = pytester.runpytest(
+        "--gs-policy", str(broken), "--gs-tracks", "canonical", "-p", "no:cacheprovider"
+    )
     failed.assert_outcomes(failed=1, skipped=3)
     failed.stdout.fnmatch_lines(["*does not load: ERROR*no such weights*"])

@@ -55,8 +55,11 @@ def blue_action(value: Any, game: int | None = None) -> int:
     even ``7.0``, a bool, NaN or anything else is an :class:`ActionError`; nothing is cast."""
     v = _scalar(value)
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
-        raise ActionError(f"returned {value!r} ({type(value).__name__}); blue's actions must be "
-                          "integers in 0..9", game, value)
+        raise ActionError(
+            f"returned {value!r} ({type(value).__name__}); blue's actions must be integers in 0..9",
+            game,
+            value,
+        )
     if not 0 <= int(v) <= 9:
         raise ActionError(f"returned action {int(v)!r}, outside 0..9", game, value)
     return int(v)
@@ -69,8 +72,12 @@ def red_action(value: Any, game: int | None = None) -> int | float:
     :func:`gs_marl.rollout.check_red_actions`."""
     v = _scalar(value)
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ActionError(f"returned {value!r} ({type(value).__name__}); red's actions must be "
-                          "real turns or integer indices", game, value)
+        raise ActionError(
+            f"returned {value!r} ({type(value).__name__}); red's actions must be "
+            "real turns or integer indices",
+            game,
+            value,
+        )
     if isinstance(v, (float, np.floating)) and not np.isfinite(v):
         raise ActionError(f"returned {float(v)!r}, not a finite action", game, value)
     return v.item() if isinstance(v, np.generic) else v

@@ -169,8 +169,11 @@ class GuardedPolicy:
         if elapsed > self.limits.call_s:
             self._fault(TIMEOUT, f"act() took {elapsed:.3g} s (limit {self.limits.call_s:g} s per call)")
         if self.act_seconds > self.limits.episode_s:
-            self._fault(TIMEOUT, f"act() took {self.act_seconds:.3g} s over one play of the suite "
-                                 f"(limit {self.limits.episode_s:g} s per episode)")
+            self._fault(
+                TIMEOUT,
+                f"act() took {self.act_seconds:.3g} s over one play of the suite "
+                f"(limit {self.limits.episode_s:g} s per episode)",
+            )
         return self._check(out, obs.shape[0])
 
     def _call(self, fn: Callable[[], Any], what: str) -> Any:
@@ -183,8 +186,12 @@ class GuardedPolicy:
         except ActionError as exc:
             self._fault(INVALID, f"{what}: {exc}", exc.game, check="actions")
         except MemoryError as exc:
-            self._fault(ERROR, f"{what} ran out of memory (limit {self.limits.memory_mb:g} MiB "
-                               f"above the sandbox's start): {exc}", check="memory")
+            self._fault(
+                ERROR,
+                f"{what} ran out of memory (limit {self.limits.memory_mb:g} MiB "
+                f"above the sandbox's start): {exc}",
+                check="memory",
+            )
         except (Exception, SystemExit) as exc:
             self._fault(ERROR, f"{what} raised {type(exc).__name__}: {exc}")
         finally:
@@ -194,31 +201,37 @@ class GuardedPolicy:
         try:
             a = np.asarray(out)
         except Exception as exc:
-            self._fault(INVALID, f"act() returned {type(out).__name__}, not an array: {exc}",
-                        check="actions")
+            self._fault(INVALID, f"act() returned {type(out).__name__}, not an array: {exc}", check="actions")
         if a.shape != (n,):
-            self._fault(INVALID, f"act() returned shape {a.shape}, expected ({n},) for {n} "
-                                 "observations", check="actions")
+            self._fault(
+                INVALID,
+                f"act() returned shape {a.shape}, expected ({n},) for {n} observations",
+                check="actions",
+            )
         if a.dtype.kind == "f":
             nan = np.flatnonzero(~np.isfinite(a))
             if nan.size:
                 i = int(nan[0])
-                self._fault(INVALID, f"act() returned {a[i].item()!r}, not a finite action", i,
-                            check="actions")
+                self._fault(
+                    INVALID, f"act() returned {a[i].item()!r}, not a finite action", i, check="actions"
+                )
         if a.dtype.kind not in "iu":
             first = 0
             if a.dtype.kind == "f":
                 fractional = np.flatnonzero(a != np.round(a))
                 first = int(fractional[0]) if fractional.size else 0
             value = a[first].item() if a.size else None
-            self._fault(INVALID, f"act() returned dtype {a.dtype} (first value {value!r}); "
-                                 "blue's actions must be integers in 0..9", first if a.size else None,
-                        check="actions")
+            self._fault(
+                INVALID,
+                f"act() returned dtype {a.dtype} (first value {value!r}); "
+                "blue's actions must be integers in 0..9",
+                first if a.size else None,
+                check="actions",
+            )
         bad = np.flatnonzero((a < 0) | (a > 9))
         if bad.size:
             i = int(bad[0])
-            self._fault(INVALID, f"act() returned action {a[i].item()!r}, outside 0..9", i,
-                        check="actions")
+            self._fault(INVALID, f"act() returned action {a[i].item()!r}, outside 0..9", i, check="actions")
         return np.ascontiguousarray(a, dtype=np.int64)
 
     def _fault(self, status: str, message: str, game: int | None = None, check: str = ""):
@@ -264,24 +277,36 @@ def load_guarded(spec: str, limits: Limits):
     except SubmissionError as exc:
         return None, Verdict(ERROR, f"cannot load: {exc}" + _where(exc.__cause__), check="load")
     except (Exception, SystemExit) as exc:
-        return None, Verdict(ERROR, f"cannot load {spec}: {type(exc).__name__}: {exc}"
-                             + _where(exc), check="load")
+        return None, Verdict(
+            ERROR, f"cannot load {spec}: {type(exc).__name__}: {exc}" + _where(exc), check="load"
+        )
     finally:
         _disarm_alarm(previous)
 
 
-def play_tracks(sub, tracks: Sequence, limits: Limits, report: Callable[..., None] = lambda *a: None,
-                want_rows: bool = True, plays: int = 2,
-                suites_by_track: dict | None = None) -> SandboxResult:
+def play_tracks(
+    sub,
+    tracks: Sequence,
+    limits: Limits,
+    report: Callable[..., None] = lambda *a: None,
+    want_rows: bool = True,
+    plays: int = 2,
+    suites_by_track: dict | None = None,
+) -> SandboxResult:
     """Play each track ``plays`` times with the loaded submission ``sub`` (guarded); the
     plays must agree. The first play's hashes and actions are returned per track."""
     from gs_marl.scoring import evaluate
 
     meta = sub.metadata()
     if sub.side != "blue":
-        return SandboxResult(Verdict(INVALID, f"side {sub.side!r}: every track scores a blue "
-                                     "policy against a scripted red", check="actions"),
-                             submission=meta)
+        return SandboxResult(
+            Verdict(
+                INVALID,
+                f"side {sub.side!r}: every track scores a blue policy against a scripted red",
+                check="actions",
+            ),
+            submission=meta,
+        )
     frames, timings, hashes, actions = [], {}, {}, {}
     for track in tracks:
         try:
@@ -300,39 +325,63 @@ def play_tracks(sub, tracks: Sequence, limits: Limits, report: Callable[..., Non
                 if h1 != h2:
                     i = next(k for k in range(len(h1)) if h1[k] != h2[k])
                     step = _divergence(first, second, i)
-                    return SandboxResult(Verdict(
-                        INVALID, "nondeterministic: two plays of the suite in one process gave "
-                        f"different trajectories (first difference after step {step}); seed any "
-                        "randomness in reset()", track.name, int(cases[i]), step,
-                        check="determinism"), submission=meta)
+                    return SandboxResult(
+                        Verdict(
+                            INVALID,
+                            "nondeterministic: two plays of the suite in one process gave "
+                            f"different trajectories (first difference after step {step}); seed any "
+                            "randomness in reset()",
+                            track.name,
+                            int(cases[i]),
+                            step,
+                            check="determinism",
+                        ),
+                        submission=meta,
+                    )
             if want_rows:
                 frames.append(evaluate.rows(suite, first, track, meta, h1))
             hashes[track.name] = h1
-            actions[track.name] = [evaluate.encode_actions(first.blue_actions[: int(first.steps[i]), i])
-                                   for i in range(len(cases))]
+            actions[track.name] = [
+                evaluate.encode_actions(first.blue_actions[: int(first.steps[i]), i])
+                for i in range(len(cases))
+            ]
             timings[track.name] = tuple(act_times)
             report("done", track.name, len(cases))
         except PolicyFault as fault:
             return SandboxResult(fault.verdict, submission=meta)
         except ActionError as exc:  # a check of gs_marl.rollout.play (red's, or blue's)
             case = int(cases[exc.game]) if exc.game is not None else None
-            return SandboxResult(Verdict(INVALID, str(exc), track.name, case, check="actions"),
-                                 submission=meta)
+            return SandboxResult(
+                Verdict(INVALID, str(exc), track.name, case, check="actions"), submission=meta
+            )
         except MemoryError as exc:
-            return SandboxResult(Verdict(ERROR, f"out of memory: {exc}", track.name, check="memory"),
-                                 submission=meta)
+            return SandboxResult(
+                Verdict(ERROR, f"out of memory: {exc}", track.name, check="memory"), submission=meta
+            )
         except Exception as exc:
-            return SandboxResult(Verdict(ERROR, f"{type(exc).__name__}: {exc}" + _where(exc),
-                                         track.name, check="error"), submission=meta)
+            return SandboxResult(
+                Verdict(ERROR, f"{type(exc).__name__}: {exc}" + _where(exc), track.name, check="error"),
+                submission=meta,
+            )
     table = pd.concat(frames, ignore_index=True) if frames else None
-    return SandboxResult(Verdict(VALID, f"{len(tracks)} track(s) played {plays} times, identically"),
-                         rows=table, submission=meta, act_seconds=timings, hashes=hashes,
-                         actions=actions)
+    return SandboxResult(
+        Verdict(VALID, f"{len(tracks)} track(s) played {plays} times, identically"),
+        rows=table,
+        submission=meta,
+        act_seconds=timings,
+        hashes=hashes,
+        actions=actions,
+    )
 
 
-def check_and_score(spec: str, tracks: Sequence, limits: Limits,
-                    report: Callable[..., None] = lambda *a: None,
-                    want_rows: bool = True, board_dir: str | Path | None = None) -> SandboxResult:
+def check_and_score(
+    spec: str,
+    tracks: Sequence,
+    limits: Limits,
+    report: Callable[..., None] = lambda *a: None,
+    want_rows: bool = True,
+    board_dir: str | Path | None = None,
+) -> SandboxResult:
     """The whole validation in the current process (``--no-sandbox``): load, then play each
     track twice. The same checks as the sandbox's first child, but no isolation, no memory
     cap, no cross-process replay and no protection against a hang in native code; with
@@ -341,8 +390,9 @@ def check_and_score(spec: str, tracks: Sequence, limits: Limits,
     with BoardGuard(board_dir) as board:
         report("phase", "load", limits.load_s)
         sub, verdict = load_guarded(spec, limits)
-        result = (SandboxResult(verdict) if sub is None
-                  else play_tracks(sub, tracks, limits, report, want_rows))
+        result = (
+            SandboxResult(verdict) if sub is None else play_tracks(sub, tracks, limits, report, want_rows)
+        )
         board.judge(result)
     result.verdict.protection = "none" if board_dir is None else "detected only"
     result.seconds = time.perf_counter() - start
@@ -372,8 +422,9 @@ def _where(exc: BaseException | None) -> str:
 # --------------------------------------------------------------------------- the scoring task
 def score_task(sub, prepared: dict, limits: Limits, report: Callable[..., None]) -> SandboxResult:
     """The sandbox's scoring, as a :func:`run_contained` task."""
-    return play_tracks(sub, prepared["tracks"], limits, report, prepared["want_rows"],
-                       prepared["plays"], prepared["suites"])
+    return play_tracks(
+        sub, prepared["tracks"], limits, report, prepared["want_rows"], prepared["plays"], prepared["suites"]
+    )
 
 
 def _prepare_score(payload: dict) -> dict:
@@ -391,8 +442,7 @@ def _prepare_score(payload: dict) -> dict:
         loaded[track.name] = suite
         starts = suites_module.to_states(suite)
         play(starts, _Straight(), track.config(), red=track.red_policy(), rng=track.noise_seed)
-    return {"tracks": tracks, "suites": loaded, "want_rows": payload["want_rows"],
-            "plays": payload["plays"]}
+    return {"tracks": tracks, "suites": loaded, "want_rows": payload["want_rows"], "plays": payload["plays"]}
 
 
 score_task.prepare = _prepare_score  # type: ignore[attr-defined]
@@ -409,9 +459,20 @@ class _Straight:
 
 # --------------------------------------------------------------------------- the child
 #: Environment variables a child keeps (speed or locale only); everything else is dropped.
-KEPT_ENVIRONMENT = ("PATH", "LANG", "LC_ALL", "LC_CTYPE", "SYSTEMROOT", "PYTHONPATH",
-                    "OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "NUMBA_THREADING_LAYER",
-                    "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY")
+KEPT_ENVIRONMENT = (
+    "PATH",
+    "LANG",
+    "LC_ALL",
+    "LC_CTYPE",
+    "SYSTEMROOT",
+    "PYTHONPATH",
+    "OMP_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+    "NUMBA_THREADING_LAYER",
+    "MKL_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "OMP_WAIT_POLICY",
+)
 _PR_SET_CHILD_SUBREAPER = 36
 
 
@@ -429,8 +490,9 @@ def child_main() -> None:
     try:
         result = _contained_task(request, send)
     except BaseException as exc:  # the last line of defence: report, never hang the parent
-        result = SandboxResult(Verdict(ERROR, f"sandbox failure: {type(exc).__name__}: {exc}",
-                                       check="process"))
+        result = SandboxResult(
+            Verdict(ERROR, f"sandbox failure: {type(exc).__name__}: {exc}", check="process")
+        )
     send("result", result_to_json(result))
     channel.close()
     os._exit(0)  # no interpreter shutdown: atexit hooks and threads of the submission's
@@ -453,16 +515,21 @@ def _contained_task(request: dict, send: Callable[..., None]) -> SandboxResult:
         try:
             reads = submission_reads(request["spec"])
         except SubmissionError as exc:
-            return SandboxResult(Verdict(ERROR, f"cannot load: {exc}", check="load",
-                                         protection=protection))
+            return SandboxResult(Verdict(ERROR, f"cannot load: {exc}", check="load", protection=protection))
         version = isolation.abi()
         try:
             isolation.restrict(isolation.ruleset(reads, scratch), version)
             protection = isolation.describe(version)
         except OSError as exc:
             if request["isolate"] == "require":
-                return SandboxResult(Verdict(ERROR, f"isolation required but unavailable: {exc}",
-                                             check="isolation", protection=protection))
+                return SandboxResult(
+                    Verdict(
+                        ERROR,
+                        f"isolation required but unavailable: {exc}",
+                        check="isolation",
+                        protection=protection,
+                    )
+                )
     _cap_memory(limits.memory_mb)
     send("phase", "load", limits.load_s)
     try:
@@ -471,9 +538,15 @@ def _contained_task(request: dict, send: Callable[..., None]) -> SandboxResult:
     finally:
         leftover = _kill_descendants()
     if leftover and result.verdict.ok:
-        result = SandboxResult(Verdict(
-            INVALID, f"the submission started {leftover} process(es) that were still running "
-            "after its play (killed)", check="processes"), submission=result.submission)
+        result = SandboxResult(
+            Verdict(
+                INVALID,
+                f"the submission started {leftover} process(es) that were still running "
+                "after its play (killed)",
+                check="processes",
+            ),
+            submission=result.submission,
+        )
     result.verdict.protection = protection
     return result
 
@@ -554,26 +627,41 @@ def result_to_json(result: SandboxResult) -> dict:
     rows = None
     if result.rows is not None:
         rows = {c: result.rows[c].tolist() for c in result.rows.columns}
-    return {"verdict": dataclasses.asdict(result.verdict), "rows": rows,
-            "submission": result.submission, "seconds": result.seconds,
-            "act_seconds": {k: list(v) for k, v in result.act_seconds.items()},
-            "hashes": result.hashes, "actions": result.actions, "value": result.value}
+    return {
+        "verdict": dataclasses.asdict(result.verdict),
+        "rows": rows,
+        "submission": result.submission,
+        "seconds": result.seconds,
+        "act_seconds": {k: list(v) for k, v in result.act_seconds.items()},
+        "hashes": result.hashes,
+        "actions": result.actions,
+        "value": result.value,
+    }
 
 
 def result_from_json(data: dict) -> SandboxResult:
     """A child's report, read as plain data (a compromised child can lie, never run code
     here). Fields of the wrong type make the report a process ERROR."""
-    verdict = Verdict(**{k: data["verdict"].get(k) for k in
-                         ("status", "message", "track", "case", "step", "check", "protection")
-                         if k in data["verdict"]})
+    verdict = Verdict(
+        **{
+            k: data["verdict"].get(k)
+            for k in ("status", "message", "track", "case", "step", "check", "protection")
+            if k in data["verdict"]
+        }
+    )
     if verdict.status not in (VALID, INVALID, ERROR, TIMEOUT):
         raise ValueError(f"unknown verdict {verdict.status!r}")
     rows = pd.DataFrame(data["rows"]) if data.get("rows") is not None else None
-    return SandboxResult(verdict, rows=rows, submission=data.get("submission"),
-                         seconds=float(data.get("seconds") or 0.0),
-                         act_seconds={k: tuple(v) for k, v in (data.get("act_seconds") or {}).items()},
-                         hashes=dict(data.get("hashes") or {}), actions=dict(data.get("actions") or {}),
-                         value=data.get("value"))
+    return SandboxResult(
+        verdict,
+        rows=rows,
+        submission=data.get("submission"),
+        seconds=float(data.get("seconds") or 0.0),
+        act_seconds={k: tuple(v) for k, v in (data.get("act_seconds") or {}).items()},
+        hashes=dict(data.get("hashes") or {}),
+        actions=dict(data.get("actions") or {}),
+        value=data.get("value"),
+    )
 
 
 # --------------------------------------------------------------------------- the board guard
@@ -617,8 +705,11 @@ class BoardGuard:
             return []
         now = self._files()
         digest = lambda b: hashlib.sha256(b).digest()  # noqa: E731
-        return sorted(k for k in set(now) | set(self.copy)
-                      if k not in now or k not in self.copy or digest(now[k]) != digest(self.copy[k]))
+        return sorted(
+            k
+            for k in set(now) | set(self.copy)
+            if k not in now or k not in self.copy or digest(now[k]) != digest(self.copy[k])
+        )
 
     def restore(self, names: Sequence[str]) -> None:
         from gs_marl.scoring import board
@@ -638,8 +729,9 @@ class BoardGuard:
         changed = self.changed()
         if changed:
             self.restore(changed)
-            result.verdict = Verdict(INVALID, "the submission modified the board: "
-                                     f"{', '.join(changed)} (restored)", check="board")
+            result.verdict = Verdict(
+                INVALID, f"the submission modified the board: {', '.join(changed)} (restored)", check="board"
+            )
             result.rows = None
         return result
 
@@ -654,9 +746,15 @@ def child_environment(scratch: str, hash_seed: int) -> dict[str, str]:
     ``HOME``/``TMPDIR``, and its own ``PYTHONHASHSEED``."""
     env = {k: os.environ[k] for k in KEPT_ENVIRONMENT if k in os.environ}
     env.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # spin-waiting threads collapse when shared
-    env.update(HOME=scratch, TMPDIR=scratch, PYTHONHASHSEED=str(hash_seed),
-               PYTHONDONTWRITEBYTECODE="1", PYTHONNOUSERSITE="1", MPLBACKEND="Agg",
-               XDG_CACHE_HOME=os.path.join(scratch, ".cache"))
+    env.update(
+        HOME=scratch,
+        TMPDIR=scratch,
+        PYTHONHASHSEED=str(hash_seed),
+        PYTHONDONTWRITEBYTECODE="1",
+        PYTHONNOUSERSITE="1",
+        MPLBACKEND="Agg",
+        XDG_CACHE_HOME=os.path.join(scratch, ".cache"),
+    )
     return env
 
 
@@ -666,9 +764,17 @@ def isolation_available() -> bool:
     return isolation.abi() > 0
 
 
-def run_contained(spec: str, task: str, payload: Any = None, limits: Limits = Limits(), *,
-                  isolation: str = "auto", hash_seed: int = HASH_SEEDS[0], progress: Callable[[tuple], None] | None = None,
-                  cancel: threading.Event | None = None) -> SandboxResult:
+def run_contained(
+    spec: str,
+    task: str,
+    payload: Any = None,
+    limits: Limits = Limits(),
+    *,
+    isolation: str = "auto",
+    hash_seed: int = HASH_SEEDS[0],
+    progress: Callable[[tuple], None] | None = None,
+    cancel: threading.Event | None = None,
+) -> SandboxResult:
     """Load ``spec`` in a contained child and run ``task`` on it: the one entry point for
     anything that runs a submission's code (scoring; self-play, exploit and sweep tools).
 
@@ -682,13 +788,22 @@ def run_contained(spec: str, task: str, payload: Any = None, limits: Limits = Li
     start = time.monotonic()
     scratch = tempfile.mkdtemp(prefix="gs-marl-sandbox-")
     absolute = _absolute(str(spec))
-    request = {"spec": absolute, "task": task, "payload": payload,
-               "limits": dataclasses.asdict(limits), "scratch": scratch,
-               "isolate": {"auto": True, "require": "require", "off": False}[isolation]}
+    request = {
+        "spec": absolute,
+        "task": task,
+        "payload": payload,
+        "limits": dataclasses.asdict(limits),
+        "scratch": scratch,
+        "isolate": {"auto": True, "require": "require", "off": False}[isolation],
+    }
     proc = subprocess.Popen(
         [sys.executable, "-c", "from gs_marl.scoring.sandbox import child_main; child_main()"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=scratch,
-        env=child_environment(scratch, hash_seed), start_new_session=True)
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        cwd=scratch,
+        env=child_environment(scratch, hash_seed),
+        start_new_session=True,
+    )
     messages: queue.Queue = queue.Queue()
 
     def read() -> None:
@@ -729,8 +844,9 @@ def _supervise(proc, messages: queue.Queue, limits: Limits, progress, cancel) ->
                 break
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                result = SandboxResult(Verdict(TIMEOUT, f"the sandbox stopped answering during "
-                                               f"{phase} (killed)", check="time"))
+                result = SandboxResult(
+                    Verdict(TIMEOUT, f"the sandbox stopped answering during {phase} (killed)", check="time")
+                )
                 break
             try:
                 line = messages.get(timeout=min(remaining, 0.25))
@@ -751,8 +867,11 @@ def _supervise(proc, messages: queue.Queue, limits: Limits, progress, cancel) ->
                 if progress is not None:
                     progress(tuple(msg))
             except (ValueError, TypeError, KeyError, IndexError) as exc:
-                result = SandboxResult(Verdict(ERROR, f"the sandbox sent an unreadable report "
-                                               f"during {phase}: {exc}", check="process"))
+                result = SandboxResult(
+                    Verdict(
+                        ERROR, f"the sandbox sent an unreadable report during {phase}: {exc}", check="process"
+                    )
+                )
     finally:
         if proc.poll() is None and result is not None and result.verdict.check not in ("time",):
             with contextlib.suppress(subprocess.TimeoutExpired):
@@ -777,9 +896,16 @@ def _absolute(spec: str) -> str:
     return spec
 
 
-def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool = True,
-        progress: Callable[[tuple], None] | None = None, *, isolation: str = "auto",
-        board_dir: str | Path | None = None) -> SandboxResult:
+def run(
+    spec: str,
+    tracks: Sequence,
+    limits: Limits = Limits(),
+    want_rows: bool = True,
+    progress: Callable[[tuple], None] | None = None,
+    *,
+    isolation: str = "auto",
+    board_dir: str | Path | None = None,
+) -> SandboxResult:
     """Validate (and score) ``spec`` on ``tracks`` in two contained children; never raises
     for the policy's faults. ``progress`` receives the first child's ``("phase", name,
     limit)`` and ``("done", track, n)`` messages. ``board_dir``: the board guarded during
@@ -791,8 +917,16 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
 
     def child(index: int, plays: int, rows: bool, report) -> None:
         payload = {"tracks": track_dicts, "want_rows": rows, "plays": plays}
-        outcome = run_contained(spec, f"{__name__}:score_task", payload, limits,
-                                isolation=isolation, hash_seed=HASH_SEEDS[index], progress=report, cancel=cancel)
+        outcome = run_contained(
+            spec,
+            f"{__name__}:score_task",
+            payload,
+            limits,
+            isolation=isolation,
+            hash_seed=HASH_SEEDS[index],
+            progress=report,
+            cancel=cancel,
+        )
         outcomes[index] = outcome
         if index == 0 and not outcome.verdict.ok:
             cancel.set()  # the replay is moot
@@ -806,11 +940,13 @@ def run(spec: str, tracks: Sequence, limits: Limits = Limits(), want_rows: bool 
         replay = outcomes[1]
         if result.verdict.ok and not replay.verdict.ok:
             result = replay
-            result.verdict.message = ("in the second process (PYTHONHASHSEED="
-                                      f"{HASH_SEEDS[1]}): {result.verdict.message}")
+            result.verdict.message = (
+                f"in the second process (PYTHONHASHSEED={HASH_SEEDS[1]}): {result.verdict.message}"
+            )
         elif result.verdict.ok:
-            result.verdict.message = (f"{len(tracks)} track(s) played twice in one process and "
-                                      "once in another, identically")
+            result.verdict.message = (
+                f"{len(tracks)} track(s) played twice in one process and once in another, identically"
+            )
             _compare_processes(result, replay, tracks)
         if result.verdict.ok and result.rows is not None:
             verify_by_replay(result, tracks)
@@ -858,14 +994,22 @@ def verify_by_replay(result: SandboxResult, tracks: Sequence) -> None:
             _, rollout = evaluate.play_track(_RecordedActions(list(mine["blue_actions"])), track, suite)
             hashes = evaluate.trajectory_hashes(rollout)
             outcomes = [evaluate.OUTCOME_NAMES[int(o)] for o in rollout.outcome]
-            bad = [k for k in range(len(hashes)) if hashes[k] != mine["trajectory_hash"].iloc[k]
-                   or outcomes[k] != mine["outcome"].iloc[k]
-                   or int(rollout.steps[k]) != int(mine["steps"].iloc[k])]
+            bad = [
+                k
+                for k in range(len(hashes))
+                if hashes[k] != mine["trajectory_hash"].iloc[k]
+                or outcomes[k] != mine["outcome"].iloc[k]
+                or int(rollout.steps[k]) != int(mine["steps"].iloc[k])
+            ]
             problem = f"case {int(suite['case'].iloc[bad[0]])} does not replay" if bad else ""
         if problem:
-            result.verdict = Verdict(INVALID, f"the sandbox's report does not check out: {problem} "
-                                     "from its recorded actions", track.name, check="report",
-                                     protection=result.verdict.protection)
+            result.verdict = Verdict(
+                INVALID,
+                f"the sandbox's report does not check out: {problem} from its recorded actions",
+                track.name,
+                check="report",
+                protection=result.verdict.protection,
+            )
             result.rows = None
             return
 
@@ -878,14 +1022,21 @@ def _compare_processes(first: SandboxResult, second: SandboxResult, tracks: Sequ
         cases = track.load_suite()["case"].to_numpy()
         i = next((k for k in range(min(len(h1 or []), len(h2 or []))) if h1[k] != h2[k]), 0)
         a1, a2 = first.actions[track.name][i], second.actions[track.name][i]
-        step = next((k + 1 for k in range(min(len(a1), len(a2))) if a1[k] != a2[k]),
-                    min(len(a1), len(a2)) + 1)
+        step = next(
+            (k + 1 for k in range(min(len(a1), len(a2))) if a1[k] != a2[k]), min(len(a1), len(a2)) + 1
+        )
         first.verdict = Verdict(
-            INVALID, "nondeterministic across processes: the plays under PYTHONHASHSEED="
+            INVALID,
+            "nondeterministic across processes: the plays under PYTHONHASHSEED="
             f"{HASH_SEEDS[0]} and {HASH_SEEDS[1]} differ (first different action at step "
             f"{step}); do not depend on string hashing, set iteration order, the process or "
-            "the clock", track.name, int(cases[i]), step, check="determinism",
-            protection=first.verdict.protection)
+            "the clock",
+            track.name,
+            int(cases[i]),
+            step,
+            check="determinism",
+            protection=first.verdict.protection,
+        )
         first.rows = None
         return
 
