@@ -820,8 +820,7 @@ def run_contained(
         pass
     result = _supervise(proc, messages, limits, progress, cancel)
     reader.join(5.0)
-    with contextlib.suppress(OSError):
-        os.killpg(proc.pid, signal.SIGKILL)  # whatever of its group is left
+    _kill_group(proc.pid)  # whatever of its group is left
     shutil.rmtree(scratch, ignore_errors=True)
     if absolute != str(spec):
         result.verdict.message = result.verdict.message.replace(absolute, str(spec))
@@ -877,11 +876,17 @@ def _supervise(proc, messages: queue.Queue, limits: Limits, progress, cancel) ->
             with contextlib.suppress(subprocess.TimeoutExpired):
                 proc.wait(10.0)  # it has answered: let it exit
         if proc.poll() is None:
-            with contextlib.suppress(OSError):
-                os.killpg(proc.pid, signal.SIGKILL)
+            _kill_group(proc.pid)
             proc.kill()
             proc.wait(5.0)
     return result
+
+
+def _kill_group(pgid: int) -> None:
+    """SIGKILL the child's process group (it leads a session of its own), where POSIX."""
+    if hasattr(os, "killpg"):
+        with contextlib.suppress(OSError):
+            os.killpg(pgid, signal.SIGKILL)
 
 
 def _absolute(spec: str) -> str:
