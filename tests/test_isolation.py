@@ -390,3 +390,21 @@ def test_evaluate_json_into_a_closed_pipe_ends_quietly(tmp_path):
     )
     assert done.stdout.startswith("{") and "Traceback" not in done.stderr
     assert "BrokenPipe" not in done.stderr
+
+
+def test_run_contained_runs_any_task_on_a_loaded_spec():
+    """The one entry point other tools (self-play, exploit, sweeps) load policies through."""
+    r = sandbox.run_contained("baselines/pure_pursuit", "gs_marl.testing:load_task")
+    assert r.verdict.ok and r.submission["name"] == "pure_pursuit"
+    assert r.verdict.protection == isolation.describe()
+    off = sandbox.run_contained("baselines/pure_pursuit", "gs_marl.testing:load_task", isolation="off")
+    assert off.verdict.ok and off.verdict.protection == "detected only"
+
+
+def test_require_isolation_on_the_command_line(monkeypatch, capsys):
+    from gs_marl.cli import main
+
+    monkeypatch.setattr(sandbox, "isolation_available", lambda: False)
+    assert main(["evaluate", "baselines/pure_pursuit", "--require-isolation"]) == 2
+    assert "refusing to score" in capsys.readouterr().err
+    assert main(["evaluate", "baselines/pure_pursuit", "--require-isolation", "--no-sandbox"]) == 2
