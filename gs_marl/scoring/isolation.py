@@ -114,7 +114,7 @@ def abi() -> int:
         return 0
     try:
         version = _libc().syscall(
-            _CREATE_RULESET, None, ctypes.c_size_t(0), ctypes.c_uint32(_CREATE_RULESET_VERSION)
+            _long(_CREATE_RULESET), None, ctypes.c_size_t(0), ctypes.c_uint32(_CREATE_RULESET_VERSION)
         )
     except (OSError, AttributeError):
         return 0
@@ -168,7 +168,7 @@ def restrict(rules: Iterable[Rule], version: int | None = None) -> int:
         scoped=(SCOPE_ABSTRACT_UNIX_SOCKET | SCOPE_SIGNAL) if version >= 6 else 0,
     )
     size = 8 if version < 4 else (16 if version < 6 else 24)
-    fd = libc.syscall(_CREATE_RULESET, ctypes.byref(attr), ctypes.c_size_t(size), ctypes.c_uint32(0))
+    fd = libc.syscall(_long(_CREATE_RULESET), ctypes.byref(attr), ctypes.c_size_t(size), ctypes.c_uint32(0))
     if fd < 0:
         raise _error("landlock_create_ruleset")
     try:
@@ -181,17 +181,31 @@ def restrict(rules: Iterable[Rule], version: int | None = None) -> int:
                 if not os.path.isdir(rule.path):
                     allowed &= _FILE_RIGHTS
                 beneath = _PathBeneathAttr(allowed_access=allowed, parent_fd=target)
-                if libc.syscall(_ADD_RULE, fd, _RULE_PATH_BENEATH, ctypes.byref(beneath), 0) != 0:
+                if (
+                    libc.syscall(
+                        _long(_ADD_RULE),
+                        _long(fd),
+                        _long(_RULE_PATH_BENEATH),
+                        ctypes.byref(beneath),
+                        _long(0),
+                    )
+                    != 0
+                ):
                     raise _error(f"landlock_add_rule({rule})")
             finally:
                 os.close(target)
-        if libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0) != 0:
+        if libc.prctl(_long(_PR_SET_NO_NEW_PRIVS), *map(_long, (1, 0, 0, 0))) != 0:
             raise _error("prctl(PR_SET_NO_NEW_PRIVS)")
-        if libc.syscall(_RESTRICT_SELF, fd, 0) != 0:
+        if libc.syscall(_long(_RESTRICT_SELF), _long(fd), _long(0)) != 0:
             raise _error("landlock_restrict_self")
     finally:
         os.close(fd)
     return version
+
+
+def _long(value: int) -> ctypes.c_long:
+    """A syscall argument as a full register (``syscall`` is variadic: a bare int is 32 bits)."""
+    return ctypes.c_long(value)
 
 
 def _error(what: str) -> OSError:
