@@ -108,6 +108,7 @@ class AcceptanceItem(pytest.Item):
         return self.path, None, self.name
 
 
+@pytest.hookimpl(tryfirst=True)  # before -k/-m deselection, so those select checks too
 def pytest_collection_modifyitems(session, config, items) -> None:
     spec = config.getoption("--gs-policy")
     if not spec:
