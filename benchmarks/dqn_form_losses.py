@@ -40,9 +40,13 @@ def form_starts(d_min: float, d_max: float, step: float, config) -> tuple[pd.Dat
     states = suites.to_states(suite)
     blue_fires, red_fires = kernel.can_fire(states, config)
     keep = ~(blue_fires | red_fires)
-    frame = pd.DataFrame({"red_heading_pi": np.rint(suite.red_heading / math.pi).astype(int),
-                          "blue_heading_k": np.rint(suite.blue_heading / (math.pi / 4)).astype(int),
-                          "d": suite.blue_x})
+    frame = pd.DataFrame(
+        {
+            "red_heading_pi": np.rint(suite.red_heading / math.pi).astype(int),
+            "blue_heading_k": np.rint(suite.blue_heading / (math.pi / 4)).astype(int),
+            "d": suite.blue_x,
+        }
+    )
     return frame[keep].reset_index(drop=True), states[keep]
 
 
@@ -64,8 +68,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, help="also write the table here (CSV)")
     args = parser.parse_args(argv)
     if not (0 < args.step and args.d_min <= args.d_max):
-        parser.error(f"need step > 0 and d-min <= d-max, got step={args.step}, "
-                     f"d-min={args.d_min}, d-max={args.d_max}")
+        parser.error(
+            f"need step > 0 and d-min <= d-max, got step={args.step}, d-min={args.d_min}, d-max={args.d_max}"
+        )
     config = make_config(args.preset)
     frame, states = form_starts(args.d_min, args.d_max, args.step, config)
     rows = []
@@ -73,9 +78,15 @@ def main(argv=None) -> int:
         policy = dqn.GreedyPolicy(dqn.load_q_network(path))
         out = rollout.play(states, policy, config)
         win = out.outcome == kernel.Outcome.BLUE_WIN
-        rows.append({"checkpoint": path, "starts": len(states), "lost": int((~win).sum()),
-                     "mean_steps": float(out.steps[win].mean()),
-                     "losing_spans": losing_spans(frame, ~win)})
+        rows.append(
+            {
+                "checkpoint": path,
+                "starts": len(states),
+                "lost": int((~win).sum()),
+                "mean_steps": float(out.steps[win].mean()),
+                "losing_spans": losing_spans(frame, ~win),
+            }
+        )
     table = pd.DataFrame(rows)
     with pd.option_context("display.max_colwidth", None, "display.width", 250):
         print(table.to_string(index=False))

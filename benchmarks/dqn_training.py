@@ -76,8 +76,11 @@ def milestones(log: pd.DataFrame) -> dict:
         later = log[log["steps"] >= f12["steps"]]
         lost = later.loc[later["test_wins"] < 80, "test_lost"].astype(str)
         counts = lost.value_counts(sort=False)
-        out.update(later=len(later), later_80=int((later["test_wins"] == 80).sum()),
-                   dips=" | ".join(c if n == 1 else f"{c} (x{n})" for c, n in counts.items()))
+        out.update(
+            later=len(later),
+            later_80=int((later["test_wins"] == 80).sum()),
+            dips=" | ".join(c if n == 1 else f"{c} (x{n})" for c, n in counts.items()),
+        )
     return out
 
 
@@ -85,8 +88,11 @@ def recipe_label(args: dict) -> str:
     """The fields of a run's ``args.json`` that differ from ``dqn.Args()``, the seed left out;
     fields the run predates (absent from its ``args.json``) are named after ``predates``."""
     base = dataclasses.asdict(dqn.Args())
-    diff = [f"{k}={v}" for k, v in args.items()
-            if k != "seed" and k in base and v != (list(base[k]) if isinstance(base[k], tuple) else base[k])]
+    diff = [
+        f"{k}={v}"
+        for k, v in args.items()
+        if k != "seed" and k in base and v != (list(base[k]) if isinstance(base[k], tuple) else base[k])
+    ]
     missing = [k for k in base if k not in args]
     if missing:
         diff.append("predates " + ",".join(missing))
@@ -98,21 +104,38 @@ def summarise_logs(dirs) -> tuple[pd.DataFrame, pd.DataFrame]:
     runs = []
     for d in map(Path, dirs):
         if not (d / "log.csv").is_file() or not (d / "args.json").is_file():
-            raise FileNotFoundError(f"--logs: {d} has no log.csv and args.json (a finished gs-marl train dqn run)")
+            raise FileNotFoundError(
+                f"--logs: {d} has no log.csv and args.json (a finished gs-marl train dqn run)"
+            )
         args = json.loads((d / "args.json").read_text())
         m = milestones(pd.read_csv(d / "log.csv", dtype={"test_lost": str}))
-        runs.append({"run": str(d), "recipe": recipe_label(args), "seed": args["seed"],
-                     "steps_to_80": m["f80"]["steps"] if m["f80"] is not None else math.nan,
-                     "steps_to_80_at12": m["f12"]["steps"] if m["f12"] is not None else math.nan,
-                     "held": f"{m['later_80']}/{m['later']}" if m["f12"] is not None else "-",
-                     "held_all": m["f12"] is not None and m["later_80"] == m["later"],
-                     "later": m["later"], "below_80": m["later"] - m["later_80"],
-                     "cases_lost_after_12": m["dips"] or "-"})
+        runs.append(
+            {
+                "run": str(d),
+                "recipe": recipe_label(args),
+                "seed": args["seed"],
+                "steps_to_80": m["f80"]["steps"] if m["f80"] is not None else math.nan,
+                "steps_to_80_at12": m["f12"]["steps"] if m["f12"] is not None else math.nan,
+                "held": f"{m['later_80']}/{m['later']}" if m["f12"] is not None else "-",
+                "held_all": m["f12"] is not None and m["later_80"] == m["later"],
+                "later": m["later"],
+                "below_80": m["later"] - m["later_80"],
+                "cases_lost_after_12": m["dips"] or "-",
+            }
+        )
     runs = pd.DataFrame(runs)
-    recipes = runs.groupby("recipe", sort=False).agg(
-        seeds=("seed", "size"), seeds_held=("held_all", "sum"),
-        median_steps_to_80=("steps_to_80", "median"), median_steps_to_80_at12=("steps_to_80_at12", "median"),
-        later=("later", "sum"), below_80=("below_80", "sum")).reset_index()
+    recipes = (
+        runs.groupby("recipe", sort=False)
+        .agg(
+            seeds=("seed", "size"),
+            seeds_held=("held_all", "sum"),
+            median_steps_to_80=("steps_to_80", "median"),
+            median_steps_to_80_at12=("steps_to_80_at12", "median"),
+            later=("later", "sum"),
+            below_80=("below_80", "sum"),
+        )
+        .reset_index()
+    )
     recipes["share_below_80"] = recipes["below_80"] / recipes["later"]
     return runs, recipes
 
@@ -133,9 +156,13 @@ def update_ms(args, updates: int = 300, warm: int = 30) -> float:
         n = 20_000
         buffer = dqn.ReplayBuffer(n)
         obs = rng.uniform(-1.0, 1.0, (n, 3)).astype(np.float32)
-        buffer.add(obs, rng.integers(0, 10, n), rng.normal(0.0, 0.1, n).astype(np.float32),
-                   rng.uniform(-1.0, 1.0, (n, 3)).astype(np.float32),
-                   np.full(n, args.gamma ** args.n_step, np.float32))
+        buffer.add(
+            obs,
+            rng.integers(0, 10, n),
+            rng.normal(0.0, 0.1, n).astype(np.float32),
+            rng.uniform(-1.0, 1.0, (n, 3)).astype(np.float32),
+            np.full(n, args.gamma**args.n_step, np.float32),
+        )
         for i in range(warm + updates):
             if i == warm:
                 start = time.perf_counter()
@@ -151,8 +178,9 @@ def update_ms(args, updates: int = 300, warm: int = 30) -> float:
 
 
 def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
-    overrides = dict(seed=seed, preset=ns.preset, budget_seconds=ns.budget_seconds,
-                     total_steps=ns.steps or 10**9)
+    overrides = dict(
+        seed=seed, preset=ns.preset, budget_seconds=ns.budget_seconds, total_steps=ns.steps or 10**9
+    )
     if ns.eval_every:
         overrides["eval_every"] = ns.eval_every
     overrides.update(training.parse_overrides(dqn.Args, ns.set))
@@ -176,21 +204,29 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     best_c = dqn.evaluate(result["best_network"], canon, cfg)
     best_f = dqn.evaluate(result["best_network"], fair, cfg)
     row = {
-        "seed": seed, "overrides": " ".join(ns.set) or "-", "recipe": "paper" if ns.paper else ns.recipe, "preset": ns.preset,
+        "seed": seed,
+        "overrides": " ".join(ns.set) or "-",
+        "recipe": "paper" if ns.paper else ns.recipe,
+        "preset": ns.preset,
         "s_to_80": f80["seconds"] if f80 is not None else math.nan,
         "steps_to_80": f80["steps"] if f80 is not None else math.nan,
         "cpu_s_to_80": f80["cpu_seconds"] if f80 is not None else math.nan,
         "s_to_80_at12": f12["seconds"] if f12 is not None else math.nan,
         "cpu_s_to_80_at12": f12["cpu_seconds"] if f12 is not None else math.nan,
         "steps_to_80_at12": f12["steps"] if f12 is not None else math.nan,
-        "held_after_12": held, "cases_lost_after_12": dips or "-", "evals": len(log),
-        "total_steps": int(log["steps"].iloc[-1]), "wall_s": wall,
+        "held_after_12": held,
+        "cases_lost_after_12": dips or "-",
+        "evals": len(log),
+        "total_steps": int(log["steps"].iloc[-1]),
+        "wall_s": wall,
         "warm_up_s": result.get("warm_up_seconds", math.nan),
         "final_test": f"{final_c['wins']}/80 @ {final_c['mean_steps']:.2f}",
         "selected_test": f"{best_c['wins']}/80 @ {best_c['mean_steps']:.2f}",
         "selected_fair1000": best_f["win_rate"],
         "selected_at_step": result["best"].get("steps"),
-        "load_before": load_before, "load_after": load_after, "update_ms": speed,
+        "load_before": load_before,
+        "load_after": load_after,
+        "update_ms": speed,
         "cpu": torch.backends.cpu.get_cpu_capability(),
     }
     return row, log
@@ -202,15 +238,28 @@ def main(argv=None) -> int:
     p.add_argument("--budget-seconds", type=float, default=300.0, help="fixed training budget per seed")
     p.add_argument("--steps", type=int, default=None, help="or a budget in env transitions")
     p.add_argument("--preset", default="reference")
-    p.add_argument("--recipe", choices=sorted(dqn.RECIPES), default="default",
-                   help="the named recipe of dqn.Args to start from (dqn.RECIPES)")
+    p.add_argument(
+        "--recipe",
+        choices=sorted(dqn.RECIPES),
+        default="default",
+        help="the named recipe of dqn.Args to start from (dqn.RECIPES)",
+    )
     p.add_argument("--paper", action="store_true", help="the paper's DQN (--recipe paper), run to the budget")
     p.add_argument("--eval-every", type=int, default=None, help="env transitions between evaluations")
-    p.add_argument("--fair-seed", type=int, default=7, help="seed of the fair(1000) suite (not the validation seed)")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override one dqn.Args field (repeatable), e.g. --set hard_starts=0.2")
+    p.add_argument(
+        "--fair-seed", type=int, default=7, help="seed of the fair(1000) suite (not the validation seed)"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override one dqn.Args field (repeatable), e.g. --set hard_starts=0.2",
+    )
     p.add_argument("--out", default="runs/bench_dqn", help="folder for summary.csv and evals.csv")
-    p.add_argument("--logs", nargs="+", metavar="DIR", help="train nothing: summarise finished gs-marl train dqn runs")
+    p.add_argument(
+        "--logs", nargs="+", metavar="DIR", help="train nothing: summarise finished gs-marl train dqn runs"
+    )
     ns = p.parse_args(argv)
     if ns.logs:
         try:
@@ -236,12 +285,14 @@ def main(argv=None) -> int:
     summary = pd.DataFrame(rows)
     print()
     print(summary.to_string(index=False))
-    print(f"\nmedian s to 80/80: {summary['s_to_80'].median():.1f} (CPU s {summary['cpu_s_to_80'].median():.1f})  "
-          f"median s to 80/80 @<=12: {summary['s_to_80_at12'].median():.1f} (CPU s {summary['cpu_s_to_80_at12'].median():.1f})  "
-          f"seeds reaching 80/80: {summary['s_to_80'].notna().sum()}/{len(summary)}  "
-          f"@<=12: {summary['s_to_80_at12'].notna().sum()}/{len(summary)}  "
-          f"min held: {summary['held_after_12'].min():.3f}  "
-          f"ms per update before each run: {summary['update_ms'].min():.2f}-{summary['update_ms'].max():.2f}")
+    print(
+        f"\nmedian s to 80/80: {summary['s_to_80'].median():.1f} (CPU s {summary['cpu_s_to_80'].median():.1f})  "
+        f"median s to 80/80 @<=12: {summary['s_to_80_at12'].median():.1f} (CPU s {summary['cpu_s_to_80_at12'].median():.1f})  "
+        f"seeds reaching 80/80: {summary['s_to_80'].notna().sum()}/{len(summary)}  "
+        f"@<=12: {summary['s_to_80_at12'].notna().sum()}/{len(summary)}  "
+        f"min held: {summary['held_after_12'].min():.3f}  "
+        f"ms per update before each run: {summary['update_ms'].min():.2f}-{summary['update_ms'].max():.2f}"
+    )
     print("canonical score at every evaluation (test_wins @ test_mean_steps), by seed:")
     for seed, log in zip(ns.seeds, logs):
         cells = [f"{int(w)}@{m:.1f}" for w, m in zip(log["test_wins"], log["test_mean_steps"])]

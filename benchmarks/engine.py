@@ -57,8 +57,10 @@ class PlainGame:
 
     def can_fire(self, xa, ya, ha, xt, yt):
         c = self.c
-        return (math.hypot(xt - xa, yt - ya) < c.targeting_range
-                and abs(self.wrap(ha - math.atan2(yt - ya, xt - xa))) < c.targeting_half_angle)
+        return (
+            math.hypot(xt - xa, yt - ya) < c.targeting_range
+            and abs(self.wrap(ha - math.atan2(yt - ya, xt - xa))) < c.targeting_half_angle
+        )
 
     def step(self, action):
         c = self.c
@@ -136,6 +138,7 @@ def yardstick(config, seconds):
                 outcome = game.step(actions[steps % 4096])
                 steps += 1
         return steps
+
     return timed(block, seconds)
 
 
@@ -157,6 +160,7 @@ def parallel_env_rate(config, seconds, red_policy=False):
                 obs, *_ = env.step({"blue_0": blue[i], "red_0": red})
                 steps += 1
         return steps
+
     return timed(block, seconds)
 
 
@@ -175,6 +179,7 @@ def gymnasium_rate(config, seconds, made=True):
                 done = term or trunc
                 steps += 1
         return steps
+
     return timed(block, seconds)
 
 
@@ -188,6 +193,7 @@ def vector_rate(config, n, seconds):
         for k in range(calls_per_block):
             envs.step(pool[k % 8])
         return calls_per_block * n
+
     return timed(block, seconds)
 
 
@@ -206,9 +212,9 @@ def kernel_rate(config, n, seconds):
         outcome[:] = 0
         blue_obs[:], red_obs[:] = kernel.observe(state)
         for k in range(10):
-            kernel.step_actions_inplace(state, t, outcome, pool[k % 8], config, None,
-                                        blue_obs, red_obs)
+            kernel.step_actions_inplace(state, t, outcome, pool[k % 8], config, None, blue_obs, red_obs)
         return 10 * n
+
     return timed(block, seconds)
 
 
@@ -235,16 +241,22 @@ def main(argv=None) -> int:
     goals = {1: 40_000, 7: 10_000_000}  # row index -> goal (issue 2, "Benchmark")
     import numba
 
-    print(f"gs_marl engine benchmark: preset {args.preset}, {s:g} s per row, "
-          f"{os.cpu_count()} CPUs visible, python {platform.python_version()}, "
-          f"load average {load_before:.1f} before / {os.getloadavg()[0]:.1f} after")
-    print(f"numba {numba.__version__}: {numba.get_num_threads()} threads, threading layer "
-          f"{numba.threading_layer()}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', '(unset)')}")
+    print(
+        f"gs_marl engine benchmark: preset {args.preset}, {s:g} s per row, "
+        f"{os.cpu_count()} CPUs visible, python {platform.python_version()}, "
+        f"load average {load_before:.1f} before / {os.getloadavg()[0]:.1f} after"
+    )
+    print(
+        f"numba {numba.__version__}: {numba.get_num_threads()} threads, threading layer "
+        f"{numba.threading_layer()}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', '(unset)')}"
+    )
     print("yardstick checked against the kernel: same states (1e-9) and outcomes on 20 games")
     print("mean: all steps / all time; best: fastest block; ratios are of the means")
     print()
-    print(f"| {'what':<52} | {'mean steps/s':>13} | {'best block':>13} | {'x yardstick':>11} "
-          f"| {'goal (mean)':>19} |")
+    print(
+        f"| {'what':<52} | {'mean steps/s':>13} | {'best block':>13} | {'x yardstick':>11} "
+        f"| {'goal (mean)':>19} |"
+    )
     print(f"|{'-' * 54}|{'-' * 15}|{'-' * 15}|{'-' * 13}|{'-' * 21}|")
     for i, (name, (mean, best)) in enumerate(rows):
         goal = f">= {goals[i]:,}" if i in goals else ""

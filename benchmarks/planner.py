@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("gs_marl_baselines_planner_certify",
-                                               ROOT / "baselines" / "planner" / "certify.py")
+_spec = importlib.util.spec_from_file_location(
+    "gs_marl_baselines_planner_certify", ROOT / "baselines" / "planner" / "certify.py"
+)
 certify = importlib.util.module_from_spec(_spec)
 sys.modules[_spec.name] = certify
 _spec.loader.exec_module(certify)
@@ -40,21 +41,26 @@ def _load() -> str:
     try:
         return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     except OSError:
-        return "load %.2f %.2f %.2f" % os.getloadavg()
+        return "load {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", action="append", choices=["reference", "paper"])
-    ap.add_argument("--method", choices=["deepening", "bfs"], default="deepening",
-                    help="solve_deepening (bound-pruned BFS passes, the table's) or plain solve")
+    ap.add_argument(
+        "--method",
+        choices=["deepening", "bfs"],
+        default="deepening",
+        help="solve_deepening (bound-pruned BFS passes, the table's) or plain solve",
+    )
     ap.add_argument("--cell", type=float, default=certify.TABLE_GRID[0])
-    ap.add_argument("--cell-heading", type=float, default=math.degrees(certify.TABLE_GRID[1]),
-                    help="degrees")
-    ap.add_argument("--certify", type=int, default=0, metavar="NODES",
-                    help="also certify each case with this node budget")
-    ap.add_argument("--bound", choices=list(planner.BOUNDS), default="fire",
-                    help="certification bounds (default fire)")
+    ap.add_argument("--cell-heading", type=float, default=math.degrees(certify.TABLE_GRID[1]), help="degrees")
+    ap.add_argument(
+        "--certify", type=int, default=0, metavar="NODES", help="also certify each case with this node budget"
+    )
+    ap.add_argument(
+        "--bound", choices=list(planner.BOUNDS), default="fire", help="certification bounds (default fire)"
+    )
     ap.add_argument("--cases", type=str, default=None, help="e.g. 1-10,45 (default all 80)")
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args(argv)
@@ -63,8 +69,10 @@ def main(argv=None) -> int:
     planner.solve(starts[0], make_config("reference"), max_depth=2)  # compile outside timing
     for bound in planner.BOUNDS:
         certify.certify(starts[10], 3, make_config("reference"), bound=bound)
-    print(f"{args.method}, grid {args.cell} m / {args.cell_heading} deg; "
-          f"cpu count {os.cpu_count()}, one process")
+    print(
+        f"{args.method}, grid {args.cell} m / {args.cell_heading} deg; "
+        f"cpu count {os.cpu_count()}, one process"
+    )
     for preset in args.preset or ("reference", "paper"):
         cfg = make_config(preset)
         print(f"[{preset}] before: {_load()}")
@@ -73,32 +81,36 @@ def main(argv=None) -> int:
         cpu0 = time.process_time()
         for case in cases:
             search = planner.solve_deepening if args.method == "deepening" else planner.solve
-            p = search(starts[case - 1], cfg, cell=args.cell,
-                       cell_heading=math.radians(args.cell_heading))
+            p = search(starts[case - 1], cfg, cell=args.cell, cell_heading=math.radians(args.cell_heading))
             assert planner.replay(starts[case - 1], p.actions, cfg) == (1, p.steps)
             steps.append(p.steps)
             times.append(p.seconds)
             line = f"  case {case:2d}: {p.steps:2d} steps, {p.seconds:6.2f} s, {p.nodes} nodes"
             if args.certify:
-                c = certify.certify(starts[case - 1], p.steps, cfg, budget=args.certify,
-                                    bound=args.bound)
+                c = certify.certify(starts[case - 1], p.steps, cfg, budget=args.certify, bound=args.bound)
                 certs += c.complete and c.win is None
                 cert_cpu += c.cpu_seconds
                 cert_nodes += c.nodes
-                line += (f"; lower bound {c.lower_bound}"
-                         f"{' CERTIFIED' if c.complete and c.win is None else ''}"
-                         f" ({c.cpu_seconds:.1f} s CPU, {c.nodes} nodes)")
+                line += (
+                    f"; lower bound {c.lower_bound}"
+                    f"{' CERTIFIED' if c.complete and c.win is None else ''}"
+                    f" ({c.cpu_seconds:.1f} s CPU, {c.nodes} nodes)"
+                )
             if args.verbose:
                 print(line, flush=True)
         wall = time.perf_counter() - t0
         cpu = time.process_time() - cpu0
         times = np.array(times)
-        print(f"[{preset}] {len(cases)} cases: BFS {times.sum():.1f} s (per case mean {times.mean():.2f} s, "
-              f"max {times.max():.2f} s), wall {wall:.1f} s, cpu {cpu:.1f} s; "
-              f"capture mean {np.mean(steps):.4f} max {max(steps)}")
+        print(
+            f"[{preset}] {len(cases)} cases: BFS {times.sum():.1f} s (per case mean {times.mean():.2f} s, "
+            f"max {times.max():.2f} s), wall {wall:.1f} s, cpu {cpu:.1f} s; "
+            f"capture mean {np.mean(steps):.4f} max {max(steps)}"
+        )
         if args.certify:
-            print(f"[{preset}] certified optimal with {args.certify} nodes per case, bound "
-                  f"{args.bound}: {certs}/{len(cases)} ({cert_cpu:.1f} s CPU, {cert_nodes} nodes)")
+            print(
+                f"[{preset}] certified optimal with {args.certify} nodes per case, bound "
+                f"{args.bound}: {certs}/{len(cases)} ({cert_cpu:.1f} s CPU, {cert_nodes} nodes)"
+            )
         print(f"[{preset}] after: {_load()}")
     table = ROOT / "leaderboard" / "optimal_capture.csv"
     if table.exists():
@@ -107,9 +119,11 @@ def main(argv=None) -> int:
         t = pd.read_csv(table, keep_default_na=False)
         for preset, g in t.groupby("preset", sort=False):
             cert = g["certified"].astype(str).str.lower().eq("true").sum()
-            print(f"published {preset}: mean {g.found_steps.mean():.4f} max {g.found_steps.max()}, "
-                  f"certified {cert}/{len(g)}, mean gap found - lower bound "
-                  f"{(g.found_steps - g.lower_bound).mean():.3f}")
+            print(
+                f"published {preset}: mean {g.found_steps.mean():.4f} max {g.found_steps.max()}, "
+                f"certified {cert}/{len(g)}, mean gap found - lower bound "
+                f"{(g.found_steps - g.lower_bound).mean():.3f}"
+            )
     return 0
 
 

@@ -45,8 +45,11 @@ def first(frame: pd.DataFrame, mask) -> pd.Series | None:
 def score(model, starts, cfg) -> dict:
     out = rollout.play(starts, ppo.ArgmaxPolicy(model), cfg)
     win = out.outcome == kernel.Outcome.BLUE_WIN
-    return {"wins": int(win.sum()), "n": int(win.size),
-            "mean_steps": float(out.steps[win].mean()) if win.any() else math.nan}
+    return {
+        "wins": int(win.sum()),
+        "n": int(win.size),
+        "mean_steps": float(out.steps[win].mean()) if win.any() else math.nan,
+    }
 
 
 def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
@@ -77,18 +80,22 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     best_c = score(result["best_model"], canon, cfg)
     best_f = score(result["best_model"], fair, cfg)
     row = {
-        "seed": seed, "preset": ns.preset,
+        "seed": seed,
+        "preset": ns.preset,
         "s_to_80": f80["seconds"] if f80 is not None else math.nan,
         "steps_to_80": f80["steps"] if f80 is not None else math.nan,
         "s_to_80_at12": f12["seconds"] if f12 is not None else math.nan,
         "steps_to_80_at12": f12["steps"] if f12 is not None else math.nan,
-        "held_after_12": held, "evals": len(log), "total_steps": int(log["steps"].iloc[-1]),
+        "held_after_12": held,
+        "evals": len(log),
+        "total_steps": int(log["steps"].iloc[-1]),
         "wall_s": wall,
         "final_test": f"{final_c['wins']}/80 @ {final_c['mean_steps']:.2f}",
         "selected_test": f"{best_c['wins']}/80 @ {best_c['mean_steps']:.2f}",
         "selected_fair1000": best_f["wins"] / best_f["n"],
         "selected_at_step": result["best"].get("steps"),
-        "load_before": load_before, "load_after": load_after,
+        "load_before": load_before,
+        "load_after": load_after,
     }
     return row, log
 
@@ -96,12 +103,18 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--steps", type=int, default=None,
-                   help="env transitions per seed (ppo.Args.total_steps; default: its default)")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="env transitions per seed (ppo.Args.total_steps; default: its default)",
+    )
     p.add_argument("--budget-seconds", type=float, default=None, help="cut each seed short after this")
     p.add_argument("--preset", default="reference")
     p.add_argument("--eval-every", type=int, default=None, help="env transitions between evaluations")
-    p.add_argument("--fair-seed", type=int, default=7, help="seed of the fair(1000) suite (not the validation seed)")
+    p.add_argument(
+        "--fair-seed", type=int, default=7, help="seed of the fair(1000) suite (not the validation seed)"
+    )
     p.add_argument("--out", default="runs/bench_ppo", help="folder for summary.csv and evals.csv")
     ns = p.parse_args(argv)
     out = Path(ns.out)
@@ -117,11 +130,13 @@ def main(argv=None) -> int:
     summary = pd.DataFrame(rows)
     print()
     print(summary.to_string(index=False))
-    print(f"\nmedian s to 80/80: {summary['s_to_80'].median():.1f}  "
-          f"median s to 80/80 @<=12: {summary['s_to_80_at12'].median():.1f}  "
-          f"seeds reaching 80/80: {summary['s_to_80'].notna().sum()}/{len(summary)}  "
-          f"@<=12: {summary['s_to_80_at12'].notna().sum()}/{len(summary)}  "
-          f"min held: {summary['held_after_12'].min():.3f}")
+    print(
+        f"\nmedian s to 80/80: {summary['s_to_80'].median():.1f}  "
+        f"median s to 80/80 @<=12: {summary['s_to_80_at12'].median():.1f}  "
+        f"seeds reaching 80/80: {summary['s_to_80'].notna().sum()}/{len(summary)}  "
+        f"@<=12: {summary['s_to_80_at12'].notna().sum()}/{len(summary)}  "
+        f"min held: {summary['held_after_12'].min():.3f}"
+    )
     print("canonical score at every evaluation (test_wins @ test_mean_steps), by seed:")
     for seed, log in zip(ns.seeds, logs):
         cells = [f"{int(w)}@{m:.1f}" for w, m in zip(log["test_wins"], log["test_mean_steps"])]

@@ -52,7 +52,9 @@ def main() -> int:
     canon = suites.to_states(suites.canonical())
     ref = make_config("reference")
     fair = suites.to_states(suites.fair(1000, 7, config=ref))
-    print("| law | reference, GS | reference, lead red | paper, GS | paper, lead red | fair(1000, 7) win rate |")
+    print(
+        "| law | reference, GS | reference, lead red | paper, GS | paper, lead red | fair(1000, 7) win rate |"
+    )
     print("|---|---|---|---|---|---|")
     for name, build in LAWS.items():
         cells = []

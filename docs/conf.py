@@ -82,11 +82,11 @@ def markdown_to_rst(lines: list[str]) -> list[str]:
             indent, language = fence.groups()
             end = next((j for j in range(i + 1, len(lines)) if FENCE.match(lines[j])), None)
             if end is not None:
-                body = lines[i + 1:end]
+                body = lines[i + 1 : end]
                 while body and not body[-1].strip():
                     body.pop()
                 out += ["", f"{indent}.. code-block:: {language or 'text'}", ""]
-                out += [f"{indent}   {text[len(indent):]}" if text.strip() else "" for text in body]
+                out += [f"{indent}   {text[len(indent) :]}" if text.strip() else "" for text in body]
                 out.append("")
                 i = end + 1
                 continue

@@ -24,8 +24,13 @@ TIE_RULES = ("red", "draw")
 RED_ACTION_FORMS = ("turn", "discrete", "blue")
 #: The variant fields and their defaults; at its default a field is left out of
 #: ``config_hash()``, so configurations made before these fields existed keep their hash.
-VARIANT_DEFAULTS: dict[str, Any] = {"ties": "red", "red_actions": "turn", "red_turn_count": 9,
-                                    "obs_noise_position": 0.0, "obs_noise_heading": 0.0}
+VARIANT_DEFAULTS: dict[str, Any] = {
+    "ties": "red",
+    "red_actions": "turn",
+    "red_turn_count": 9,
+    "obs_noise_position": 0.0,
+    "obs_noise_heading": 0.0,
+}
 
 
 @dataclass(frozen=True)
@@ -74,15 +79,23 @@ class EngagementConfig:
             if not s > 0:
                 raise ValueError(f"blue_speeds must be positive, got {self.blue_speeds!r}")
         object.__setattr__(self, "blue_speeds", speeds)
-        for name in ("blue_turn_step", "red_speed", "red_turn_limit", "targeting_range",
-                     "start_std", "max_start_separation"):
+        for name in (
+            "blue_turn_step",
+            "red_speed",
+            "red_turn_limit",
+            "targeting_range",
+            "start_std",
+            "max_start_separation",
+        ):
             value = _real(name, getattr(self, name))
             if name in ("blue_turn_step", "red_turn_limit", "start_std"):
                 ok = value >= 0
             else:
                 ok = value > 0
             if not ok:
-                raise ValueError(f"{name} must be {'non-negative' if name in ('blue_turn_step', 'red_turn_limit', 'start_std') else 'positive'}, got {value!r}")
+                raise ValueError(
+                    f"{name} must be {'non-negative' if name in ('blue_turn_step', 'red_turn_limit', 'start_std') else 'positive'}, got {value!r}"
+                )
             if name in ("blue_turn_step", "red_turn_limit") and value > math.pi:
                 raise ValueError(f"{name} must be at most pi, got {value!r}")
             object.__setattr__(self, name, value)
@@ -91,18 +104,14 @@ class EngagementConfig:
             raise ValueError(f"targeting_half_angle must be in (0, pi], got {half!r}")
         object.__setattr__(self, "targeting_half_angle", half)
         steps = self.max_steps
-        if isinstance(steps, bool) or not isinstance(steps, (int,)) and not (
-            hasattr(steps, "__index__")
-        ):
+        if isinstance(steps, bool) or not isinstance(steps, (int,)) and not (hasattr(steps, "__index__")):
             raise ValueError(f"max_steps must be a positive integer, got {steps!r}")
         steps = int(steps)
         if steps <= 0:
             raise ValueError(f"max_steps must be a positive integer, got {steps!r}")
         object.__setattr__(self, "max_steps", steps)
         if self.reward_scheme not in REWARD_SCHEMES:
-            raise ValueError(
-                f"reward_scheme must be one of {REWARD_SCHEMES}, got {self.reward_scheme!r}"
-            )
+            raise ValueError(f"reward_scheme must be one of {REWARD_SCHEMES}, got {self.reward_scheme!r}")
         self._check_variant_fields()
 
     def _check_variant_fields(self) -> None:
@@ -121,19 +130,25 @@ class EngagementConfig:
         if count < 2:
             raise ValueError(f"red_turn_count must be an integer >= 2, got {count!r}")
         if form != "discrete" and count != VARIANT_DEFAULTS["red_turn_count"]:
-            raise ValueError(f"red_turn_count={count!r} has no effect unless "
-                             f"red_actions='discrete' (red_actions is {form!r})")
+            raise ValueError(
+                f"red_turn_count={count!r} has no effect unless "
+                f"red_actions='discrete' (red_actions is {form!r})"
+            )
         object.__setattr__(self, "red_turn_count", count)
         if form == "blue":
             # red flies blue's action set: its speed and turn limit are blue's, so that the
             # observation bounds and the greedy shooter's pursuit limit stay those of the set
             fast, widest = max(self.blue_speeds), 2 * self.blue_turn_step
             if self.red_speed != fast:
-                raise ValueError(f"red_speed must equal max(blue_speeds) = {fast!r} under "
-                                 f"red_actions='blue', got {self.red_speed!r}")
+                raise ValueError(
+                    f"red_speed must equal max(blue_speeds) = {fast!r} under "
+                    f"red_actions='blue', got {self.red_speed!r}"
+                )
             if self.red_turn_limit != widest:
-                raise ValueError(f"red_turn_limit must equal 2 * blue_turn_step = {widest!r} "
-                                 f"under red_actions='blue', got {self.red_turn_limit!r}")
+                raise ValueError(
+                    f"red_turn_limit must equal 2 * blue_turn_step = {widest!r} "
+                    f"under red_actions='blue', got {self.red_turn_limit!r}"
+                )
         for name in ("obs_noise_position", "obs_noise_heading"):
             value = _real(name, getattr(self, name))
             if value < 0:

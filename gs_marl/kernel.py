@@ -202,8 +202,7 @@ def greedy_red_action_one(ox, oy, oh, form, turn_limit, turn_count, turn_step):
     best = first
     best_gap = math.inf
     for k in range(first, first + count):
-        turn, _ = red_controls_one(float(k), form, turn_limit, turn_count, 0.0, turn_step,
-                                   0.0, 0.0)
+        turn, _ = red_controls_one(float(k), form, turn_limit, turn_count, 0.0, turn_step, 0.0, 0.0)
         gap = abs(turn - pursuit)
         if gap < best_gap:  # strict: on a tie the earlier, lower turn stays
             best = k
@@ -212,9 +211,24 @@ def greedy_red_action_one(ox, oy, oh, form, turn_limit, turn_count, turn_step):
 
 
 @_jit
-def advance_row(state, t, outcome, i, blue_turn, blue_speed, red_turn, red_speed,
-                targeting_range, half_angle, max_steps, blue_fires, red_fires, blue_obs, red_obs,
-                ties_draw):
+def advance_row(
+    state,
+    t,
+    outcome,
+    i,
+    blue_turn,
+    blue_speed,
+    red_turn,
+    red_speed,
+    targeting_range,
+    half_angle,
+    max_steps,
+    blue_fires,
+    red_fires,
+    blue_obs,
+    red_obs,
+    ties_draw,
+):
     """One step of game (row) i of a batch, in place: docs/rules.md, "One time step", steps
     3 to 6, from both sides' turns and speeds; ``ties_draw`` is the tie rule
     (:func:`outcome_one`).
@@ -259,10 +273,8 @@ def advance_row(state, t, outcome, i, blue_turn, blue_speed, red_turn, red_speed
 
 @_jit
 def _observe_one(state, i, blue_obs, red_obs):
-    bx, by, bh = _pose_in_frame(state[i, 0], state[i, 1], state[i, 2],
-                                state[i, 3], state[i, 4], state[i, 5])
-    rx, ry, rh = _pose_in_frame(state[i, 3], state[i, 4], state[i, 5],
-                                state[i, 0], state[i, 1], state[i, 2])
+    bx, by, bh = _pose_in_frame(state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5])
+    rx, ry, rh = _pose_in_frame(state[i, 3], state[i, 4], state[i, 5], state[i, 0], state[i, 1], state[i, 2])
     blue_obs[i, 0] = bx
     blue_obs[i, 1] = by
     blue_obs[i, 2] = bh
@@ -272,20 +284,68 @@ def _observe_one(state, i, blue_obs, red_obs):
 
 
 # --------------------------------------------------------------------- batched loops
-def _step_turns_loop(state, t, outcome, blue_turn, blue_speed, red_turn, red_speed,
-                     targeting_range, half_angle, max_steps, ties_draw, blue_fires, red_fires,
-                     blue_obs, red_obs):
+def _step_turns_loop(
+    state,
+    t,
+    outcome,
+    blue_turn,
+    blue_speed,
+    red_turn,
+    red_speed,
+    targeting_range,
+    half_angle,
+    max_steps,
+    ties_draw,
+    blue_fires,
+    red_fires,
+    blue_obs,
+    red_obs,
+):
     for i in numba.prange(state.shape[0]):
         if outcome[i] == _NONE:
-            advance_row(state, t, outcome, i, blue_turn[i], blue_speed[i], red_turn[i],
-                        red_speed[i], targeting_range, half_angle, max_steps, blue_fires,
-                        red_fires, blue_obs, red_obs, ties_draw)
+            advance_row(
+                state,
+                t,
+                outcome,
+                i,
+                blue_turn[i],
+                blue_speed[i],
+                red_turn[i],
+                red_speed[i],
+                targeting_range,
+                half_angle,
+                max_steps,
+                blue_fires,
+                red_fires,
+                blue_obs,
+                red_obs,
+                ties_draw,
+            )
 
 
-def _step_actions_loop(state, t, outcome, actions, red_action, greedy_red, turn_step, slow, fast,
-                       red_form, red_speed, red_turn_limit, red_turn_count, targeting_range,
-                       half_angle, max_steps, ties_draw, blue_fires, red_fires, blue_obs,
-                       red_obs):
+def _step_actions_loop(
+    state,
+    t,
+    outcome,
+    actions,
+    red_action,
+    greedy_red,
+    turn_step,
+    slow,
+    fast,
+    red_form,
+    red_speed,
+    red_turn_limit,
+    red_turn_count,
+    targeting_range,
+    half_angle,
+    max_steps,
+    ties_draw,
+    blue_fires,
+    red_fires,
+    blue_obs,
+    red_obs,
+):
     """Blue's discrete actions; red's actions (of form ``red_form``) given, or the greedy
     shooter's if greedy_red.
 
@@ -295,15 +355,38 @@ def _step_actions_loop(state, t, outcome, actions, red_action, greedy_red, turn_
         if outcome[i] == _NONE:
             bt, bv = blue_controls_one(actions[i], turn_step, slow, fast)
             if greedy_red:
-                ra = greedy_red_action_one(red_obs[i, 0], red_obs[i, 1], red_obs[i, 2],
-                                           red_form, red_turn_limit, red_turn_count, turn_step)
+                ra = greedy_red_action_one(
+                    red_obs[i, 0],
+                    red_obs[i, 1],
+                    red_obs[i, 2],
+                    red_form,
+                    red_turn_limit,
+                    red_turn_count,
+                    turn_step,
+                )
             else:
                 ra = red_action[i]
-            rt, rv = red_controls_one(ra, red_form, red_turn_limit, red_turn_count, red_speed,
-                                      turn_step, slow, fast)
-            advance_row(state, t, outcome, i, bt, bv, rt, rv,
-                        targeting_range, half_angle, max_steps, blue_fires, red_fires,
-                        blue_obs, red_obs, ties_draw)
+            rt, rv = red_controls_one(
+                ra, red_form, red_turn_limit, red_turn_count, red_speed, turn_step, slow, fast
+            )
+            advance_row(
+                state,
+                t,
+                outcome,
+                i,
+                bt,
+                bv,
+                rt,
+                rv,
+                targeting_range,
+                half_angle,
+                max_steps,
+                blue_fires,
+                red_fires,
+                blue_obs,
+                red_obs,
+                ties_draw,
+            )
 
 
 def _observe_loop(state, blue_obs, red_obs):
@@ -313,10 +396,12 @@ def _observe_loop(state, blue_obs, red_obs):
 
 def _can_fire_loop(state, targeting_range, half_angle, blue_fires, red_fires):
     for i in numba.prange(state.shape[0]):
-        red_fires[i] = can_fire_one(state[i, 3], state[i, 4], state[i, 5], state[i, 0],
-                                    state[i, 1], targeting_range, half_angle)
-        blue_fires[i] = can_fire_one(state[i, 0], state[i, 1], state[i, 2], state[i, 3],
-                                     state[i, 4], targeting_range, half_angle)
+        red_fires[i] = can_fire_one(
+            state[i, 3], state[i, 4], state[i, 5], state[i, 0], state[i, 1], targeting_range, half_angle
+        )
+        blue_fires[i] = can_fire_one(
+            state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], targeting_range, half_angle
+        )
 
 
 def _outcome_loop(blue_fires, red_fires, t, max_steps, ties_draw, outcome):
@@ -334,17 +419,18 @@ def _blue_controls_loop(actions, turn_step, slow, fast, turn, speed):
         turn[i], speed[i] = blue_controls_one(actions[i], turn_step, slow, fast)
 
 
-def _red_controls_loop(actions, form, turn_limit, turn_count, red_speed, turn_step, slow, fast,
-                       turn, speed):
+def _red_controls_loop(actions, form, turn_limit, turn_count, red_speed, turn_step, slow, fast, turn, speed):
     for i in numba.prange(actions.shape[0]):
-        turn[i], speed[i] = red_controls_one(actions[i], form, turn_limit, turn_count,
-                                             red_speed, turn_step, slow, fast)
+        turn[i], speed[i] = red_controls_one(
+            actions[i], form, turn_limit, turn_count, red_speed, turn_step, slow, fast
+        )
 
 
 def _greedy_red_loop(obs, form, turn_limit, turn_count, turn_step, out):
     for i in numba.prange(obs.shape[0]):
-        out[i] = greedy_red_action_one(obs[i, 0], obs[i, 1], obs[i, 2], form, turn_limit,
-                                       turn_count, turn_step)
+        out[i] = greedy_red_action_one(
+            obs[i, 0], obs[i, 1], obs[i, 2], form, turn_limit, turn_count, turn_step
+        )
 
 
 def _compile(fn):
@@ -355,9 +441,20 @@ def _compile(fn):
     return numba.njit(cache=True)(fn), numba.njit(cache=True, parallel=True)(twin)
 
 
-_LOOPS = {fn.__name__: _compile(fn) for fn in (
-    _step_turns_loop, _step_actions_loop, _observe_loop, _can_fire_loop, _outcome_loop,
-    _pursuit_loop, _blue_controls_loop, _red_controls_loop, _greedy_red_loop)}
+_LOOPS = {
+    fn.__name__: _compile(fn)
+    for fn in (
+        _step_turns_loop,
+        _step_actions_loop,
+        _observe_loop,
+        _can_fire_loop,
+        _outcome_loop,
+        _pursuit_loop,
+        _blue_controls_loop,
+        _red_controls_loop,
+        _greedy_red_loop,
+    )
+}
 
 
 def _loop(name: str, n: int):
@@ -384,8 +481,9 @@ def as_states(state) -> np.ndarray:
     return arr
 
 
-def step(state, t, blue_turn, blue_speed, red_turn, config: EngagementConfig,
-         outcome=None, red_speed=None) -> StepResult:
+def step(
+    state, t, blue_turn, blue_speed, red_turn, config: EngagementConfig, outcome=None, red_speed=None
+) -> StepResult:
     """Advance N engagements one step from explicit turns and speeds.
 
     Pure: the inputs are not modified. Games whose ``outcome`` is not NONE stay as they are.
@@ -401,15 +499,28 @@ def step(state, t, blue_turn, blue_speed, red_turn, config: EngagementConfig,
     rf = np.zeros(n, np.bool_)
     blue_obs, red_obs = observe(s)
     _loop("_step_turns_loop", n)(
-        s, tt, oc, _vec(blue_turn, n), _vec(blue_speed, n), _vec(red_turn, n),
-        _vec(config.red_speed if red_speed is None else red_speed, n), config.targeting_range,
-        config.targeting_half_angle, config.max_steps, config.ties == "draw", bf, rf,
-        blue_obs, red_obs)
+        s,
+        tt,
+        oc,
+        _vec(blue_turn, n),
+        _vec(blue_speed, n),
+        _vec(red_turn, n),
+        _vec(config.red_speed if red_speed is None else red_speed, n),
+        config.targeting_range,
+        config.targeting_half_angle,
+        config.max_steps,
+        config.ties == "draw",
+        bf,
+        rf,
+        blue_obs,
+        red_obs,
+    )
     return StepResult(s, tt, oc, bf, rf)
 
 
-def step_actions_inplace(state, t, outcome, actions, config: EngagementConfig, red_turn=None,
-                         blue_obs=None, red_obs=None):
+def step_actions_inplace(
+    state, t, outcome, actions, config: EngagementConfig, red_turn=None, blue_obs=None, red_obs=None
+):
     """The fast path: advance a batch in place from blue's action indices.
 
     ``red_turn=None`` lets red play the greedy shooter (pure pursuit from its observation, in
@@ -430,10 +541,28 @@ def step_actions_inplace(state, t, outcome, actions, config: EngagementConfig, r
     rt = np.zeros(n, np.float64) if greedy else _vec(red_turn, n)
     slow, fast = config.blue_speeds
     _loop("_step_actions_loop", n)(
-        state, t, outcome, actions, rt, greedy, config.blue_turn_step, slow, fast,
-        _RED_FORM_CODES[config.red_actions], config.red_speed, config.red_turn_limit,
-        config.red_turn_count, config.targeting_range, config.targeting_half_angle,
-        config.max_steps, config.ties == "draw", bf, rf, blue_obs, red_obs)
+        state,
+        t,
+        outcome,
+        actions,
+        rt,
+        greedy,
+        config.blue_turn_step,
+        slow,
+        fast,
+        _RED_FORM_CODES[config.red_actions],
+        config.red_speed,
+        config.red_turn_limit,
+        config.red_turn_count,
+        config.targeting_range,
+        config.targeting_half_angle,
+        config.max_steps,
+        config.ties == "draw",
+        bf,
+        rf,
+        blue_obs,
+        red_obs,
+    )
     return bf, rf, blue_obs, red_obs
 
 
@@ -474,8 +603,10 @@ def outcomes(blue_fires, red_fires, t, config: EngagementConfig) -> np.ndarray:
     rf = np.ascontiguousarray(red_fires, np.bool_)
     tt = np.ascontiguousarray(t, np.int64)
     if not bf.shape == rf.shape == tt.shape or bf.ndim != 1:
-        raise ValueError(f"blue_fires, red_fires and t must be 1-D of one length, got shapes "
-                         f"{bf.shape}, {rf.shape} and {tt.shape}")
+        raise ValueError(
+            f"blue_fires, red_fires and t must be 1-D of one length, got shapes "
+            f"{bf.shape}, {rf.shape} and {tt.shape}"
+        )
     out = np.zeros(tt.shape[0], np.int8)
     _loop("_outcome_loop", tt.shape[0])(bf, rf, tt, config.max_steps, config.ties == "draw", out)
     return out
@@ -514,8 +645,17 @@ def red_controls(actions, config: EngagementConfig) -> tuple[np.ndarray, np.ndar
     speed = np.empty(a.shape[0], np.float64)
     slow, fast = config.blue_speeds
     _loop("_red_controls_loop", a.shape[0])(
-        a, red_form_code(config), config.red_turn_limit, config.red_turn_count,
-        config.red_speed, config.blue_turn_step, slow, fast, turn, speed)
+        a,
+        red_form_code(config),
+        config.red_turn_limit,
+        config.red_turn_count,
+        config.red_speed,
+        config.blue_turn_step,
+        slow,
+        fast,
+        turn,
+        speed,
+    )
     return turn, speed
 
 
@@ -525,13 +665,14 @@ def greedy_red_actions(obs, config: EngagementConfig) -> np.ndarray:
     o = np.ascontiguousarray(obs, dtype=np.float64).reshape(-1, 3)
     out = np.empty(o.shape[0], np.float64)
     _loop("_greedy_red_loop", o.shape[0])(
-        o, red_form_code(config), config.red_turn_limit, config.red_turn_count,
-        config.blue_turn_step, out)
+        o, red_form_code(config), config.red_turn_limit, config.red_turn_count, config.blue_turn_step, out
+    )
     return out if config.red_actions == "turn" else out.astype(np.int64)
 
 
-def noisy_observations(blue_obs, red_obs, config: EngagementConfig,
-                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def noisy_observations(
+    blue_obs, red_obs, config: EngagementConfig, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """What each side sees under observation noise (docs/rules.md, "Observations"): new
     arrays, the true ``blue_obs``/``red_obs`` (N, 3) plus Gaussian noise.
 

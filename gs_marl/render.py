@@ -30,8 +30,9 @@ def _axes_limits(trail: np.ndarray, config: EngagementConfig) -> tuple[float, fl
     return cx - half, cx + half, cy - half, cy + half
 
 
-def draw(ax, trail, config: EngagementConfig, step: int | None = None, outcome: int = 0,
-         title: str | None = None) -> None:
+def draw(
+    ax, trail, config: EngagementConfig, step: int | None = None, outcome: int = 0, title: str | None = None
+) -> None:
     """Draw an engagement on a matplotlib Axes.
 
     The first call on an Axes creates the artists; later calls move them (much cheaper than
@@ -59,15 +60,19 @@ def draw(ax, trail, config: EngagementConfig, step: int | None = None, outcome: 
     half_deg = math.degrees(config.targeting_half_angle)
     for offset, (line, wedge, body) in zip((0, 3), artists):
         line.set_data(trail[:, offset], trail[:, offset + 1])
-        x, y, h = trail[-1, offset:offset + 3]
+        x, y, h = trail[-1, offset : offset + 3]
         wedge.set_center((x, y))
         wedge.set_radius(config.targeting_range)
         wedge.set_theta1(math.degrees(h) - half_deg)
         wedge.set_theta2(math.degrees(h) + half_deg)
         c, s = math.cos(h), math.sin(h)
-        body.set_xy([(x + 1.2 * size * c, y + 1.2 * size * s),
-                     (x - size * c - 0.6 * size * s, y - size * s + 0.6 * size * c),
-                     (x - size * c + 0.6 * size * s, y - size * s - 0.6 * size * c)])
+        body.set_xy(
+            [
+                (x + 1.2 * size * c, y + 1.2 * size * s),
+                (x - size * c - 0.6 * size * s, y - size * s + 0.6 * size * c),
+                (x - size * c + 0.6 * size * s, y - size * s - 0.6 * size * c),
+            ]
+        )
     text = title or ""
     if step is not None:
         text = f"{text}  step {step}".strip()
@@ -94,8 +99,14 @@ class FrameRenderer:
         return np.array(np.asarray(self.canvas.buffer_rgba())[:, :, :3])
 
 
-def rgb_frame(trail, config: EngagementConfig, step: int | None = None, outcome: int = 0,
-              size: int = 400, title: str | None = None) -> np.ndarray:
+def rgb_frame(
+    trail,
+    config: EngagementConfig,
+    step: int | None = None,
+    outcome: int = 0,
+    size: int = 400,
+    title: str | None = None,
+) -> np.ndarray:
     """A ``(size, size, 3)`` uint8 frame of the engagement (no window)."""
     return FrameRenderer(size).frame(trail, config, step=step, outcome=outcome, title=title)
 

@@ -40,8 +40,13 @@ def canonical(distances=CANONICAL_DISTANCES) -> pd.DataFrame:
     return _frame(rows)
 
 
-def fair(n: int, seed: int, config: EngagementConfig | None = None,
-         min_separation: float = 0.5, max_separation: float = 0.9) -> pd.DataFrame:
+def fair(
+    n: int,
+    seed: int,
+    config: EngagementConfig | None = None,
+    min_separation: float = 0.5,
+    max_separation: float = 0.9,
+) -> pd.DataFrame:
     """``n`` starts with red at the origin, separation uniform in [0.5, 0.9] m, blue's
     bearing and both headings uniform in [0, 2*pi); a draw where either side can already
     fire (under ``config``, the reference preset by default) is redrawn.
@@ -58,9 +63,16 @@ def fair(n: int, seed: int, config: EngagementConfig | None = None,
         m = 2 * (n - out.shape[0]) + 16
         d = rng.uniform(min_separation, max_separation, m)
         bearing = rng.uniform(0, 2 * math.pi, m)
-        cand = np.column_stack([
-            d * np.cos(bearing), d * np.sin(bearing), rng.uniform(0, 2 * math.pi, m),
-            np.zeros(m), np.zeros(m), rng.uniform(0, 2 * math.pi, m)])
+        cand = np.column_stack(
+            [
+                d * np.cos(bearing),
+                d * np.sin(bearing),
+                rng.uniform(0, 2 * math.pi, m),
+                np.zeros(m),
+                np.zeros(m),
+                rng.uniform(0, 2 * math.pi, m),
+            ]
+        )
         bf, rf = kernel.can_fire(cand, cfg)
         out = np.concatenate([out, cand[~(bf | rf)]])
     out = out[:n]
@@ -78,14 +90,20 @@ def training_starts(rng: np.random.Generator, n: int, config: EngagementConfig) 
     filled = 0
     while filled < n:
         m = n - filled
-        cand = np.column_stack([
-            rng.normal(0.0, config.start_std, m), rng.normal(0.0, config.start_std, m),
-            rng.uniform(0, 2 * math.pi, m), np.zeros(m), np.zeros(m),
-            rng.uniform(0, 2 * math.pi, m)])
+        cand = np.column_stack(
+            [
+                rng.normal(0.0, config.start_std, m),
+                rng.normal(0.0, config.start_std, m),
+                rng.uniform(0, 2 * math.pi, m),
+                np.zeros(m),
+                np.zeros(m),
+                rng.uniform(0, 2 * math.pi, m),
+            ]
+        )
         bf, rf = kernel.can_fire(cand, config)
         far = np.hypot(cand[:, 0], cand[:, 1]) > config.max_start_separation
         keep = cand[~(bf | rf | far)]
-        out[filled:filled + keep.shape[0]] = keep
+        out[filled : filled + keep.shape[0]] = keep
         filled += keep.shape[0]
     return out
 
@@ -95,7 +113,9 @@ def to_states(suite: pd.DataFrame) -> np.ndarray:
     return suite.loc[:, list(POSE_COLUMNS)].to_numpy(dtype=np.float64, copy=True)
 
 
-def validate(suite: pd.DataFrame, config: EngagementConfig | None = None, source: str = "suite") -> pd.DataFrame:
+def validate(
+    suite: pd.DataFrame, config: EngagementConfig | None = None, source: str = "suite"
+) -> pd.DataFrame:
     """Check a suite's columns, values and starts; return it with normalised dtypes."""
     missing = [c for c in COLUMNS if c not in suite.columns]
     if missing:
@@ -108,8 +128,9 @@ def validate(suite: pd.DataFrame, config: EngagementConfig | None = None, source
         bad = values.isna() | ~np.isfinite(values.to_numpy(dtype=float))
         if bad.any():
             row = int(np.flatnonzero(bad.to_numpy())[0])
-            raise ValueError(f"{source}: column {col!r}, row {row + 1}: not a finite number "
-                             f"({suite[col].iloc[row]!r})")
+            raise ValueError(
+                f"{source}: column {col!r}, row {row + 1}: not a finite number ({suite[col].iloc[row]!r})"
+            )
         out[col] = values
     cases = out["case"].to_numpy()
     if not np.all(cases == np.round(cases)):

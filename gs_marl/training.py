@@ -29,10 +29,16 @@ ENV_VAR = "GS_MARL_BASELINES"
 
 def configure_train(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("name", help="baseline to train: the folder baselines/NAME holding train.py")
-    parser.add_argument("--baselines-dir", default=None,
-                        help=f"where the baselines live (default: ${ENV_VAR}, else ./baselines)")
-    parser.add_argument("trainer_args", nargs=argparse.REMAINDER,
-                        help="options of the trainer (`gs-marl train NAME --help` lists them)")
+    parser.add_argument(
+        "--baselines-dir",
+        default=None,
+        help=f"where the baselines live (default: ${ENV_VAR}, else ./baselines)",
+    )
+    parser.add_argument(
+        "trainer_args",
+        nargs=argparse.REMAINDER,
+        help="options of the trainer (`gs-marl train NAME --help` lists them)",
+    )
 
 
 def run_train(args: argparse.Namespace) -> int:
@@ -45,9 +51,10 @@ def run_train(args: argparse.Namespace) -> int:
     except FileNotFoundError as exc:
         print(f"gs-marl train: {exc}", file=sys.stderr)
         return 2
-    parser = argparse.ArgumentParser(prog=f"gs-marl train {args.name}",
-                                     description=(trainer.__doc__ or "").strip().splitlines()[0]
-                                     if trainer.__doc__ else None)
+    parser = argparse.ArgumentParser(
+        prog=f"gs-marl train {args.name}",
+        description=(trainer.__doc__ or "").strip().splitlines()[0] if trainer.__doc__ else None,
+    )
     trainer.configure(parser)
     return int(trainer.main(parser.parse_args(rest)) or 0)
 
@@ -81,11 +88,15 @@ def load_trainer(name: str, directory: str | os.PathLike | None = None) -> Modul
     path = root / name / "train.py"
     if not path.is_file():
         found = sorted(p.parent.name for p in root.glob("*/train.py")) if root.is_dir() else []
-        hint = f"trainers there: {', '.join(found)}" if found else (
-            "no trainer there" if root.is_dir() else "that folder does not exist")
+        hint = (
+            f"trainers there: {', '.join(found)}"
+            if found
+            else ("no trainer there" if root.is_dir() else "that folder does not exist")
+        )
         raise FileNotFoundError(
             f"no trainer {name!r}: {path} not found ({hint}); give --baselines-dir or set "
-            f"{ENV_VAR}, or run from the repository root")
+            f"{ENV_VAR}, or run from the repository root"
+        )
     module_name = f"_gs_marl_trainer_{name}"
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
@@ -93,7 +104,9 @@ def load_trainer(name: str, directory: str | os.PathLike | None = None) -> Modul
     spec.loader.exec_module(module)
     for attr in ("configure", "main"):
         if not callable(getattr(module, attr, None)):
-            raise FileNotFoundError(f"{path} has no {attr}() (a trainer needs configure(parser) and main(args))")
+            raise FileNotFoundError(
+                f"{path} has no {attr}() (a trainer needs configure(parser) and main(args))"
+            )
     return module
 
 
@@ -102,9 +115,12 @@ def add_common_arguments(parser: argparse.ArgumentParser, default_out: str = "ru
     """The options every trainer takes."""
     parser.add_argument("--seed", type=int, default=0, help="random seed")
     parser.add_argument("--preset", default="reference", help="engagement preset (reference or paper)")
-    parser.add_argument("--out", default=default_out, help="output folder (log.csv, checkpoint, win_rate.png)")
-    parser.add_argument("--budget-seconds", type=float, default=None,
-                        help="stop after this many wall-clock seconds")
+    parser.add_argument(
+        "--out", default=default_out, help="output folder (log.csv, checkpoint, win_rate.png)"
+    )
+    parser.add_argument(
+        "--budget-seconds", type=float, default=None, help="stop after this many wall-clock seconds"
+    )
     parser.add_argument("--steps", type=int, default=None, help="stop after this many env transitions")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -113,8 +129,15 @@ def progress_bar(total: int, disable: bool = False, desc: str = "train"):
     """A tqdm bar counting env transitions."""
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, disable=disable, desc=desc, unit="step", unit_scale=True,
-                dynamic_ncols=True, mininterval=0.5)
+    return tqdm(
+        total=total,
+        disable=disable,
+        desc=desc,
+        unit="step",
+        unit_scale=True,
+        dynamic_ncols=True,
+        mininterval=0.5,
+    )
 
 
 def parse_overrides(args_class, items) -> dict:
@@ -163,17 +186,23 @@ def progress_callback(bar):
         bar.update(steps - last[0])
         last[0] = steps
         if row is not None:
-            bar.set_postfix(test=f"{row['test_wins']}/80", steps_to_win=f"{row['test_mean_steps']:.2f}",
-                            val=f"{row['val_win_rate']:.3f}", refresh=False)
+            bar.set_postfix(
+                test=f"{row['test_wins']}/80",
+                steps_to_win=f"{row['test_mean_steps']:.2f}",
+                val=f"{row['val_win_rate']:.3f}",
+                refresh=False,
+            )
 
     return on_progress
 
 
 def print_selection(best: dict, out: Path) -> None:
     """The closing lines of a training run: the validation-selected checkpoint and the files."""
-    print(f"selected on validation: step {best.get('steps')} "
-          f"(validation {best.get('val_win_rate', float('nan')):.3f}); canonical "
-          f"{best.get('test_wins')}/80, mean steps to win {best.get('test_mean_steps', float('nan')):.2f}")
+    print(
+        f"selected on validation: step {best.get('steps')} "
+        f"(validation {best.get('val_win_rate', float('nan')):.3f}); canonical "
+        f"{best.get('test_wins')}/80, mean steps to win {best.get('test_mean_steps', float('nan')):.2f}"
+    )
     print(f"wrote {out / 'log.csv'}, {out / 'best.pt'}, {out / 'final.pt'}, {out / 'win_rate.png'}")
 
 
@@ -209,8 +238,9 @@ def plot_win_rates(frame, path: str | os.PathLike, title: str = "") -> Path:
     ax.grid(alpha=0.3)
     if "test_mean_steps" in frame:
         ax2 = ax.twinx()
-        ax2.plot(frame["steps"], frame["test_mean_steps"], color="grey", ls=":",
-                 label="test mean steps to win")
+        ax2.plot(
+            frame["steps"], frame["test_mean_steps"], color="grey", ls=":", label="test mean steps to win"
+        )
         ax2.set_ylabel("mean steps to win (test)")
         lines = ax.get_lines() + ax2.get_lines()
     else:

@@ -120,9 +120,12 @@ def parse_id(env_id: str) -> tuple[str, dict[str, Any], int]:
     by_length = sorted(ID_TOKENS.items(), key=lambda item: -len(item[1][0]))
     for token in tokens:
         for name, (prefix, kind) in by_length:
-            text = token[len(prefix):]
-            if token.startswith(prefix) and text and (
-                    text[0].isupper() if kind == "word" else text[0] in "0123456789-."):
+            text = token[len(prefix) :]
+            if (
+                token.startswith(prefix)
+                and text
+                and (text[0].isupper() if kind == "word" else text[0] in "0123456789-.")
+            ):
                 fields[name] = _parse_value(kind, text)
                 break
         else:
@@ -161,16 +164,19 @@ class Variant:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
             raise ValueError(f"variant name must be lower-case words joined by '-', got {self.name!r}")
         if isinstance(self.version, bool) or not isinstance(self.version, int) or self.version < 0:
-            raise ValueError(f"variant {self.name}: version must be a non-negative integer, "
-                             f"got {self.version!r}")
+            raise ValueError(
+                f"variant {self.name}: version must be a non-negative integer, got {self.version!r}"
+            )
         if not isinstance(self.purpose, str) or not self.purpose.strip() or "\n" in self.purpose:
             raise ValueError(f"variant {self.name}: purpose must be one non-empty line")
         if self.preset not in PRESETS:
-            raise ValueError(f"variant {self.name}: preset must be one of {sorted(PRESETS)}, "
-                             f"got {self.preset!r}")
+            raise ValueError(
+                f"variant {self.name}: preset must be one of {sorted(PRESETS)}, got {self.preset!r}"
+            )
         if "name" in self.overrides:
-            raise ValueError(f"variant {self.name}: the config's name is the variant's name; "
-                             "do not override it")
+            raise ValueError(
+                f"variant {self.name}: the config's name is the variant's name; do not override it"
+            )
         object.__setattr__(self, "overrides", dict(self.overrides))
 
     def config(self) -> EngagementConfig:
@@ -193,8 +199,9 @@ class Variant:
 
 def retired_env(*, retired_id: str, replacement: str, **_: Any):
     """The entry point of a retired id: always raises :class:`RetiredVariantError`."""
-    raise RetiredVariantError(f"{retired_id} is retired: use {replacement}, which replaces it "
-                              "(its change is in CHANGELOG.md)")
+    raise RetiredVariantError(
+        f"{retired_id} is retired: use {replacement}, which replaces it (its change is in CHANGELOG.md)"
+    )
 
 
 class VariantRegistry:
@@ -215,8 +222,9 @@ class VariantRegistry:
     def id_of(self, variant: Variant) -> str:
         return f"{self.namespace}/{variant.env_name}"
 
-    def register(self, variant: Variant, *, supersedes: str | None = None,
-                 keep_superseded: bool = False) -> str:
+    def register(
+        self, variant: Variant, *, supersedes: str | None = None, keep_superseded: bool = False
+    ) -> str:
         """Register ``variant``; returns its id.
 
         A variant whose id or name is already registered is a ValueError, unless
@@ -233,19 +241,26 @@ class VariantRegistry:
         if supersedes is not None:
             old_id = self._current.get(supersedes, supersedes)
             if old_id not in self._by_id or old_id in self._superseded:
-                raise ValueError(f"supersedes={supersedes!r}: not a current variant "
-                                 f"(current: {', '.join(self._current.values())})")
+                raise ValueError(
+                    f"supersedes={supersedes!r}: not a current variant "
+                    f"(current: {', '.join(self._current.values())})"
+                )
             old = self._by_id[old_id]
             if variant.version <= old.version:
-                raise ValueError(f"variant {variant.name} v{variant.version} supersedes {old_id}: "
-                                 f"its version must be above {old.version}")
+                raise ValueError(
+                    f"variant {variant.name} v{variant.version} supersedes {old_id}: "
+                    f"its version must be above {old.version}"
+                )
             if variant.name != old.name and variant.name in self._current:
-                raise ValueError(f"a variant named {variant.name!r} is already registered "
-                                 f"({self._current[variant.name]})")
+                raise ValueError(
+                    f"a variant named {variant.name!r} is already registered ({self._current[variant.name]})"
+                )
         elif variant.name in self._current:
-            raise ValueError(f"a variant named {variant.name!r} is already registered "
-                             f"({self._current[variant.name]}); to change it, bump its version "
-                             "and pass supersedes= with the old id")
+            raise ValueError(
+                f"a variant named {variant.name!r} is already registered "
+                f"({self._current[variant.name]}); to change it, bump its version "
+                "and pass supersedes= with the old id"
+            )
         if old_id is not None:
             old = self._by_id[old_id]
             del self._current[old.name]
@@ -293,16 +308,21 @@ def _register_envs(env_id: str, config: EngagementConfig) -> None:
     import gymnasium
 
     if env_id not in gymnasium.registry:
-        gymnasium.register(id=env_id, entry_point="gs_marl.envs.gymnasium_env:GreedyShooterEnv",
-                           vector_entry_point="gs_marl.envs.vector:GreedyShooterVectorEnv",
-                           kwargs={"preset": config})
+        gymnasium.register(
+            id=env_id,
+            entry_point="gs_marl.envs.gymnasium_env:GreedyShooterEnv",
+            vector_entry_point="gs_marl.envs.vector:GreedyShooterVectorEnv",
+            kwargs={"preset": config},
+        )
     registries = _pettingzoo_registries()
     if registries is None:
         return
     import pettingzoo
 
-    for kind, entry in (("parallel", "gs_marl.envs.parallel:parallel_env"),
-                        ("aec", "gs_marl.envs.parallel:env")):
+    for kind, entry in (
+        ("parallel", "gs_marl.envs.parallel:parallel_env"),
+        ("aec", "gs_marl.envs.parallel:env"),
+    ):
         if env_id not in registries[kind]:
             pettingzoo.register(kind, env_id, entry_point=entry, kwargs={"preset": config})
 
@@ -320,8 +340,7 @@ def _register_retired(env_id: str, replacement: str) -> None:
 
     for kind in ("parallel", "aec"):
         registries[kind].pop(env_id, None)
-        pettingzoo.register(kind, env_id, entry_point="gs_marl.variants:retired_env",
-                            kwargs=kwargs)
+        pettingzoo.register(kind, env_id, entry_point="gs_marl.variants:retired_env", kwargs=kwargs)
 
 
 def _pettingzoo_registries() -> dict[str, dict] | None:
@@ -337,8 +356,9 @@ def _pettingzoo_registries() -> dict[str, dict] | None:
 REGISTRY = VariantRegistry()
 
 
-def register_variant(variant: Variant, *, supersedes: str | None = None,
-                     keep_superseded: bool = False) -> str:
+def register_variant(
+    variant: Variant, *, supersedes: str | None = None, keep_superseded: bool = False
+) -> str:
     """Register a variant in the family (see :meth:`VariantRegistry.register`)."""
     return REGISTRY.register(variant, supersedes=supersedes, keep_superseded=keep_superseded)
 
@@ -354,55 +374,112 @@ def list_variants() -> list[Variant]:
 
 
 FAMILY: tuple[Variant, ...] = (
-    Variant("reference", 0, "the companion code's rules, where the published 80/80 came from",
-            description=(
-                "The reference preset unchanged (docs/rules.md, \"Presets\"): the headline "
-                "board track and the baselines are scored on it.")),
-    Variant("paper", 0, "the paper's Table 1: coarser blue turns, a more agile red, a wider sector",
-            preset="paper", description=(
-                "The paper preset: blue_turn_step pi/12, red_turn_limit pi/6 and "
-                "targeting_half_angle pi/12. Use it to compare with the paper's figures.")),
-    Variant("fast-red", 0, "red at 0.12 m/step, faster than blue's top speed of 0.1",
-            overrides={"red_speed": 0.12}, description=(
-                "Red outruns blue: blue can no longer gain a tail position by speed and "
-                "must win on turns (red's turn limit is unchanged). A test of whether a "
-                "policy exploits speed or geometry.")),
-    Variant("agile-red", 0, "red turns up to pi/8 a step instead of pi/12",
-            overrides={"red_turn_limit": math.pi / 8}, description=(
-                "Red out-turns blue's sharpest turn (2 * pi/24): a blue policy that wins by "
-                "out-turning the greedy shooter has to find another way in.")),
-    Variant("wide-sector", 0, "targeting half-angle pi/12 (twice the reference's pi/24)",
-            overrides={"targeting_half_angle": math.pi / 12}, description=(
-                "A wider firing sector for both sides: firing states are easier to reach, "
-                "games are shorter and aim matters less than position.")),
-    Variant("long-range", 0, "targeting range 0.35 m instead of 0.25 m",
-            overrides={"targeting_range": 0.35}, description=(
-                "Both sides fire from further away (still below the canonical suite's "
-                "smallest separation of 0.5 m, so no canonical start becomes a firing "
-                "start): rewards early pointing over closing in.")),
-    Variant("short-horizon", 0, "40 steps to win instead of 100",
-            overrides={"max_steps": 40}, description=(
-                "Games that are not won within 40 steps are draws: a test of how fast a "
-                "policy converts, where the reference's 100 steps forgive slow play.")),
-    Variant("symmetric", 0, "both sides fly blue's ten actions and a mutual shot is a tie: self-play",
-            overrides={"red_actions": "blue", "red_speed": 0.1, "red_turn_limit": math.pi / 12,
-                       "ties": "draw"}, description=(
-                "Equals on both sides: red flies blue's action set (its speed max(blue_speeds) "
-                "= 0.1 and its turn limit 2 * blue_turn_step = pi/12 are those of the set) and "
-                "a step where both can fire ends the game as a tie (Outcome.TIE, 0 to both) "
-                "instead of red's win. The engagement for self-play, where one network can "
-                "play either side.")),
-    Variant("red-discrete", 0, "red chooses one of 9 evenly spaced turns: a value-based learner can play red",
-            overrides={"red_actions": "discrete", "red_turn_count": 9}, description=(
-                "Red's continuous turn in [-R, R] becomes an index into 9 evenly spaced turns "
-                "(linspace(-R, R, 9)), so DQN-style learners, which need a discrete action "
-                "set, can be trained as red.")),
-    Variant("noisy", 0, "Gaussian noise on both sides' observations (0.02 m, 1 degree)",
-            overrides={"obs_noise_position": 0.02, "obs_noise_heading": math.radians(1.0)},
-            description=(
-                "Each side observes the other's relative pose with Gaussian noise of standard "
-                "deviation 0.02 m on each coordinate and 1 degree on the heading: a test of "
-                "robustness for policies trained on exact observations.")),
+    Variant(
+        "reference",
+        0,
+        "the companion code's rules, where the published 80/80 came from",
+        description=(
+            'The reference preset unchanged (docs/rules.md, "Presets"): the headline '
+            "board track and the baselines are scored on it."
+        ),
+    ),
+    Variant(
+        "paper",
+        0,
+        "the paper's Table 1: coarser blue turns, a more agile red, a wider sector",
+        preset="paper",
+        description=(
+            "The paper preset: blue_turn_step pi/12, red_turn_limit pi/6 and "
+            "targeting_half_angle pi/12. Use it to compare with the paper's figures."
+        ),
+    ),
+    Variant(
+        "fast-red",
+        0,
+        "red at 0.12 m/step, faster than blue's top speed of 0.1",
+        overrides={"red_speed": 0.12},
+        description=(
+            "Red outruns blue: blue can no longer gain a tail position by speed and "
+            "must win on turns (red's turn limit is unchanged). A test of whether a "
+            "policy exploits speed or geometry."
+        ),
+    ),
+    Variant(
+        "agile-red",
+        0,
+        "red turns up to pi/8 a step instead of pi/12",
+        overrides={"red_turn_limit": math.pi / 8},
+        description=(
+            "Red out-turns blue's sharpest turn (2 * pi/24): a blue policy that wins by "
+            "out-turning the greedy shooter has to find another way in."
+        ),
+    ),
+    Variant(
+        "wide-sector",
+        0,
+        "targeting half-angle pi/12 (twice the reference's pi/24)",
+        overrides={"targeting_half_angle": math.pi / 12},
+        description=(
+            "A wider firing sector for both sides: firing states are easier to reach, "
+            "games are shorter and aim matters less than position."
+        ),
+    ),
+    Variant(
+        "long-range",
+        0,
+        "targeting range 0.35 m instead of 0.25 m",
+        overrides={"targeting_range": 0.35},
+        description=(
+            "Both sides fire from further away (still below the canonical suite's "
+            "smallest separation of 0.5 m, so no canonical start becomes a firing "
+            "start): rewards early pointing over closing in."
+        ),
+    ),
+    Variant(
+        "short-horizon",
+        0,
+        "40 steps to win instead of 100",
+        overrides={"max_steps": 40},
+        description=(
+            "Games that are not won within 40 steps are draws: a test of how fast a "
+            "policy converts, where the reference's 100 steps forgive slow play."
+        ),
+    ),
+    Variant(
+        "symmetric",
+        0,
+        "both sides fly blue's ten actions and a mutual shot is a tie: self-play",
+        overrides={"red_actions": "blue", "red_speed": 0.1, "red_turn_limit": math.pi / 12, "ties": "draw"},
+        description=(
+            "Equals on both sides: red flies blue's action set (its speed max(blue_speeds) "
+            "= 0.1 and its turn limit 2 * blue_turn_step = pi/12 are those of the set) and "
+            "a step where both can fire ends the game as a tie (Outcome.TIE, 0 to both) "
+            "instead of red's win. The engagement for self-play, where one network can "
+            "play either side."
+        ),
+    ),
+    Variant(
+        "red-discrete",
+        0,
+        "red chooses one of 9 evenly spaced turns: a value-based learner can play red",
+        overrides={"red_actions": "discrete", "red_turn_count": 9},
+        description=(
+            "Red's continuous turn in [-R, R] becomes an index into 9 evenly spaced turns "
+            "(linspace(-R, R, 9)), so DQN-style learners, which need a discrete action "
+            "set, can be trained as red."
+        ),
+    ),
+    Variant(
+        "noisy",
+        0,
+        "Gaussian noise on both sides' observations (0.02 m, 1 degree)",
+        overrides={"obs_noise_position": 0.02, "obs_noise_heading": math.radians(1.0)},
+        description=(
+            "Each side observes the other's relative pose with Gaussian noise of standard "
+            "deviation 0.02 m on each coordinate and 1 degree on the heading: a test of "
+            "robustness for policies trained on exact observations."
+        ),
+    ),
 )
 
 for _variant in FAMILY:
@@ -413,10 +490,17 @@ for _variant in FAMILY:
 def describe(variant: Variant, registry: VariantRegistry = REGISTRY) -> dict[str, Any]:
     """One variant as plain data (the ``gs-marl variants --json`` object)."""
     config = variant.config()
-    return {"id": registry.id_of(variant), "name": variant.name, "version": variant.version,
-            "purpose": variant.purpose, "preset": variant.preset,
-            "overrides": _plain(variant.overrides), "differs_from_reference": _plain(variant.differs()),
-            "config": _plain(config.to_dict()), "config_hash": config.config_hash()}
+    return {
+        "id": registry.id_of(variant),
+        "name": variant.name,
+        "version": variant.version,
+        "purpose": variant.purpose,
+        "preset": variant.preset,
+        "overrides": _plain(variant.overrides),
+        "differs_from_reference": _plain(variant.differs()),
+        "config": _plain(config.to_dict()),
+        "config_hash": config.config_hash(),
+    }
 
 
 def format_value(value: Any) -> str:
@@ -442,9 +526,12 @@ def table(variants: list[Variant] | None = None, registry: VariantRegistry = REG
 
 
 def configure_variants(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object per variant (id, name, version, purpose, "
-                        "overrides, config, config_hash) as a list")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object per variant (id, name, version, purpose, "
+        "overrides, config, config_hash) as a list",
+    )
 
 
 def run_variants(args) -> int:

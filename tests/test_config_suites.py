@@ -11,17 +11,20 @@ from gs_marl import kernel, suites
 from gs_marl.config import EngagementConfig, make_config
 
 
-@pytest.mark.parametrize("field, value", [
-    ("red_speed", -0.1),
-    ("blue_speeds", (-0.05, 0.1)),
-    ("targeting_range", math.nan),
-    ("red_turn_limit", math.nan),
-    ("max_steps", 0),
-    ("targeting_half_angle", 0.0),
-    ("targeting_half_angle", math.pi + 1e-9),
-    ("targeting_half_angle", -0.1),
-    ("reward_scheme", "winner_takes_all"),
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("red_speed", -0.1),
+        ("blue_speeds", (-0.05, 0.1)),
+        ("targeting_range", math.nan),
+        ("red_turn_limit", math.nan),
+        ("max_steps", 0),
+        ("targeting_half_angle", 0.0),
+        ("targeting_half_angle", math.pi + 1e-9),
+        ("targeting_half_angle", -0.1),
+        ("reward_scheme", "winner_takes_all"),
+    ],
+)
 def test_bad_field_is_named(field, value):
     with pytest.raises(ValueError, match=field):
         make_config("reference", **{field: value})
@@ -42,10 +45,23 @@ def test_unknown_field_and_preset():
 
 def test_presets_are_the_spec_table():
     ref, paper = make_config("reference"), make_config("paper")
-    assert (ref.blue_turn_step, ref.red_turn_limit, ref.targeting_half_angle) == (math.pi / 24, math.pi / 12, math.pi / 24)
-    assert (paper.blue_turn_step, paper.red_turn_limit, paper.targeting_half_angle) == (math.pi / 12, math.pi / 6, math.pi / 12)
+    assert (ref.blue_turn_step, ref.red_turn_limit, ref.targeting_half_angle) == (
+        math.pi / 24,
+        math.pi / 12,
+        math.pi / 24,
+    )
+    assert (paper.blue_turn_step, paper.red_turn_limit, paper.targeting_half_angle) == (
+        math.pi / 12,
+        math.pi / 6,
+        math.pi / 12,
+    )
     for cfg in (ref, paper):
-        assert (cfg.blue_speeds, cfg.red_speed, cfg.targeting_range, cfg.max_steps) == ((0.05, 0.1), 0.1, 0.25, 100)
+        assert (cfg.blue_speeds, cfg.red_speed, cfg.targeting_range, cfg.max_steps) == (
+            (0.05, 0.1),
+            0.1,
+            0.25,
+            100,
+        )
     assert isinstance(gs_marl.parallel_env(preset=paper).config, EngagementConfig)
 
 
@@ -69,13 +85,16 @@ def test_csv_round_trip_is_exact(tmp_path):
     assert suites.suite_hash(back) == suites.suite_hash(suite)
 
 
-@pytest.mark.parametrize("content, message", [
-    ("case,blue_x,blue_y\n1,0.5,0\n", "missing column 'blue_heading'"),
-    ("case,blue_x,blue_y,blue_heading,red_x,red_y,red_heading\n1,abc,0,0,0,0,0\n", "blue_x"),
-    ("case,blue_x,blue_y,blue_heading,red_x,red_y,red_heading\n", "no cases"),
-    ("", "not a readable CSV"),
-    ("case,blue_x,blue_y,blue_heading,red_x,red_y,red_heading\n1,0.1,0,3.14159,0,0,0\n", "firing"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("case,blue_x,blue_y\n1,0.5,0\n", "missing column 'blue_heading'"),
+        ("case,blue_x,blue_y,blue_heading,red_x,red_y,red_heading\n1,abc,0,0,0,0,0\n", "blue_x"),
+        ("case,blue_x,blue_y,blue_heading,red_x,red_y,red_heading\n", "no cases"),
+        ("", "not a readable CSV"),
+        ("case,blue_x,blue_y,blue_heading,red_x,red_y,red_heading\n1,0.1,0,3.14159,0,0,0\n", "firing"),
+    ],
+)
 def test_malformed_csv_is_a_clear_error(tmp_path, content, message):
     path = tmp_path / "bad.csv"
     path.write_text(content)

@@ -24,15 +24,49 @@ def test_site_builds_without_warnings(tmp_path):
     pytest.importorskip("furo", reason="furo is not installed: pip install -e '.[docs]'")
     out = tmp_path / "html"
     done = subprocess.run(
-        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-         "-d", str(tmp_path / "doctrees"), str(DOCS), str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=300)
+        [
+            sys.executable,
+            "-m",
+            "sphinx",
+            "-W",
+            "--keep-going",
+            "-q",
+            "-b",
+            "html",
+            "-d",
+            str(tmp_path / "doctrees"),
+            str(DOCS),
+            str(out),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, f"sphinx-build failed:\n{done.stderr[-6000:]}"
-    for page in ("index", "getting_started", "rules", "environments", "leaderboard", "selfplay",
-                 "baselines", "dqn", "planner", "paper", "benchmarks", "api", "changelog"):
+    for page in (
+        "index",
+        "getting_started",
+        "rules",
+        "environments",
+        "leaderboard",
+        "selfplay",
+        "baselines",
+        "dqn",
+        "planner",
+        "paper",
+        "benchmarks",
+        "api",
+        "changelog",
+    ):
         assert (out / f"{page}.html").is_file(), f"{page}.html was not built"
     api = (out / "api.html").read_text(encoding="utf-8")
-    for name in ("gs_marl.config.make_config", "gs_marl.kernel.step_actions_inplace",
-                 "gs_marl.envs.parallel.GreedyShooterParallelEnv", "gs_marl.rollout.play",
-                 "gs_marl.scoring.loading.load_policy", "gs_marl.testing.check_policy"):
+    for name in (
+        "gs_marl.config.make_config",
+        "gs_marl.kernel.step_actions_inplace",
+        "gs_marl.envs.parallel.GreedyShooterParallelEnv",
+        "gs_marl.rollout.play",
+        "gs_marl.scoring.loading.load_policy",
+        "gs_marl.testing.check_policy",
+    ):
         assert f'id="{name}"' in api, f"the API reference has no entry for {name}"

@@ -8,12 +8,12 @@ import importlib.util
 import json
 import math
 import sys
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+import tomllib
 import torch
 
 from gs_marl import cli, kernel, rollout, suites, training
@@ -68,8 +68,10 @@ def test_soft_update_is_polyak_average_and_tau_one_copies():
 def test_soft_update_of_listed_parameters_is_the_loop_of_mul_and_add_bit_for_bit():
     torch.manual_seed(0)
     source, target = dqn.QNetwork(hidden=(8, 8)), dqn.QNetwork(hidden=(8, 8))
-    expect = [t.detach().clone().mul_(1 - 0.01).add_(s.detach(), alpha=0.01)
-              for t, s in zip(target.parameters(), source.parameters())]
+    expect = [
+        t.detach().clone().mul_(1 - 0.01).add_(s.detach(), alpha=0.01)
+        for t, s in zip(target.parameters(), source.parameters())
+    ]
     dqn.soft_update(list(target.parameters()), list(source.parameters()), 0.01)
     assert all(torch.equal(t, e) for t, e in zip(target.parameters(), expect))
     with pytest.raises(ValueError, match="as many target as source"):
@@ -133,7 +135,7 @@ def test_td_loss_targets_double_and_plain():
     assert dqn.td_loss(online, target, batch, double_q=False) == pytest.approx(float(expect))
     # double and plain differ when the two nets disagree (Huber: |error| - 0.5 beyond 1)
     batch2 = (obs, torch.tensor([0, 0]), torch.tensor([0.0, 0.0]), next_obs, torch.tensor([1.0, 1.0]))
-    d = dqn.td_loss(online, target, batch2, double_q=True)   # targets 20, 30
+    d = dqn.td_loss(online, target, batch2, double_q=True)  # targets 20, 30
     p = dqn.td_loss(online, target, batch2, double_q=False)  # targets 20, 40
     assert float(d) == pytest.approx(((20 - 0.5 - 0.5) + (30 - 0.5 - 0.5)) / 2)
     assert float(p) == pytest.approx(((20 - 0.5 - 0.5) + (40 - 0.5 - 0.5)) / 2)
@@ -159,18 +161,24 @@ def test_n_step_collector_returns_and_discounts():
     # step 2: both games emit the 3-step transition from obs 0, bootstrapping from obs 3
     out = c.push(obs(2), np.array([2, 2]), np.zeros(2, np.float32), obs(3), no, no)
     np.testing.assert_array_equal(out[0][:, 0], [0, 0])
-    np.testing.assert_allclose(out[4], [gamma ** 3] * 2)
+    np.testing.assert_allclose(out[4], [gamma**3] * 2)
     # step 3: game 0 wins (reward 1, terminated), game 1 hits the time limit (truncated)
-    out = c.push(obs(3), np.array([3, 3]), np.array([1.0, 0.0], np.float32), obs(4),
-                 np.array([True, False]), np.array([False, True]))
+    out = c.push(
+        obs(3),
+        np.array([3, 3]),
+        np.array([1.0, 0.0], np.float32),
+        obs(4),
+        np.array([True, False]),
+        np.array([False, True]),
+    )
     o, a, ret, nxt, disc = out
     assert len(a) == 6  # each game flushes the 3 it holds
     g0 = slice(0, 3)
     np.testing.assert_array_equal(a[g0], [1, 2, 3])
-    np.testing.assert_allclose(ret[g0], [gamma ** 2, gamma, 1.0])
+    np.testing.assert_allclose(ret[g0], [gamma**2, gamma, 1.0])
     np.testing.assert_allclose(disc[g0], [0.0, 0.0, 0.0])
     np.testing.assert_allclose(ret[3:], [0, 0, 0])
-    np.testing.assert_allclose(disc[3:], [gamma ** 3, gamma ** 2, gamma])  # bootstrap the draw
+    np.testing.assert_allclose(disc[3:], [gamma**3, gamma**2, gamma])  # bootstrap the draw
     np.testing.assert_array_equal(nxt[:, 0], [4] * 6)
     assert list(c.length) == [0, 0]
 
@@ -206,15 +214,44 @@ def test_mirror_commutes_with_the_kernel_off_the_tie_break():
 def test_paper_mode_is_the_companion_dqn_and_none_of_the_recipes_levers():
     # docs/rules.md, "The paper's DQN": the companion DQN (replay capacity: Table 2's 1e5)
     a = dqn.paper_args()
-    assert (a.features, a.hidden, a.learning_rate, a.weight_decay, a.gamma, a.batch_size,
-            a.target_sync_every, a.tau, a.start_epsilon, a.end_epsilon, a.exploration_steps,
-            a.learning_starts, a.buffer_size, a.eval_every, a.stop_at_test) == (
-        "raw", (64, 64, 64, 64), 1e-4, 1e-5, 0.99, 32, 1000, 1.0, 1.0, 0.02, 100_000, 10_000,
-        100_000, 25_000, True)
+    assert (
+        a.features,
+        a.hidden,
+        a.learning_rate,
+        a.weight_decay,
+        a.gamma,
+        a.batch_size,
+        a.target_sync_every,
+        a.tau,
+        a.start_epsilon,
+        a.end_epsilon,
+        a.exploration_steps,
+        a.learning_starts,
+        a.buffer_size,
+        a.eval_every,
+        a.stop_at_test,
+    ) == (
+        "raw",
+        (64, 64, 64, 64),
+        1e-4,
+        1e-5,
+        0.99,
+        32,
+        1000,
+        1.0,
+        1.0,
+        0.02,
+        100_000,
+        10_000,
+        100_000,
+        25_000,
+        True,
+    )
     assert (a.num_games, a.train_frequency, a.n_step, a.double_q, a.loss_reward) == (1, 1, 1, False, 0.0)
     assert a.lr_final_fraction == 1.0  # a constant learning rate
-    assert not (a.mirror or a.eval_ema or a.jitter_position or a.jitter_heading or a.hard_starts
-                or a.hard_batch)
+    assert not (
+        a.mirror or a.eval_ema or a.jitter_position or a.jitter_heading or a.hard_starts or a.hard_batch
+    )
     assert dqn.Args().loss_reward < 0 and dqn.paper_args(seed=3).seed == 3
     assert dqn.recipe_args("paper", seed=3) == dqn.paper_args(seed=3)
 
@@ -231,7 +268,9 @@ def test_signed_bearing_puts_dead_astern_on_reds_clockwise_side():
     # first turn is clockwise (docs/rules.md, "Known facts"), as for blue just below red's tail (y < 0).
     cfg = make_config("reference")
     start = suites.to_states(suites.canonical())[40:41]
-    assert kernel.pursuit_turn(kernel.observe(start)[1], cfg.red_turn_limit)[0] == pytest.approx(-cfg.red_turn_limit)
+    assert kernel.pursuit_turn(kernel.observe(start)[1], cfg.red_turn_limit)[0] == pytest.approx(
+        -cfg.red_turn_limit
+    )
     obs = torch.as_tensor(kernel.observe(start)[0], dtype=torch.float32)
     side = lambda dy: dqn.features(obs + torch.tensor([[0.0, dy, 0.0]]), "signed")[0, -1]  # noqa: E731
     for o in (obs, obs * torch.tensor([[1.0, -1.0, 1.0]])):  # either sign of the rounded y
@@ -267,10 +306,31 @@ def test_features_are_transforms_of_the_observation_only():
 def test_short_training_run_through_cli_beats_random(tmp_path):
     random_wins, _ = canonical_wins(RandomPolicy("blue", seed=0))
     out = tmp_path / "run"
-    argv = ["train", "dqn", "--baselines-dir", str(BASELINES), "--seed", "0", "--out", str(out),
-            "--steps", "16000", "--no-progress",
-            "--set", "hidden=64,64", "--set", "learning_starts=2000", "--set", "exploration_steps=8000",
-            "--set", "eval_every=8000", "--set", "validation_size=50", "--set", "batch_size=128"]
+    argv = [
+        "train",
+        "dqn",
+        "--baselines-dir",
+        str(BASELINES),
+        "--seed",
+        "0",
+        "--out",
+        str(out),
+        "--steps",
+        "16000",
+        "--no-progress",
+        "--set",
+        "hidden=64,64",
+        "--set",
+        "learning_starts=2000",
+        "--set",
+        "exploration_steps=8000",
+        "--set",
+        "eval_every=8000",
+        "--set",
+        "validation_size=50",
+        "--set",
+        "batch_size=128",
+    ]
     assert cli.main(argv) == 0
     log = pd.read_csv(out / "log.csv")
     assert {"steps", "train_win_rate", "val_win_rate", "test_wins", "test_mean_steps"} <= set(log.columns)
@@ -300,15 +360,28 @@ def test_shipped_model_scores_its_documented_canonical_wins(name, expected_wins)
 
 
 def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
-    small = dict(total_steps=2048, num_games=16, hidden=(16,), learning_starts=256, batch_size=32,
-                 exploration_steps=1024, eval_every=1024, validation_size=20)
+    small = dict(
+        total_steps=2048,
+        num_games=16,
+        hidden=(16,),
+        learning_starts=256,
+        batch_size=32,
+        exploration_steps=1024,
+        eval_every=1024,
+        validation_size=20,
+    )
 
     def weights(**extra):
         res = dqn.train(dqn.Args(seed=3, **small, **extra))
         return [p.detach().clone() for p in res["final_network"].parameters()], res["log"]
+
     w0, _ = weights()
-    for option in (dict(jitter_position=0.003, jitter_heading=0.01), dict(mirror=False),
-                   dict(hard_starts=0.0), dict(double_q=False, n_step=1)):
+    for option in (
+        dict(jitter_position=0.003, jitter_heading=0.01),
+        dict(mirror=False),
+        dict(hard_starts=0.0),
+        dict(double_q=False, n_step=1),
+    ):
         w1, log1 = weights(**option)
         w2, log2 = weights(**option)
         for a, b in zip(w1, w2):
@@ -318,10 +391,10 @@ def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
 
 
 def test_set_overrides_parse_by_field_type_and_name_the_bad_one():
-    got = training.parse_overrides(dqn.Args, ["double_q=true", "hidden=64,32", "gamma=0.8",
-                                              "batch_size=1e3", "mirror=no"])
-    assert got == {"double_q": True, "hidden": (64, 32), "gamma": 0.8, "batch_size": 1000,
-                   "mirror": False}
+    got = training.parse_overrides(
+        dqn.Args, ["double_q=true", "hidden=64,32", "gamma=0.8", "batch_size=1e3", "mirror=no"]
+    )
+    assert got == {"double_q": True, "hidden": (64, 32), "gamma": 0.8, "batch_size": 1000, "mirror": False}
     with pytest.raises(SystemExit, match="double_q.*'ture'"):
         training.parse_overrides(dqn.Args, ["double_q=ture"])
     with pytest.raises(SystemExit, match="'gama=0.8'"):
@@ -346,8 +419,22 @@ def test_form_losses_benchmark_plays_the_canonical_form_and_names_the_losing_spa
     assert not any(kernel.can_fire(states, cfg)[0]) and not any(kernel.can_fire(states, cfg)[1])
     net = dqn.QNetwork("signed", (8,))
     dqn.save_checkpoint(tmp_path / "n.pt", net)
-    assert form.main([str(tmp_path / "n.pt"), "--d-min", "0.5", "--d-max", "0.9", "--step", "0.1",
-                      "--out", str(tmp_path / "f.csv")]) == 0
+    assert (
+        form.main(
+            [
+                str(tmp_path / "n.pt"),
+                "--d-min",
+                "0.5",
+                "--d-max",
+                "0.9",
+                "--step",
+                "0.1",
+                "--out",
+                str(tmp_path / "f.csv"),
+            ]
+        )
+        == 0
+    )
     table = pd.read_csv(tmp_path / "f.csv")
     assert table.loc[0, "starts"] == 80 and 0 <= table.loc[0, "lost"] <= 80
     with pytest.raises(SystemExit):
@@ -355,8 +442,16 @@ def test_form_losses_benchmark_plays_the_canonical_form_and_names_the_losing_spa
 
 
 def test_snapshots_keep_the_evaluated_network_of_every_evaluation(tmp_path):
-    small = dict(total_steps=2048, num_games=16, hidden=(16,), learning_starts=256, batch_size=32,
-                 exploration_steps=1024, eval_every=1024, validation_size=20)
+    small = dict(
+        total_steps=2048,
+        num_games=16,
+        hidden=(16,),
+        learning_starts=256,
+        batch_size=32,
+        exploration_steps=1024,
+        eval_every=1024,
+        validation_size=20,
+    )
     res = dqn.train(dqn.Args(seed=3, **small), snapshot_dir=tmp_path / "snaps")
     files = sorted((tmp_path / "snaps").glob("step_*.pt"))
     assert [f.name for f in files] == [f"step_{r['steps']:07d}.pt" for r in res["log"]]
@@ -402,9 +497,14 @@ def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, caps
         d.mkdir()
         args = dqn.Args(seed=seed, total_steps=470_000, gamma=0.8 if recipe == "b" else 0.9)
         (d / "args.json").write_text(json.dumps(dataclasses.asdict(args)))
-        pd.DataFrame({"steps": [8192 * (i + 1) for i in range(len(evals))],
-                      "test_wins": [w for w, _, _ in evals], "test_mean_steps": [m for _, m, _ in evals],
-                      "test_lost": [c for _, _, c in evals]}).to_csv(d / "log.csv", index=False)
+        pd.DataFrame(
+            {
+                "steps": [8192 * (i + 1) for i in range(len(evals))],
+                "test_wins": [w for w, _, _ in evals],
+                "test_mean_steps": [m for _, m, _ in evals],
+                "test_lost": [c for _, _, c in evals],
+            }
+        ).to_csv(d / "log.csv", index=False)
         dirs.append(str(d))
     runs, recipes = bench.summarise_logs(dirs)
     # from the first 80/80 at <= 12 on: seed 0 from its third evaluation, seed 1 from its second
@@ -427,6 +527,7 @@ def test_training_benchmark_summarises_finished_runs_held_figures(tmp_path, caps
 
 def test_failure_replay_keeps_the_lost_starts_and_replays_them_on_their_line_of_sight():
     from gs_marl.policies import PurePursuit
+
     cfg = make_config("reference")
     rng = np.random.default_rng(0)
     hard = dqn.HardStarts(0.01, np.random.default_rng(1))
@@ -440,7 +541,9 @@ def test_failure_replay_keeps_the_lost_starts_and_replays_them_on_their_line_of_
     more = dqn.probe_starts(rng, 50, cfg)
     more_lost = rollout.play(more, policy, cfg).outcome != kernel.Outcome.BLUE_WIN
     hard.refresh(policy, more, cfg, capacity=int(lost.sum()))
-    np.testing.assert_array_equal(hard.pool, np.concatenate([probe[lost], more[more_lost]])[-int(lost.sum()):])
+    np.testing.assert_array_equal(
+        hard.pool, np.concatenate([probe[lost], more[more_lost]])[-int(lost.sum()) :]
+    )
     # under another policy, the kept starts it wins are dropped
     winner = dqn.GreedyPolicy(dqn.QNetwork("signed", (8,)))
     kept = rollout.play(hard.pool, winner, cfg).outcome != kernel.Outcome.BLUE_WIN
@@ -461,9 +564,19 @@ def test_failure_replay_keeps_the_lost_starts_and_replays_them_on_their_line_of_
 
 
 def test_failure_replay_is_logged_checked_by_name_and_deterministic():
-    small = dict(total_steps=2048, num_games=16, hidden=(16,), learning_starts=256, batch_size=32,
-                 exploration_steps=1024, eval_every=1024, validation_size=20,
-                 hard_starts=0.5, hard_probe=64, hard_pool=30)
+    small = dict(
+        total_steps=2048,
+        num_games=16,
+        hidden=(16,),
+        learning_starts=256,
+        batch_size=32,
+        exploration_steps=1024,
+        eval_every=1024,
+        validation_size=20,
+        hard_starts=0.5,
+        hard_probe=64,
+        hard_pool=30,
+    )
     a = dqn.train(dqn.Args(seed=2, **small))
     b = dqn.train(dqn.Args(seed=2, **small))
     assert [r["hard_pool"] for r in a["log"]] == [r["hard_pool"] for r in b["log"]]
@@ -472,7 +585,9 @@ def test_failure_replay_is_logged_checked_by_name_and_deterministic():
     for x, y in zip(a["final_network"].parameters(), b["final_network"].parameters()):
         torch.testing.assert_close(x, y, rtol=0, atol=0)
     for field, value in (("hard_starts", 1.5), ("hard_probe", 0), ("hard_pool", 0), ("hard_scale", -0.1)):
-        with pytest.raises(ValueError, match=f"{field}={value!r}" if field != "hard_starts" else "hard_starts"):
+        with pytest.raises(
+            ValueError, match=f"{field}={value!r}" if field != "hard_starts" else "hard_starts"
+        ):
             dqn.train(dqn.Args(**dict(small, **{field: value})))
 
 
@@ -486,17 +601,32 @@ def test_marked_transitions_keep_the_latest_and_skip_overwritten_slots():
     marks.add(np.array([0, 2], np.int64))  # a ring of 4: the oldest mark (1) goes
     np.testing.assert_array_equal(np.sort(marks.slots(buffer)), [0, 2, 3, 5])
     # 8 more transitions wrap the buffer: ever-added 0-3 are overwritten, so 0, 2, 3 are no longer held
-    buffer.add(np.zeros((8, 3), np.float32), np.zeros(8, np.int64), np.zeros(8, np.float32),
-               np.zeros((8, 3), np.float32), np.zeros(8, np.float32))
+    buffer.add(
+        np.zeros((8, 3), np.float32),
+        np.zeros(8, np.int64),
+        np.zeros(8, np.float32),
+        np.zeros((8, 3), np.float32),
+        np.zeros(8, np.float32),
+    )
     np.testing.assert_array_equal(marks.slots(buffer), [5])
     marks.add(np.arange(100, 110))  # more than the ring holds: the latest 4 are kept
     np.testing.assert_array_equal(np.sort(marks.ever), [106, 107, 108, 109])
 
 
 def test_hard_batch_draws_from_replayed_games_and_is_checked_by_name():
-    small = dict(total_steps=2048, num_games=16, hidden=(16,), learning_starts=256, batch_size=32,
-                 exploration_steps=1024, eval_every=512, validation_size=20,
-                 hard_starts=0.5, hard_probe=64, hard_pool=30)
+    small = dict(
+        total_steps=2048,
+        num_games=16,
+        hidden=(16,),
+        learning_starts=256,
+        batch_size=32,
+        exploration_steps=1024,
+        eval_every=512,
+        validation_size=20,
+        hard_starts=0.5,
+        hard_probe=64,
+        hard_pool=30,
+    )
     drawn, held = [], [set()]  # each batch's slots, beside the marked slots held as it is drawn
     real_batch, real_slots = dqn.ReplayBuffer.batch, dqn.MarkedTransitions.slots
 
@@ -519,22 +649,29 @@ def test_hard_batch_draws_from_replayed_games_and_is_checked_by_name():
     assert all(set(d[-8:].tolist()) <= h for d, h in hard)
     plain = dqn.train(dqn.Args(seed=2, **dict(small, hard_batch=0.0)))
     again = dqn.train(dqn.Args(seed=2, hard_batch=0.25, **small))
-    assert any(not torch.equal(x, y) for x, y in zip(plain["final_network"].parameters(),
-                                                     again["final_network"].parameters()))
-    for bad, match in ((dict(hard_batch=1.0), "hard_batch must be in \\[0, 1\\), got 1.0"),
-                       (dict(hard_batch=0.1, hard_marks=0), "hard_marks=0")):
+    assert any(
+        not torch.equal(x, y)
+        for x, y in zip(plain["final_network"].parameters(), again["final_network"].parameters())
+    )
+    for bad, match in (
+        (dict(hard_batch=1.0), "hard_batch must be in \\[0, 1\\), got 1.0"),
+        (dict(hard_batch=0.1, hard_marks=0), "hard_marks=0"),
+    ):
         with pytest.raises(ValueError, match=match):
             dqn.train(dqn.Args(**dict(small, **bad)))
     # without failure replay there are no replayed games: hard_batch (on by default) is inert
-    off = [dqn.train(dqn.Args(seed=2, **dict(small, hard_starts=0.0, hard_batch=b)))["final_network"]
-           for b in (0.0, 0.25)]
+    off = [
+        dqn.train(dqn.Args(seed=2, **dict(small, hard_starts=0.0, hard_batch=b)))["final_network"]
+        for b in (0.0, 0.25)
+    ]
     for x, y in zip(off[0].parameters(), off[1].parameters()):
         torch.testing.assert_close(x, y, rtol=0, atol=0)
 
 
 # ------------------------------------------------------------------ recipes, inference apart
-@pytest.mark.parametrize("recipe, folder, preset", [("dqn", "dqn", "reference"),
-                                                     ("dqn_paper", "dqn_paper", "paper")])
+@pytest.mark.parametrize(
+    "recipe, folder, preset", [("dqn", "dqn", "reference"), ("dqn_paper", "dqn_paper", "paper")]
+)
 def test_recipes_are_the_runs_that_made_the_shipped_weights(recipe, folder, preset):
     ckpt = torch.load(BASELINES / folder / "weights.pt", weights_only=True)
     made = ckpt["args"]  # the run's dqn.Args as its trainer saved them
@@ -548,8 +685,13 @@ def test_recipes_are_the_runs_that_made_the_shipped_weights(recipe, folder, pres
             assert field.startswith("hard_") and args["hard_starts"] == 0.0, field
     removed = {k: v for k, v in made.items() if k not in args}
     # options removed since, each at the one value the trainer now always has
-    now = {"dueling": False, "loss": "huber", "advantage_alpha": 0.0, "axis_starts": 0.0,
-           "validation_grid": True}
+    now = {
+        "dueling": False,
+        "loss": "huber",
+        "advantage_alpha": 0.0,
+        "axis_starts": 0.0,
+        "validation_grid": True,
+    }
     assert removed and removed.items() <= now.items(), removed
     with pytest.raises(ValueError, match=f"recipe {recipe!r} trains on preset {preset!r}"):
         dqn.recipe_args(recipe, preset="reference" if preset == "paper" else "paper")
@@ -562,7 +704,9 @@ def test_recipe_flags_name_the_recipes_and_paper_is_an_alias(tmp_path):
     dqn_train.configure(parser)
     assert set(dqn.RECIPES) == {"default", "paper", "dqn", "dqn_paper"}
     assert dqn_train.build_args(parser.parse_args(["--paper", "--seed", "4"])) == dqn.paper_args(seed=4)
-    assert dqn_train.build_args(parser.parse_args(["--recipe", "paper", "--seed", "4"])) == dqn.paper_args(seed=4)
+    assert dqn_train.build_args(parser.parse_args(["--recipe", "paper", "--seed", "4"])) == dqn.paper_args(
+        seed=4
+    )
     assert dqn_train.build_args(parser.parse_args([])) == dqn.Args()
     got = dqn_train.build_args(parser.parse_args(["--recipe", "dqn", "--steps", "100", "--set", "gamma=0.8"]))
     assert (got.total_steps, got.gamma, got.jitter_position, got.buffer_size) == (100, 0.8, 0.003, 200_000)
@@ -575,8 +719,12 @@ def test_recipe_flags_name_the_recipes_and_paper_is_an_alias(tmp_path):
 def test_trainer_runs_as_a_script_with_the_train_commands_options():
     import subprocess
 
-    out = subprocess.run([sys.executable, str(BASELINES / "dqn" / "dqn.py"), "--help"],
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(BASELINES / "dqn" / "dqn.py"), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     assert "--recipe" in out.stdout and "--paper" in out.stdout and "--set" in out.stdout
 
@@ -591,11 +739,15 @@ def test_policies_import_the_model_not_the_trainer_and_hash_only_their_files():
         assert read_manifest(folder)["files"] == ["model.py", "policy.py", "weights.pt"]
         assert "import dqn" not in (folder / "policy.py").read_text()
     # dqn_paper carries its own copy of the model, so that its hash covers the code it runs
-    assert (BASELINES / "dqn_paper" / "model.py").read_bytes() == (BASELINES / "dqn" / "model.py").read_bytes()
-    code = ("import sys; from gs_marl.scoring.loading import load_submission\n"
-            "for name in ('dqn', 'dqn_paper'): load_submission('baselines/' + name)\n"
-            "files = [getattr(m, '__file__', None) or '' for m in list(sys.modules.values())]\n"
-            "print([f for f in files if f.endswith(('dqn.py', 'train.py'))])\n")
+    assert (BASELINES / "dqn_paper" / "model.py").read_bytes() == (
+        BASELINES / "dqn" / "model.py"
+    ).read_bytes()
+    code = (
+        "import sys; from gs_marl.scoring.loading import load_submission\n"
+        "for name in ('dqn', 'dqn_paper'): load_submission('baselines/' + name)\n"
+        "files = [getattr(m, '__file__', None) or '' for m in list(sys.modules.values())]\n"
+        "print([f for f in files if f.endswith(('dqn.py', 'train.py'))])\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"

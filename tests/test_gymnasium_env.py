@@ -77,8 +77,16 @@ def test_bad_red_policy_output_is_clear_and_changes_nothing():
 def test_docstring_sections(env_class):
     # Gymnasium's environment docstring layout (as CartPole's), pointing at the spec's sections
     doc = env_class.__doc__
-    for section in ("## Description", "## Action Space", "## Observation Space", "## Rewards",
-                    "## Starting State", "## Episode End", "## Arguments", "## Version History"):
+    for section in (
+        "## Description",
+        "## Action Space",
+        "## Observation Space",
+        "## Rewards",
+        "## Starting State",
+        "## Episode End",
+        "## Arguments",
+        "## Version History",
+    ):
         assert section in doc
     assert "| Num |" in doc
     for cited in ("One time step", "Blue's actions", "Observations", "Rewards", "Training starts"):

@@ -111,10 +111,10 @@ def test_outcomes_is_the_rule_step_applies():
         np.testing.assert_array_equal(again[running], oc[running])
         seen |= set(oc[running].tolist())
     assert seen == {0, 1, 2, 3}
-    np.testing.assert_array_equal(kernel.outcomes([True, True, False, False], [True, False, True, False],
-                                                  [1, 1, 1, 100], cfg),
-                                  [kernel.Outcome.RED_WIN, kernel.Outcome.BLUE_WIN,
-                                   kernel.Outcome.RED_WIN, kernel.Outcome.DRAW])
+    np.testing.assert_array_equal(
+        kernel.outcomes([True, True, False, False], [True, False, True, False], [1, 1, 1, 100], cfg),
+        [kernel.Outcome.RED_WIN, kernel.Outcome.BLUE_WIN, kernel.Outcome.RED_WIN, kernel.Outcome.DRAW],
+    )
 
 
 def test_outcomes_rejects_mismatched_shapes():
@@ -132,9 +132,11 @@ def test_public_element_rules_replay_the_parallel_env_bit_for_bit():
 
     cfg = make_config("reference")
     slow, fast = cfg.blue_speeds
-    games = (((-0.6, 0.1, 0.0), 3, kernel.Outcome.BLUE_WIN, 14),
-             ((-0.6, 0.0, 0.0), 4, kernel.Outcome.RED_WIN, 21),
-             ((-0.6, 0.0, 0.0), 7, kernel.Outcome.DRAW, 100))
+    games = (
+        ((-0.6, 0.1, 0.0), 3, kernel.Outcome.BLUE_WIN, 14),
+        ((-0.6, 0.0, 0.0), 4, kernel.Outcome.RED_WIN, 21),
+        ((-0.6, 0.0, 0.0), 7, kernel.Outcome.DRAW, 100),
+    )
     for blue, action, outcome, steps in games:
         env = gs_marl.parallel_env(preset=cfg)
         obs, _ = env.reset(options={"blue": blue, "red": (0.0, 0.0, 0.0)})
@@ -147,17 +149,35 @@ def test_public_element_rules_replay_the_parallel_env_bit_for_bit():
         while oc[0] == kernel.Outcome.NONE:
             rt = kernel.pursuit_turn_one(*obs["red_0"], cfg.red_turn_limit)
             assert rt == kernel.pursuit_turn(obs["red_0"], cfg.red_turn_limit)[0]
-            kernel.advance_row(s, t, oc, 0, bt, bv, rt, cfg.red_speed, cfg.targeting_range,
-                               cfg.targeting_half_angle, cfg.max_steps, bf, rf, bo, ro, False)
+            kernel.advance_row(
+                s,
+                t,
+                oc,
+                0,
+                bt,
+                bv,
+                rt,
+                cfg.red_speed,
+                cfg.targeting_range,
+                cfg.targeting_half_angle,
+                cfg.max_steps,
+                bf,
+                rf,
+                bo,
+                ro,
+                False,
+            )
             obs, _, _, _, infos = env.step({"blue_0": action, "red_0": rt})
             np.testing.assert_array_equal(s[0], env.state())
             np.testing.assert_array_equal(bo[0], obs["blue_0"])
             np.testing.assert_array_equal(ro[0], obs["red_0"])
             assert oc[0] == infos["blue_0"]["outcome"] and t[0] == infos["blue_0"]["step"]
-            red_fires = kernel.can_fire_one(*s[0, 3:6], *s[0, 0:2], cfg.targeting_range,
-                                            cfg.targeting_half_angle)
-            blue_fires = kernel.can_fire_one(*s[0, 0:3], *s[0, 3:5], cfg.targeting_range,
-                                             cfg.targeting_half_angle)
+            red_fires = kernel.can_fire_one(
+                *s[0, 3:6], *s[0, 0:2], cfg.targeting_range, cfg.targeting_half_angle
+            )
+            blue_fires = kernel.can_fire_one(
+                *s[0, 0:3], *s[0, 3:5], cfg.targeting_range, cfg.targeting_half_angle
+            )
             assert (blue_fires, red_fires) == (bf[0], rf[0])
             assert (blue_fires, red_fires) == tuple(x[0] for x in kernel.can_fire(s, cfg))
             assert kernel.outcome_one(red_fires, blue_fires, t[0], cfg.max_steps, False) == oc[0]

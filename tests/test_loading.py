@@ -19,10 +19,13 @@ def write(path, text):
 
 
 def test_file_with_policy_object(tmp_path):
-    f = write(tmp_path / "mine.py", """
+    f = write(
+        tmp_path / "mine.py",
+        """
         from gs_marl.policies import RandomPolicy
         policy = RandomPolicy("blue", seed=3)
-    """)
+    """,
+    )
     sub = load_submission(str(f))
     assert isinstance(sub.policy, RandomPolicy) and sub.policy.seed == 3
     assert sub.kind == "file" and sub.name == "mine" and sub.side == "blue"
@@ -30,21 +33,27 @@ def test_file_with_policy_object(tmp_path):
 
 
 def test_file_with_make_policy_factory(tmp_path):
-    f = write(tmp_path / "fac.py", """
+    f = write(
+        tmp_path / "fac.py",
+        """
         from gs_marl.policies import GreedyShooter
         def make_policy():
             return GreedyShooter("blue")
-    """)
+    """,
+    )
     assert isinstance(gs_marl.load_policy(str(f)), GreedyShooter)
 
 
 def test_file_attr_and_per_observation_callable(tmp_path):
-    f = write(tmp_path / "fn.py", """
+    f = write(
+        tmp_path / "fn.py",
+        """
         def straight(obs):
             return 7
         def make_other():
             return straight
-    """)
+    """,
+    )
     policy = gs_marl.load_policy(f"{f}:straight")
     out = policy.act(OBS)
     assert out.dtype == np.int64 and out.tolist() == [7, 7]
@@ -63,20 +72,26 @@ def test_directory_submission(tmp_path):
     d = tmp_path / "sub"
     d.mkdir()
     write(d / "helper.py", "SEED = 11\n")
-    write(d / "policy.py", """
+    write(
+        d / "policy.py",
+        """
         from helper import SEED          # sibling modules import (weights live beside it too)
         from gs_marl.policies import RandomPolicy
         def make_policy():
             return RandomPolicy("blue", seed=SEED)
-    """)
-    write(d / "submission.toml", """
+    """,
+    )
+    write(
+        d / "submission.toml",
+        """
         name = "mine"
         authors = ["a", "b"]
         side = "blue"
         entry_point = "policy.py:make_policy"
         description = "test"
         link = "https://example.org"
-    """)
+    """,
+    )
     sub = load_submission(str(d))
     assert sub.name == "mine" and sub.policy.seed == 11 and sub.kind == "directory"
     assert sub.authors == ["a", "b"] and sub.link == "https://example.org"
@@ -94,18 +109,23 @@ def test_shipped_baselines_load():
     assert isinstance(gs_marl.load_policy("baselines/pure_pursuit"), GreedyShooter)
 
 
-@pytest.mark.parametrize("toml, message", [
-    ('entry_point = "p.py:make_policy"\n', "'name' is required"),
-    ('name = "x"\nentry_point = "missing.py:f"\n', "not found"),
-    ('name = "x"\nentry_point = "p.py:nope"\n', "no attribute 'nope'"),
-    ('name = "x"\nentry_point = "p.py:make_policy"\nside = "green"\n', "side must be one of"),
-    ('name = "x"\nentry_point = "p.py:make_policy"\ncolour = 1\n', "unknown key 'colour'"),
-    ('name = "x"\nentry_point = "p.py:make_policy"\nside = "red"\n', "plays side 'blue'"),
-    ('name = [\n', "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "toml, message",
+    [
+        ('entry_point = "p.py:make_policy"\n', "'name' is required"),
+        ('name = "x"\nentry_point = "missing.py:f"\n', "not found"),
+        ('name = "x"\nentry_point = "p.py:nope"\n', "no attribute 'nope'"),
+        ('name = "x"\nentry_point = "p.py:make_policy"\nside = "green"\n', "side must be one of"),
+        ('name = "x"\nentry_point = "p.py:make_policy"\ncolour = 1\n', "unknown key 'colour'"),
+        ('name = "x"\nentry_point = "p.py:make_policy"\nside = "red"\n', "plays side 'blue'"),
+        ("name = [\n", "not valid TOML"),
+    ],
+)
 def test_bad_manifests_are_clear(tmp_path, toml, message):
-    write(tmp_path / "p.py", "from gs_marl.policies import RandomPolicy\n"
-                             "def make_policy():\n    return RandomPolicy('blue')\n")
+    write(
+        tmp_path / "p.py",
+        "from gs_marl.policies import RandomPolicy\ndef make_policy():\n    return RandomPolicy('blue')\n",
+    )
     (tmp_path / "submission.toml").write_text(toml)
     with pytest.raises(SubmissionError, match=message):
         load_submission(str(tmp_path))
@@ -130,12 +150,15 @@ def test_bad_specs_are_clear(tmp_path):
 
 def _listed_submission(d, files):
     d.mkdir()
-    write(d / "policy.py", "from gs_marl.policies import RandomPolicy\n"
-                           "def make_policy():\n    return RandomPolicy('blue')\n")
+    write(
+        d / "policy.py",
+        "from gs_marl.policies import RandomPolicy\ndef make_policy():\n    return RandomPolicy('blue')\n",
+    )
     write(d / "weights.bin", "w1\n")
     write(d / "README.md", "notes\n")
-    (d / "submission.toml").write_text(f'name = "listed"\nentry_point = "policy.py:make_policy"\n'
-                                       f"files = {files}\n")
+    (d / "submission.toml").write_text(
+        f'name = "listed"\nentry_point = "policy.py:make_policy"\nfiles = {files}\n'
+    )
     return d
 
 
@@ -156,23 +179,28 @@ def test_manifest_files_bound_the_content_hash(tmp_path):
 def test_manifest_without_files_hashes_every_file(tmp_path):
     d = tmp_path / "sub"
     d.mkdir()
-    write(d / "policy.py", "from gs_marl.policies import RandomPolicy\n"
-                           "def make_policy():\n    return RandomPolicy('blue')\n")
+    write(
+        d / "policy.py",
+        "from gs_marl.policies import RandomPolicy\ndef make_policy():\n    return RandomPolicy('blue')\n",
+    )
     write(d / "submission.toml", 'name = "all"\nentry_point = "policy.py:make_policy"\n')
     first = load_submission(str(d)).content_hash
     write(d / "README.md", "notes\n")
     assert load_submission(str(d)).content_hash != first
 
 
-@pytest.mark.parametrize("files, message", [
-    ('["/etc/passwd", "policy.py"]', "'files' entry '/etc/passwd' must be a path inside"),
-    ('["../policy.py", "policy.py"]', "'files' entry '../policy.py' must be a path inside"),
-    ('["policy.py", "sub/../../x"]', "'files' entry 'sub/../../x' must be a path inside"),
-    ('["policy.py", "missing.pt"]', "'files' entry 'missing.pt' is not a file"),
-    ('["weights.bin"]', "must list the entry point's file 'policy.py'"),
-    ('[]', "'files' must be a non-empty list"),
-    ('"policy.py"', "'files' must be a non-empty list"),
-])
+@pytest.mark.parametrize(
+    "files, message",
+    [
+        ('["/etc/passwd", "policy.py"]', "'files' entry '/etc/passwd' must be a path inside"),
+        ('["../policy.py", "policy.py"]', "'files' entry '../policy.py' must be a path inside"),
+        ('["policy.py", "sub/../../x"]', "'files' entry 'sub/../../x' must be a path inside"),
+        ('["policy.py", "missing.pt"]', "'files' entry 'missing.pt' is not a file"),
+        ('["weights.bin"]', "must list the entry point's file 'policy.py'"),
+        ("[]", "'files' must be a non-empty list"),
+        ('"policy.py"', "'files' must be a non-empty list"),
+    ],
+)
 def test_bad_manifest_files_are_clear(tmp_path, files, message):
     d = _listed_submission(tmp_path / "sub", files)
     with pytest.raises(SubmissionError, match=message):

@@ -50,10 +50,10 @@ def test_max_cycles():
             for agent in e.possible_agents:
                 e.action_space(agent).seed(3)
             return e
+
         return factory
 
-    module = types.SimpleNamespace(parallel_env=seeded(gs_marl.parallel_env),
-                                   env=seeded(gs_marl.env))
+    module = types.SimpleNamespace(parallel_env=seeded(gs_marl.parallel_env), env=seeded(gs_marl.env))
     max_cycles_test(module)
     assert gs_marl.parallel_env(max_cycles=4).config.max_steps == 4
 
@@ -187,7 +187,12 @@ def test_single_agent_wrapper_blue_vs_greedy():
         obs, rew, term, trunc, info = env.step({"blue_0": 3})
         obs2, rew2, term2, trunc2, info2 = single.step(3)
         np.testing.assert_array_equal(obs["blue_0"], obs2)
-        assert (rew["blue_0"], term["blue_0"], trunc["blue_0"], info["blue_0"]) == (rew2, term2, trunc2, info2)
+        assert (rew["blue_0"], term["blue_0"], trunc["blue_0"], info["blue_0"]) == (
+            rew2,
+            term2,
+            trunc2,
+            info2,
+        )
 
 
 def test_single_agent_wrapper_red_vs_scripted_blue():
@@ -209,11 +214,26 @@ def test_registries():
 def test_docstring_sections():
     # Gymnasium's environment docstring layout (as CartPole's), pointing at the spec's sections
     doc = GreedyShooterParallelEnv.__doc__
-    for section in ("## Description", "## Action Space", "## Observation Space", "## Rewards",
-                    "## Starting State", "## Episode End", "## Arguments", "## Version History"):
+    for section in (
+        "## Description",
+        "## Action Space",
+        "## Observation Space",
+        "## Rewards",
+        "## Starting State",
+        "## Episode End",
+        "## Arguments",
+        "## Version History",
+    ):
         assert section in doc
     assert "| Num |" in doc
     flat = " ".join(doc.split())
-    for cited in ("One time step", "Blue's actions", "Red's action", "Observations", "Rewards",
-                  "Training starts", "Presets"):
+    for cited in (
+        "One time step",
+        "Blue's actions",
+        "Red's action",
+        "Observations",
+        "Rewards",
+        "Training starts",
+        "Presets",
+    ):
         assert f'docs/rules.md, "{cited}"' in flat

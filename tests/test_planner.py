@@ -43,8 +43,7 @@ def _load(name: str, path: Path):
 
 policy_mod = _load("gs_marl_baselines_planner_policy", ROOT / "baselines" / "planner" / "policy.py")
 planner = policy_mod.planner
-certify_tool = _load("gs_marl_baselines_planner_certify",
-                     ROOT / "baselines" / "planner" / "certify.py")
+certify_tool = _load("gs_marl_baselines_planner_certify", ROOT / "baselines" / "planner" / "certify.py")
 
 
 @pytest.fixture(scope="module")
@@ -112,8 +111,12 @@ def test_every_sequence_replays_as_a_win_through_the_parallel_env(table, preset)
         env = gs_marl.parallel_env(preset=preset)
         red = GreedyShooter("red", config=env.config if hasattr(env, "config") else make_config(preset))
         row = suite.loc[case]
-        obs, _ = env.reset(options={"blue": (row.blue_x, row.blue_y, row.blue_heading),
-                                    "red": (row.red_x, row.red_y, row.red_heading)})
+        obs, _ = env.reset(
+            options={
+                "blue": (row.blue_x, row.blue_y, row.blue_heading),
+                "red": (row.red_x, row.red_y, row.red_heading),
+            }
+        )
         acts = _actions(t.loc[case, "actions"])
         infos = {}
         for k, a in enumerate(acts):
@@ -155,8 +158,7 @@ def test_no_shipped_policy_wins_faster_than_the_planner(table):
             r = rollout.play(starts, policy, make_config(preset))
             won = r.outcome == kernel.Outcome.BLUE_WIN
             for case in np.flatnonzero(won & (r.steps < found)) + 1:
-                faster.append((d.name, preset, int(case), int(r.steps[case - 1]),
-                               int(found[case - 1])))
+                faster.append((d.name, preset, int(case), int(r.steps[case - 1]), int(found[case - 1])))
     assert not faster, f"policies beat the planner (name, preset, case, steps, planner): {faster}"
 
 
@@ -223,13 +225,27 @@ def test_the_command_line_reproduces_published_rows(table, tmp_path):
     """``certify.py`` in its cheap mode (the BFS, then certification with 3e6 nodes per case)
     writes these cases' published rows exactly: the same sequences and lower bounds."""
     out = tmp_path / "optimal_capture.csv"
-    assert certify_tool.main(["--preset", "reference", "--preset", "paper", "--cases", "1,2,16",
-                              "--budget", "3000000", "--out", str(out)]) == 0
+    assert (
+        certify_tool.main(
+            [
+                "--preset",
+                "reference",
+                "--preset",
+                "paper",
+                "--cases",
+                "1,2,16",
+                "--budget",
+                "3000000",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     written = pd.read_csv(out, keep_default_na=False)
     published = table.merge(written[["preset", "case"]], on=["preset", "case"])
     assert len(written) == 6
-    pd.testing.assert_frame_equal(written.reset_index(drop=True),
-                                  published.reset_index(drop=True))
+    pd.testing.assert_frame_equal(written.reset_index(drop=True), published.reset_index(drop=True))
 
 
 def test_the_search_library_does_not_import_the_certification_tool():
@@ -276,8 +292,12 @@ def test_policy_plans_from_observations_alone():
     # the same plans from red-at-origin reconstructions take the same number of steps
     for i in range(4):
         obs, _ = kernel.observe(starts[i])
-        p = planner.solve(np.array([*obs[0], 0, 0, 0]), cfg, cell=policy_mod.ONLINE_CELL,
-                          cell_heading=policy_mod.ONLINE_CELL_HEADING)
+        p = planner.solve(
+            np.array([*obs[0], 0, 0, 0]),
+            cfg,
+            cell=policy_mod.ONLINE_CELL,
+            cell_heading=policy_mod.ONLINE_CELL_HEADING,
+        )
         assert r.steps[i] <= p.steps + 1
 
 
@@ -322,8 +342,25 @@ def _child_stepper():
             RO[d + 1, k] = RO[d, k]
         T[d + 1] = 0
         OC[d + 1] = 0
-        step(S, BO, RO, T, OC, BF, RF, d + 1, a, turn_step, slow, fast, red_speed,
-             red_limit, rng, half, max_steps)
+        step(
+            S,
+            BO,
+            RO,
+            T,
+            OC,
+            BF,
+            RF,
+            d + 1,
+            a,
+            turn_step,
+            slow,
+            fast,
+            red_speed,
+            red_limit,
+            rng,
+            half,
+            max_steps,
+        )
 
     return child
 
@@ -348,12 +385,23 @@ def _exact_tree_checker():
             elif OC[d + 1] != 0:
                 continue
             else:
-                v = 1 + tree(S, BO, RO, T, OC, BF, RF, d + 1, K, params, closing, turn_max,
-                             stats)
+                v = 1 + tree(S, BO, RO, T, OC, BF, RF, d + 1, K, params, closing, turn_max, stats)
             best = min(best, v)
         if best <= K:
-            args = (BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max, rng, half, red_speed,
-                    slow, fast, red_limit, K)
+            args = (
+                BO[d, 0],
+                BO[d, 1],
+                BO[d, 2],
+                closing,
+                turn_max,
+                rng,
+                half,
+                red_speed,
+                slow,
+                fast,
+                red_limit,
+                K,
+            )
             stats[0] += 1
             stats[1] += fire(*args) > best
             stats[2] += joint(*args) > best
@@ -379,8 +427,15 @@ def _tree_roots(cfg, rng, count, K, d_min):
         RO = np.zeros((K + 2, 3))
         S[0] = s[0]
         BO[0], RO[0] = (a[0] for a in kernel.observe(s))
-        yield (S, BO, RO, np.zeros(K + 2, np.int64), np.zeros(K + 2, np.int8),
-               np.zeros(K + 2, np.bool_), np.zeros(K + 2, np.bool_))
+        yield (
+            S,
+            BO,
+            RO,
+            np.zeros(K + 2, np.int64),
+            np.zeros(K + 2, np.int8),
+            np.zeros(K + 2, np.bool_),
+            np.zeros(K + 2, np.bool_),
+        )
 
 
 @pytest.mark.parametrize("preset", PRESETS)
@@ -456,8 +511,9 @@ def test_leaf_table_never_exceeds_the_exact_value_of_any_tree_node(preset, rho0)
     value at the node's cell never exceeds the exact fewest steps; and it prunes many of the
     nodes without one."""
     cfg = make_config(preset)
-    table = certify_tool.leaf_table(cfg, K=3, cell=0.06 if rho0 else 0.04,
-                                    cell_angle=math.radians(6.0), rho0=rho0)
+    table = certify_tool.leaf_table(
+        cfg, K=3, cell=0.06 if rho0 else 0.04, cell_angle=math.radians(6.0), rho0=rho0
+    )
     tree = _table_tree_checker()
     params = planner.engagement_params(cfg)
     K = 3
@@ -517,8 +573,7 @@ def test_terminal_cells_hold_only_terminal_states(preset, rho0):
     na, wr = 240, 0.01 if rho0 else 0.005
     wa = 2 * math.pi / na
     nr = 80 if rho0 else 60
-    term = certify_tool.terminal_cells(nr, na, wr, wa, rho0, cfg.targeting_range,
-                                       cfg.targeting_half_angle)
+    term = certify_tool.terminal_cells(nr, na, wr, wa, rho0, cfg.targeting_range, cfg.targeting_half_angle)
     assert term.any() and not term.all()
     rng = np.random.default_rng(3)
     idx = np.argwhere(term)

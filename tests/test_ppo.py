@@ -35,7 +35,7 @@ def test_gae_by_hand():
     values = ppo.torch.tensor([[0.5], [0.6], [0.7]])
     dones = ppo.torch.tensor([[0.0], [0.0], [1.0]])
     adv, ret = ppo.gae(rewards, values, dones, ppo.torch.tensor([9.0]), gamma=0.9, lam=0.5)
-    d2 = 1.0 - 0.7                      # terminal: no bootstrap from next_value
+    d2 = 1.0 - 0.7  # terminal: no bootstrap from next_value
     d1 = 0.9 * 0.7 - 0.6
     d0 = 0.9 * 0.6 - 0.5
     a2, a1 = d2, d1 + 0.45 * d2
@@ -45,8 +45,9 @@ def test_gae_by_hand():
 
 
 def test_tiny_run_beats_random():
-    args = ppo.Args(seed=0, total_steps=98_304, num_games=256, num_steps=32,
-                    eval_every=98_304, validation_size=100)
+    args = ppo.Args(
+        seed=0, total_steps=98_304, num_games=256, num_steps=32, eval_every=98_304, validation_size=100
+    )
     result = ppo.train(args)
     assert result["log"] and result["log"][-1]["steps"] == 98_304
     random_wins, _ = canonical_score(RandomPolicy("blue", seed=0))
@@ -79,10 +80,11 @@ def test_policy_imports_the_network_not_the_trainer():
     import subprocess
     import sys
 
-    code = ("import sys, gs_marl; gs_marl.load_policy('baselines/ppo'); "
-            "print(any(getattr(m, '__file__', '') and m.__file__.endswith('ppo.py') "
-            "for m in list(sys.modules.values())))")
+    code = (
+        "import sys, gs_marl; gs_marl.load_policy('baselines/ppo'); "
+        "print(any(getattr(m, '__file__', '') and m.__file__.endswith('ppo.py') "
+        "for m in list(sys.modules.values())))"
+    )
     root = Path(__file__).resolve().parents[1]
-    done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
-                          check=True)
+    done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"

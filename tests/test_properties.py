@@ -16,8 +16,7 @@ from gs_marl.policies import GreedyShooter
 TWO_PI = 2 * math.pi
 EPS = 1e-7  # a firing test this close to its boundary may go either way under rounding
 angles = st.floats(0.0, TWO_PI, exclude_max=True, allow_nan=False)
-SETTINGS = settings(max_examples=40, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _robust(state, cfg):
@@ -45,12 +44,20 @@ def _assert_obs_close(a, b):
 
 
 @SETTINGS
-@given(preset=st.sampled_from(["reference", "paper"]), red_heading=angles,
-       distance=st.floats(0.3, 2.0), bearing=angles, blue_heading=angles,
-       theta=angles, tx=st.floats(-5, 5), ty=st.floats(-5, 5),
-       actions=st.lists(st.integers(0, 9), min_size=1, max_size=30))
+@given(
+    preset=st.sampled_from(["reference", "paper"]),
+    red_heading=angles,
+    distance=st.floats(0.3, 2.0),
+    bearing=angles,
+    blue_heading=angles,
+    theta=angles,
+    tx=st.floats(-5, 5),
+    ty=st.floats(-5, 5),
+    actions=st.lists(st.integers(0, 9), min_size=1, max_size=30),
+)
 def test_rigid_motion_changes_no_observation_and_no_outcome(
-        preset, red_heading, distance, bearing, blue_heading, theta, tx, ty, actions):
+    preset, red_heading, distance, bearing, blue_heading, theta, tx, ty, actions
+):
     cfg = gs_marl.make_config(preset)
     red = (0.3, -0.2, red_heading)
     blue = (red[0] + distance * math.cos(bearing), red[1] + distance * math.sin(bearing), blue_heading)
@@ -62,8 +69,7 @@ def test_rigid_motion_changes_no_observation_and_no_outcome(
     except ValueError:  # a firing start, rejected; the moved one must be rejected too
         obs_a = None
     try:
-        obs_b, _ = b.reset(options={"blue": _moved(blue, theta, tx, ty),
-                                    "red": _moved(red, theta, tx, ty)})
+        obs_b, _ = b.reset(options={"blue": _moved(blue, theta, tx, ty), "red": _moved(red, theta, tx, ty)})
     except ValueError:
         obs_b = None
     assert (obs_a is None) == (obs_b is None)
@@ -116,9 +122,13 @@ def _compare_vector_with_singles(n, start_seed, action_seed, preset, explicit_re
 
 
 @SETTINGS
-@given(n=st.integers(1, 6), start_seed=st.integers(0, 2**32 - 1),
-       action_seed=st.integers(0, 2**32 - 1), preset=st.sampled_from(["reference", "paper"]),
-       explicit_red=st.booleans())
+@given(
+    n=st.integers(1, 6),
+    start_seed=st.integers(0, 2**32 - 1),
+    action_seed=st.integers(0, 2**32 - 1),
+    preset=st.sampled_from(["reference", "paper"]),
+    explicit_red=st.booleans(),
+)
 def test_vector_env_equals_single_envs(n, start_seed, action_seed, preset, explicit_red):
     _compare_vector_with_singles(n, start_seed, action_seed, preset, explicit_red)
 

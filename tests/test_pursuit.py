@@ -31,16 +31,18 @@ V_RED = CFG.red_speed
 SLOW, FAST = CFG.blue_speeds
 
 #: Hand-made observations (x, y, h): own pose in the opponent's frame, none on a tie.
-OBS = np.array([
-    [1.0, 0.0, math.pi],            # dead ahead of red, nose on red
-    [1.0, 0.0, 1.4],                # ahead of red, nose off to the left
-    [0.0, 1.0, -math.pi / 2 % (2 * math.pi)],  # abeam of red, nose on red
-    [-0.6, 0.1, 0.05],              # behind red, nearly lined up
-    [-0.6, 0.3, 1.0],               # behind red, nose well off
-    [0.3, -0.4, 2.0],
-    [0.7, 0.2, 4.0],
-    [-0.2, -0.5, 5.5],
-])
+OBS = np.array(
+    [
+        [1.0, 0.0, math.pi],  # dead ahead of red, nose on red
+        [1.0, 0.0, 1.4],  # ahead of red, nose off to the left
+        [0.0, 1.0, -math.pi / 2 % (2 * math.pi)],  # abeam of red, nose on red
+        [-0.6, 0.1, 0.05],  # behind red, nearly lined up
+        [-0.6, 0.3, 1.0],  # behind red, nose well off
+        [0.3, -0.4, 2.0],
+        [0.7, 0.2, 4.0],
+        [-0.2, -0.5, 5.5],
+    ]
+)
 
 
 def wrap(a: float) -> float:
@@ -77,13 +79,16 @@ def intercept(o, vt: float, vo: float, horizon: float) -> float:
 
 
 # ------------------------------------------------------------------ intercept time
-@pytest.mark.parametrize("obs, vt, vo, horizon, expected, meets", [
-    ((1.0, 0.0, 0.0), 0.1, 0.1, 100, 5.0, True),        # equal speeds: r^2 / (2 v_t x)
-    ((1.0, 0.0, 0.0), 0.1, 0.05, 100, 20 / 3, True),    # slower chaser ahead: the smaller root
-    ((-1.0, 0.0, 0.0), 0.1, 0.05, 100, 20.0, False),    # slower chaser behind: no root, r / v_o
-    ((-1.0, 0.0, 0.0), 0.1, 0.05, 10, 10.0, False),     # ... clipped to the horizon
-    ((0.0, 1.0, 0.0), 0.05, 0.1, 100, math.sqrt(4 / 3) / 0.1, True),  # faster chaser abeam
-])
+@pytest.mark.parametrize(
+    "obs, vt, vo, horizon, expected, meets",
+    [
+        ((1.0, 0.0, 0.0), 0.1, 0.1, 100, 5.0, True),  # equal speeds: r^2 / (2 v_t x)
+        ((1.0, 0.0, 0.0), 0.1, 0.05, 100, 20 / 3, True),  # slower chaser ahead: the smaller root
+        ((-1.0, 0.0, 0.0), 0.1, 0.05, 100, 20.0, False),  # slower chaser behind: no root, r / v_o
+        ((-1.0, 0.0, 0.0), 0.1, 0.05, 10, 10.0, False),  # ... clipped to the horizon
+        ((0.0, 1.0, 0.0), 0.05, 0.1, 100, math.sqrt(4 / 3) / 0.1, True),  # faster chaser abeam
+    ],
+)
 def test_intercept_time_hand_cases(obs, vt, vo, horizon, expected, meets):
     tau = intercept_time(np.array([obs]), vt, vo, horizon)[0]
     assert tau == pytest.approx(expected, rel=1e-12)
@@ -106,9 +111,10 @@ def test_pure_pursuit(speed):
     assert got.dtype == np.int64 and got.tolist() == want
     assert got.tolist() == GreedyShooter("blue", config=CFG, speed=speed).act(OBS).tolist()
     # nose on red: straight on; red off the left wing (+pi/2): the full left turn
-    assert PurePursuit(speed, config=CFG).act([[1.0, 0.0, math.pi], [1.0, 0.0, math.pi / 2]]
-                                              ).tolist() == [snap(0, speed == "fast"),
-                                                             snap(L, speed == "fast")]
+    assert PurePursuit(speed, config=CFG).act([[1.0, 0.0, math.pi], [1.0, 0.0, math.pi / 2]]).tolist() == [
+        snap(0, speed == "fast"),
+        snap(L, speed == "fast"),
+    ]
 
 
 @pytest.mark.parametrize("speed", ["slow", "fast"])
@@ -116,8 +122,9 @@ def test_lead_pursuit(speed):
     v = FAST if speed == "fast" else SLOW
     for horizon in (1.0, 10.0):
         got = LeadPursuit(speed, horizon=horizon, config=CFG).act(OBS)
-        want = [snap(clip(bearing(o, V_RED * intercept(o, V_RED, v, horizon)), L), speed == "fast")
-                for o in OBS]
+        want = [
+            snap(clip(bearing(o, V_RED * intercept(o, V_RED, v, horizon)), L), speed == "fast") for o in OBS
+        ]
         assert got.tolist() == want
 
 
@@ -138,8 +145,10 @@ def test_lag_pursuit(speed):
         got = LagPursuit(speed, lag_steps=lag, config=CFG).act(OBS)
         want = [snap(clip(bearing(o, -V_RED * lag), L), speed == "fast") for o in OBS]
         assert got.tolist() == want
-    assert (LagPursuit(speed, lag_steps=0.0, config=CFG).act(OBS).tolist()
-            == PurePursuit(speed, config=CFG).act(OBS).tolist())
+    assert (
+        LagPursuit(speed, lag_steps=0.0, config=CFG).act(OBS).tolist()
+        == PurePursuit(speed, config=CFG).act(OBS).tolist()
+    )
 
 
 def los_rate(o, vb: float) -> float:
@@ -199,13 +208,22 @@ def test_lead_pursuit_red():
     # abeam: aim (1, 0) is pi/4 off the nose -> red's full left turn
     assert red.act([[0.0, 1.0, 3 * math.pi / 2]])[0] == pytest.approx(limit)
     # horizon 0 is the greedy shooter
-    np.testing.assert_array_equal(LeadPursuitRed(horizon=0.0, config=CFG).act(OBS),
-                                  GreedyShooter("red", config=CFG).act(OBS))
+    np.testing.assert_array_equal(
+        LeadPursuitRed(horizon=0.0, config=CFG).act(OBS), GreedyShooter("red", config=CFG).act(OBS)
+    )
 
 
-@pytest.mark.parametrize("law", [
-    PurePursuit("slow"), LeadPursuit("fast"), LeadPursuit("slow"), LagPursuit(),
-    ProportionalNavigation(), BrakeAndTurn()])
+@pytest.mark.parametrize(
+    "law",
+    [
+        PurePursuit("slow"),
+        LeadPursuit("fast"),
+        LeadPursuit("slow"),
+        LagPursuit(),
+        ProportionalNavigation(),
+        BrakeAndTurn(),
+    ],
+)
 def test_laws_play_the_canonical_suite(law):
     starts = suites.to_states(suites.canonical())
     for red in (None, LeadPursuitRed(config=CFG)):

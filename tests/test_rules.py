@@ -44,18 +44,21 @@ def test_two_steps_by_hand():
     env.step(0)
     xb1, yb1 = 1 + 0.05 * math.cos(PI / 12), -0.05 * math.sin(PI / 12)
     xr1, yr1 = 0.1 * math.cos(5 * PI / 12), 0.1 * math.sin(5 * PI / 12)
-    np.testing.assert_allclose(env.state(), [xb1, yb1, 23 * PI / 12, xr1, yr1, 5 * PI / 12],
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        env.state(), [xb1, yb1, 23 * PI / 12, xr1, yr1, 5 * PI / 12], rtol=0, atol=1e-12
+    )
     obs, reward, terminated, truncated, info = env.step(8)
     xb2, yb2 = xb1 + 0.1 * math.cos(PI / 24), yb1 - 0.1 * math.sin(PI / 24)
     xr2, yr2 = xr1 + 0.05, yr1 + 0.1 * math.sin(PI / 3)
-    np.testing.assert_allclose(env.state(), [xb2, yb2, 47 * PI / 24, xr2, yr2, PI / 3],
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(env.state(), [xb2, yb2, 47 * PI / 24, xr2, yr2, PI / 3], rtol=0, atol=1e-12)
     assert info == {"outcome": 0, "step": 2} and not terminated and not truncated
     # docs/rules.md, "Observations": blue's pose in red's frame
     c, s = math.cos(PI / 3), math.sin(PI / 3)
-    expected_obs = [c * (xb2 - xr2) + s * (yb2 - yr2), c * (yb2 - yr2) - s * (xb2 - xr2),
-                    47 * PI / 24 - PI / 3]
+    expected_obs = [
+        c * (xb2 - xr2) + s * (yb2 - yr2),
+        c * (yb2 - yr2) - s * (xb2 - xr2),
+        47 * PI / 24 - PI / 3,
+    ]
     np.testing.assert_allclose(obs, expected_obs, rtol=0, atol=1e-12)
 
 
@@ -64,8 +67,9 @@ def test_paper_preset_blue_turns():
     env = _parallel("paper")
     env.reset(options={"blue": (3.0, 0.0, 0.0), "red": (0.0, 0.0, PI)})
     env.step({"blue_0": 4, "red_0": STILL})
-    np.testing.assert_allclose(env.state()[:3], [3 + 0.05 * math.cos(PI / 6), 0.05 * math.sin(PI / 6), PI / 6],
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        env.state()[:3], [3 + 0.05 * math.cos(PI / 6), 0.05 * math.sin(PI / 6), PI / 6], rtol=0, atol=1e-12
+    )
 
 
 def test_blue_win():
@@ -174,8 +178,7 @@ def test_companion_trajectories(preset):
         for k, action in enumerate(game["actions"]):
             _, _, term, trunc, info = gym_env.step(action)
             np.testing.assert_allclose(gym_env.state(), expected[k], rtol=0, atol=1e-9)
-            obs, _, pterm, ptrunc, pinfo = par.step(
-                {"blue_0": action, "red_0": red.act(obs["red_0"][None])})
+            obs, _, pterm, ptrunc, pinfo = par.step({"blue_0": action, "red_0": red.act(obs["red_0"][None])})
             np.testing.assert_allclose(par.state(), expected[k], rtol=0, atol=1e-9)
             last = k == len(game["actions"]) - 1
             assert (term or trunc) == last and (pterm["blue_0"] or ptrunc["blue_0"]) == last
@@ -192,8 +195,10 @@ def test_case_41_first_red_turn_is_clockwise(preset):
     (kernel) and from red's own observation (GreedyShooter policy) alike."""
     row = suites.canonical().iloc[40]
     assert int(row["case"]) == 41
-    start = {"blue": tuple(row[["blue_x", "blue_y", "blue_heading"]]),
-             "red": tuple(row[["red_x", "red_y", "red_heading"]])}
+    start = {
+        "blue": tuple(row[["blue_x", "blue_y", "blue_heading"]]),
+        "red": tuple(row[["red_x", "red_y", "red_heading"]]),
+    }
     expected = {"reference": 11 * PI / 12, "paper": 5 * PI / 6}[preset]
     env = GreedyShooterEnv(preset=preset)
     env.reset(options=start)
@@ -221,12 +226,17 @@ def test_canonical_table():
         assert not (blue_fires | red_fires).any()
     env = _parallel()
     for _, row in suite.iterrows():  # every case is a valid exact start
-        env.reset(options={"blue": tuple(row[["blue_x", "blue_y", "blue_heading"]]),
-                           "red": tuple(row[["red_x", "red_y", "red_heading"]])})
+        env.reset(
+            options={
+                "blue": tuple(row[["blue_x", "blue_y", "blue_heading"]]),
+                "red": tuple(row[["red_x", "red_y", "red_heading"]]),
+            }
+        )
 
 
-@pytest.mark.parametrize("preset, red, blue_slow, blue_fast", [
-    ("reference", 0.382, 0.191, 0.382), ("paper", 0.191, 0.095, 0.191)])
+@pytest.mark.parametrize(
+    "preset, red, blue_slow, blue_fast", [("reference", 0.382, 0.191, 0.382), ("paper", 0.191, 0.095, 0.191)]
+)
 def test_turn_radii(preset, red, blue_slow, blue_fast):
     """docs/rules.md, "Known facts": the radii of the turn-radius table; slow blue turns on half
     red's radius."""
@@ -319,7 +329,7 @@ def _table(title: str, first_column: str) -> list[list[str]]:
         cells = [c.strip().strip("`") for c in line.strip().strip("|").split("|")]
         if line.startswith("|") and cells[0] == first_column:
             rows = []
-            for row in lines[i + 2:]:
+            for row in lines[i + 2 :]:
                 if not row.startswith("|"):
                     break
                 rows.append([c.strip().strip("`") for c in row.strip().strip("|").split("|")])
@@ -332,8 +342,14 @@ def _value(text: str):
     import ast
     import operator
 
-    ops = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
-           ast.Div: operator.truediv, ast.USub: operator.neg, ast.UAdd: operator.pos}
+    ops = {
+        ast.Add: operator.add,
+        ast.Sub: operator.sub,
+        ast.Mult: operator.mul,
+        ast.Div: operator.truediv,
+        ast.USub: operator.neg,
+        ast.UAdd: operator.pos,
+    }
 
     def ev(node):
         if isinstance(node, ast.Constant):
@@ -361,7 +377,9 @@ def test_rules_page_presets_table_is_the_configuration():
     for name in fields:
         for column, preset in ((1, "reference"), (2, "paper")):
             assert _value(rows[name][column]) == getattr(gs_marl.PRESETS[preset], name), (name, preset)
-    assert gs_marl.make_config("reference").position_bound == gs_marl.make_config("paper").position_bound == 25.0
+    assert (
+        gs_marl.make_config("reference").position_bound == gs_marl.make_config("paper").position_bound == 25.0
+    )
 
 
 def test_rules_page_blue_actions_table_is_the_kernel():
@@ -394,6 +412,10 @@ def test_rules_page_canonical_table_is_the_suite():
     suite = suites.canonical()
     assert (suite[["blue_y", "red_x", "red_y"]] == 0).all().all()
     assert table == list(zip(suite["case"], suite["red_heading"], suite["blue_heading"], suite["blue_x"]))
-    rule = [(1 + 40 * r + 5 * k + j, r * PI, k * PI / 4, d)
-            for r in (0, 1) for k in range(8) for j, d in enumerate((0.5, 0.6, 0.7, 0.8, 0.9))]
+    rule = [
+        (1 + 40 * r + 5 * k + j, r * PI, k * PI / 4, d)
+        for r in (0, 1)
+        for k in range(8)
+        for j, d in enumerate((0.5, 0.6, 0.7, 0.8, 0.9))
+    ]
     assert table == rule

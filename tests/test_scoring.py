@@ -32,8 +32,9 @@ def play_through_parallel_env(spec: str, preset: str = "reference") -> pd.DataFr
     envs, obs = [], []
     for _, c in suite.iterrows():
         env = gs_marl.parallel_env(preset=preset)
-        o, _ = env.reset(options={"blue": (c.blue_x, c.blue_y, c.blue_heading),
-                                  "red": (c.red_x, c.red_y, c.red_heading)})
+        o, _ = env.reset(
+            options={"blue": (c.blue_x, c.blue_y, c.blue_heading), "red": (c.red_x, c.red_y, c.red_heading)}
+        )
         envs.append(env)
         obs.append(o)
     outcome = [0] * len(envs)
@@ -50,9 +51,14 @@ def play_through_parallel_env(spec: str, preset: str = "reference") -> pd.DataFr
                 outcome[i] = infos["blue_0"]["outcome"]
                 steps[i] = infos["blue_0"]["step"]
     finals = np.stack([env.state() for env in envs])
-    return pd.DataFrame({"case": suite["case"], "outcome": [OUTCOME[o] for o in outcome],
-                         "steps": steps, **{c: finals[:, j] for j, c in
-                                            enumerate(evaluate.FINAL_COLUMNS)}})
+    return pd.DataFrame(
+        {
+            "case": suite["case"],
+            "outcome": [OUTCOME[o] for o in outcome],
+            "steps": steps,
+            **{c: finals[:, j] for j, c in enumerate(evaluate.FINAL_COLUMNS)},
+        }
+    )
 
 
 @pytest.mark.parametrize("baseline", ["baselines/random", "baselines/pure_pursuit"])
@@ -63,14 +69,16 @@ def test_scripted_baselines_match_parallel_env_play_through(baseline):
     env_rows = play_through_parallel_env(baseline)
     assert board_rows["outcome"].tolist() == env_rows["outcome"].tolist()
     assert board_rows["steps"].tolist() == env_rows["steps"].tolist()
-    np.testing.assert_allclose(board_rows[list(evaluate.FINAL_COLUMNS)].to_numpy(),
-                               env_rows[list(evaluate.FINAL_COLUMNS)].to_numpy(), atol=1e-12)
+    np.testing.assert_allclose(
+        board_rows[list(evaluate.FINAL_COLUMNS)].to_numpy(),
+        env_rows[list(evaluate.FINAL_COLUMNS)].to_numpy(),
+        atol=1e-12,
+    )
 
 
 def test_rows_are_tidy_and_stamped():
     track = get_track("canonical")
-    rows = evaluate.evaluate(GreedyShooter("blue"), track,
-                             {"name": "gs", "content_hash": "h", "spec": "s"})
+    rows = evaluate.evaluate(GreedyShooter("blue"), track, {"name": "gs", "content_hash": "h", "spec": "s"})
     assert list(rows.columns) == list(evaluate.ROW_COLUMNS)
     assert len(rows) == 80 and rows["case"].tolist() == list(range(1, 81))
     assert set(rows["package_version"]) == {gs_marl.__version__}
@@ -82,9 +90,15 @@ def test_rows_are_tidy_and_stamped():
 
 
 def test_summary_counts_and_wilson_interval():
-    rows = pd.DataFrame({"submission": "s", "track": "t", "case": range(1, 11),
-                         "outcome": ["blue_win"] * 7 + ["red_win"] * 2 + ["draw"],
-                         "steps": [10, 20, 30, 40, 50, 60, 70, 5, 5, 100]})
+    rows = pd.DataFrame(
+        {
+            "submission": "s",
+            "track": "t",
+            "case": range(1, 11),
+            "outcome": ["blue_win"] * 7 + ["red_win"] * 2 + ["draw"],
+            "steps": [10, 20, 30, 40, 50, 60, 70, 5, 5, 100],
+        }
+    )
     s = evaluate.summarize(rows).iloc[0]
     assert (s["n"], s["wins"], s["losses"], s["draws"]) == (10, 7, 2, 1)
     assert s["mean_steps_to_win"] == 40 and s["max_steps_to_win"] == 70
@@ -96,8 +110,14 @@ def test_summary_counts_and_wilson_interval():
 
 
 def test_rank_by_wins_then_mean_steps():
-    table = pd.DataFrame({"track": "t", "submission": ["a", "b", "c", "d"], "wins": [5, 7, 7, 0],
-                          "mean_steps_to_win": [10.0, 30.0, 20.0, np.nan]})
+    table = pd.DataFrame(
+        {
+            "track": "t",
+            "submission": ["a", "b", "c", "d"],
+            "wins": [5, 7, 7, 0],
+            "mean_steps_to_win": [10.0, 30.0, 20.0, np.nan],
+        }
+    )
     assert evaluate.rank(table)["submission"].tolist() == ["c", "b", "a", "d"]
 
 
@@ -118,8 +138,7 @@ def test_evaluate_json_on_a_csv_suite(tmp_path, capsys):
     assert payload["track"] == "csv:two" and payload["verdict"]["status"] == "VALID"
     assert [c["case"] for c in payload["cases"]] == [3, 50]
     assert payload["summary"]["n"] == 2
-    assert set(payload["stamps"]) == {"package_version", "suite_hash", "config_hash",
-                                      "submission_hash"}
+    assert set(payload["stamps"]) == {"package_version", "suite_hash", "config_hash", "submission_hash"}
     # same per-case results as the canonical track's rows for those cases
     rows = evaluate.evaluate(GreedyShooter("blue"), csv_track(path))
     assert [c["steps"] for c in payload["cases"]] == rows["steps"].tolist()

@@ -31,8 +31,9 @@ def _tracked() -> list[str]:
     git = shutil.which("git")
     if git is None:
         pytest.skip("git is not installed: the tracked files cannot be listed")
-    top = subprocess.run([git, "rev-parse", "--show-toplevel"], cwd=ROOT, capture_output=True,
-                         text=True, check=False)
+    top = subprocess.run(
+        [git, "rev-parse", "--show-toplevel"], cwd=ROOT, capture_output=True, text=True, check=False
+    )
     if top.returncode != 0 or Path(top.stdout.strip()).resolve() != ROOT:
         pytest.skip(f"{ROOT} is not the root of a git checkout: no tracked files to check")
     listed = subprocess.run([git, "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True)
@@ -84,6 +85,7 @@ def test_nothing_reads_or_names_a_spec_outside_the_repository():
         if path.endswith(".md"):
             for match in MARKDOWN_LINK.finditer(text):
                 if match.group(1).count("../") >= depth:
-                    bad.append(f"{path}:{_line(text, match.start())}: link {match.group(0)} "
-                               "leaves the repository")
+                    bad.append(
+                        f"{path}:{_line(text, match.start())}: link {match.group(0)} leaves the repository"
+                    )
     assert not bad, "\n".join(bad)

@@ -49,12 +49,15 @@ TIE_BLUE, TIE_RED = (0.0, 0.0, 0.0), (0.3, 0.0, PI)
 
 @pytest.mark.parametrize("scheme", ["paper", "zero_sum"])
 def test_both_firing_is_a_tie_under_ties_draw_and_reds_win_by_default(scheme):
-    for ties, outcome, rewards in (("red", Outcome.RED_WIN, (-1.0 if scheme == "zero_sum" else 0.0, 1.0)),
-                                   ("draw", Outcome.TIE, (0.0, 0.0))):
+    for ties, outcome, rewards in (
+        ("red", Outcome.RED_WIN, (-1.0 if scheme == "zero_sum" else 0.0, 1.0)),
+        ("draw", Outcome.TIE, (0.0, 0.0)),
+    ):
         cfg = make_config("reference", ties=ties, reward_scheme=scheme)
         env, (obs, rew, term, trunc, info) = _one_step(cfg, TIE_BLUE, TIE_RED, 2, 0.0)
-        np.testing.assert_array_equal(env.state(), [0.05, 0.0, 0.0, 0.3 + 0.1 * math.cos(PI),
-                                                    0.1 * math.sin(PI), PI])
+        np.testing.assert_array_equal(
+            env.state(), [0.05, 0.0, 0.0, 0.3 + 0.1 * math.cos(PI), 0.1 * math.sin(PI), PI]
+        )
         assert info["blue_0"] == {"outcome": outcome, "step": 1}
         assert (rew["blue_0"], rew["red_0"]) == rewards
         assert term == {"blue_0": True, "red_0": True} and trunc == {"blue_0": False, "red_0": False}
@@ -76,8 +79,12 @@ def test_outcome_rule_takes_the_tie_rule():
     red = np.array([True, False, False, False])
     for ties, first in (("red", Outcome.RED_WIN), ("draw", Outcome.TIE)):
         cfg = make_config("reference", ties=ties)
-        assert kernel.outcomes(both, red, t, cfg).tolist() == [first, Outcome.BLUE_WIN,
-                                                               Outcome.NONE, Outcome.DRAW]
+        assert kernel.outcomes(both, red, t, cfg).tolist() == [
+            first,
+            Outcome.BLUE_WIN,
+            Outcome.NONE,
+            Outcome.DRAW,
+        ]
         assert kernel.outcome_one(True, True, 1, 100, ties == "draw") == first
     assert Outcome.TIE == 4
 
@@ -91,14 +98,12 @@ def test_discrete_index_is_the_linspace_turn_at_red_speed():
     red = (0.0, 0.0, PI / 2)
     env, (obs, *_rest) = _one_step(cfg, (1.0, 0.0, 0.0), red, 7, 3)
     hr = (PI / 2 + turn) % TWO_PI
-    np.testing.assert_array_equal(env.state(), [1.1, 0.0, 0.0, 0.1 * math.cos(hr),
-                                                0.1 * math.sin(hr), hr])
+    np.testing.assert_array_equal(env.state(), [1.1, 0.0, 0.0, 0.1 * math.cos(hr), 0.1 * math.sin(hr), hr])
     assert env.action_space("red_0") == gym.spaces.Discrete(5)
     # the element rule is numpy's linspace bit for bit, for every K and index
     for limit in (PI / 12, PI / 6, 0.3, 1.0, PI):
         for count in range(2, 26):
-            c = make_config("reference", red_turn_limit=limit, red_actions="discrete",
-                            red_turn_count=count)
+            c = make_config("reference", red_turn_limit=limit, red_actions="discrete", red_turn_count=count)
             turns, speeds = kernel.red_controls(np.arange(count), c)
             np.testing.assert_array_equal(turns, np.linspace(-limit, limit, count))
             assert np.all(speeds == c.red_speed)
@@ -112,16 +117,18 @@ def test_blue_form_red_action_is_blues_mapping():
     cfg = make_config("reference", red_actions="blue")
     env, _ = _one_step(cfg, (1.0, 0.0, 0.0), (0.0, 0.0, PI / 2), 7, 1)  # 1: -pi/24, slow 0.05
     hr = PI / 2 - PI / 24
-    np.testing.assert_allclose(env.state(), [1.1, 0.0, 0.0, 0.05 * math.cos(hr),
-                                             0.05 * math.sin(hr), hr], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        env.state(), [1.1, 0.0, 0.0, 0.05 * math.cos(hr), 0.05 * math.sin(hr), hr], rtol=0, atol=1e-15
+    )
     assert env.action_space("red_0") == gym.spaces.Discrete(10)
     turns, speeds = kernel.red_controls(np.arange(10), cfg)
     blue_turns, blue_speeds = kernel.blue_controls(np.arange(10), cfg)
     np.testing.assert_array_equal(turns, blue_turns)
     np.testing.assert_array_equal(speeds, blue_speeds)
     env, _ = _one_step(cfg, (1.0, 0.0, 0.0), ORIGIN, 7, 9)  # 9: +pi/12 fast
-    np.testing.assert_array_equal(env.state()[3:], [0.1 * math.cos(PI / 12),
-                                                    0.1 * math.sin(PI / 12), PI / 12])
+    np.testing.assert_array_equal(
+        env.state()[3:], [0.1 * math.cos(PI / 12), 0.1 * math.sin(PI / 12), PI / 12]
+    )
 
 
 def test_faster_red_moves_at_its_speed():
@@ -129,11 +136,13 @@ def test_faster_red_moves_at_its_speed():
     env, _ = _one_step(cfg, (1.0, 0.0, 0.0), ORIGIN, 2, 0.0)
     np.testing.assert_array_equal(env.state(), [1.05, 0.0, 0.0, 0.12, 0.0, 0.0])
     assert cfg.position_bound == pytest.approx(5 + 100 * (0.1 + 0.12))
-    r = rollout.play(suites.to_states(suites.canonical()), GreedyShooter("blue", config=cfg),
-                     cfg, record=True)
+    r = rollout.play(
+        suites.to_states(suites.canonical()), GreedyShooter("blue", config=cfg), cfg, record=True
+    )
     steps = np.diff(r.states[:, :, 3:5], axis=0)
-    moved = np.hypot(steps[..., 0], steps[..., 1])[np.arange(r.states.shape[0] - 1)[:, None]
-                                                   < r.steps[None, :]]
+    moved = np.hypot(steps[..., 0], steps[..., 1])[
+        np.arange(r.states.shape[0] - 1)[:, None] < r.steps[None, :]
+    ]
     np.testing.assert_allclose(moved, 0.12, rtol=0, atol=1e-12)
 
 
@@ -148,22 +157,24 @@ def _reference_greedy(obs, cfg):
     return actions[np.argmin(np.abs(turns[None, :] - pursuit[:, None]), axis=1)]
 
 
-DISCRETE_FORMS = [dict(red_actions="discrete"), dict(red_actions="discrete", red_turn_count=4),
-                  dict(red_actions="discrete", red_turn_count=2), dict(red_actions="blue")]
+DISCRETE_FORMS = [
+    dict(red_actions="discrete"),
+    dict(red_actions="discrete", red_turn_count=4),
+    dict(red_actions="discrete", red_turn_count=2),
+    dict(red_actions="blue"),
+]
 
 
 @pytest.mark.parametrize("fields", DISCRETE_FORMS, ids=lambda f: ",".join(map(str, f.values())))
 def test_quantized_greedy_shooter_is_the_nearest_turn_and_the_kernels_own(fields):
     cfg = make_config("reference", **fields)
     rng = np.random.default_rng(4)
-    obs = np.column_stack([rng.normal(0, 1, 4000), rng.normal(0, 1, 4000),
-                           rng.uniform(0, TWO_PI, 4000)])
+    obs = np.column_stack([rng.normal(0, 1, 4000), rng.normal(0, 1, 4000), rng.uniform(0, TWO_PI, 4000)])
     got = GreedyShooter("red", config=cfg).act(obs)
     assert got.dtype == np.int64
     np.testing.assert_array_equal(got, _reference_greedy(obs, cfg))
     # whole games: the kernel's built-in greedy red (red_turn=None) and the policy agree
-    starts = np.concatenate([suites.to_states(suites.canonical()),
-                             suites.training_starts(rng, 300, cfg)])
+    starts = np.concatenate([suites.to_states(suites.canonical()), suites.training_starts(rng, 300, cfg)])
     blue = RandomPolicy("blue", seed=2, config=cfg)
     played = rollout.play(starts, blue, cfg, red=GreedyShooter("red", config=cfg), record=True)
     blue.reset()
@@ -197,22 +208,38 @@ def test_quantized_tie_goes_to_the_clockwise_turn():
     ahead = np.array([[1.0, 0.0, PI]])  # red at (1, 0) in blue's frame heading back at blue
     assert kernel.pursuit_turn(ahead, cfg.red_turn_limit)[0] == 0.0
     assert GreedyShooter("red", config=cfg).act(ahead).tolist() == [0]
-    assert kernel.greedy_red_action_one(1.0, 0.0, PI, kernel.RED_DISCRETE, cfg.red_turn_limit,
-                                        2, cfg.blue_turn_step) == 0.0
+    assert (
+        kernel.greedy_red_action_one(
+            1.0, 0.0, PI, kernel.RED_DISCRETE, cfg.red_turn_limit, 2, cfg.blue_turn_step
+        )
+        == 0.0
+    )
     blue = make_config("reference", red_actions="blue")
     assert GreedyShooter("red", config=blue).act(ahead).tolist() == [7]  # fast, straight
 
 
-@pytest.mark.parametrize("fields", DISCRETE_FORMS[:1] + DISCRETE_FORMS[3:],
-                         ids=lambda f: ",".join(map(str, f.values())))
+@pytest.mark.parametrize(
+    "fields", DISCRETE_FORMS[:1] + DISCRETE_FORMS[3:], ids=lambda f: ",".join(map(str, f.values()))
+)
 def test_discrete_red_actions_are_checked_strictly(fields):
     cfg = make_config("reference", **fields)
     count = cfg.red_action_count
     env = gs_marl.parallel_env(preset=cfg)
     env.reset(seed=0)
     before = env.state()
-    for bad in (1.0, np.float64(2.0), True, np.bool_(False), float("nan"), -1, count,
-                np.array([0.5]), "3", None, [1, 2]):
+    for bad in (
+        1.0,
+        np.float64(2.0),
+        True,
+        np.bool_(False),
+        float("nan"),
+        -1,
+        count,
+        np.array([0.5]),
+        "3",
+        None,
+        [1, 2],
+    ):
         with pytest.raises((TypeError, ValueError), match="red_0"):
             env.step({"blue_0": 7, "red_0": bad})
         np.testing.assert_array_equal(env.state(), before)
@@ -225,18 +252,17 @@ def test_discrete_red_actions_are_checked_strictly(fields):
     for bad in (np.zeros(3), np.array([0, count, 1]), np.array([-1, 0, 0]), np.ones(3, bool)):
         with pytest.raises(ValueError, match="red action"):
             rollout.check_red_actions(bad, 3, cfg)
-    np.testing.assert_array_equal(rollout.check_red_actions([0, 1, count - 1], 3, cfg),
-                                  [0, 1, count - 1])
+    np.testing.assert_array_equal(rollout.check_red_actions([0, 1, count - 1], 3, cfg), [0, 1, count - 1])
     starts = suites.to_states(suites.canonical())[:3]
     with pytest.raises(ValueError, match="red action"):
-        rollout.play(starts, GreedyShooter("blue", config=cfg), cfg,
-                     red=lambda o: 0.0)  # a turn is not an action of a discrete form
+        rollout.play(
+            starts, GreedyShooter("blue", config=cfg), cfg, red=lambda o: 0.0
+        )  # a turn is not an action of a discrete form
     genv = GreedyShooterEnv(preset=cfg, red_policy=lambda o: 0.5)
     genv.reset(seed=0)
     with pytest.raises(ValueError, match="red action"):
         genv.step(7)
-    venv = GreedyShooterVectorEnv(num_envs=3, preset=cfg,
-                                  red_policy=RandomPolicy("red", seed=1, config=cfg))
+    venv = GreedyShooterVectorEnv(num_envs=3, preset=cfg, red_policy=RandomPolicy("red", seed=1, config=cfg))
     venv.reset(seed=0)
     venv.step(np.full(3, 7))
 
@@ -287,8 +313,10 @@ def test_noisy_observations_are_seeded_and_the_game_is_the_true_one():
         while env.agents:
             true_blue, true_red = kernel.observe(env.state())
             errors.append(np.concatenate([obs["blue_0"] - true_blue[0], obs["red_0"] - true_red[0]]))
-            move = {"blue_0": int(blue.act(obs["blue_0"][None])[0]),
-                    "red_0": float(red.act(obs["red_0"][None])[0])}
+            move = {
+                "blue_0": int(blue.act(obs["blue_0"][None])[0]),
+                "red_0": float(red.act(obs["red_0"][None])[0]),
+            }
             obs, rew, term, trunc, info = env.step(move)
             moves.append(move)
             infos.append((env.state(), rew, term, trunc, info))
@@ -387,14 +415,21 @@ def test_noisy_vector_env_and_rollout_are_seeded_and_true():
     first = rollout.play(starts, blue, cfg, record=True)
     default = trajectory_hashes(first)
     assert trajectory_hashes(rollout.play(starts, blue, cfg, record=True, rng=0)) == default
-    assert trajectory_hashes(rollout.play(starts, blue, cfg, record=True,
-                                          rng=np.random.default_rng(0))) == default
+    assert (
+        trajectory_hashes(rollout.play(starts, blue, cfg, record=True, rng=np.random.default_rng(0)))
+        == default
+    )
     other = rollout.play(starts, blue, cfg, record=True, rng=1)
     assert trajectory_hashes(other) != default
     # the noisy game's actions replayed without noise: the same states, outcomes and steps
     clean = make_config("reference")
-    replay = rollout.play(starts, _Replay(list(first.blue_actions), "blue"), clean,
-                          red=_Replay(list(first.red_actions), "red"), record=True)
+    replay = rollout.play(
+        starts,
+        _Replay(list(first.blue_actions), "blue"),
+        clean,
+        red=_Replay(list(first.red_actions), "red"),
+        record=True,
+    )
     np.testing.assert_array_equal(replay.states, first.states)
     np.testing.assert_array_equal(replay.outcome, first.outcome)
     np.testing.assert_array_equal(replay.steps, first.steps)
@@ -404,9 +439,15 @@ def test_noisy_vector_env_and_rollout_are_seeded_and_true():
 
 
 # --------------------------------------------------------------------- the API tests
-FORMS = [dict(ties="draw"), dict(red_actions="discrete"), dict(red_actions="discrete", red_turn_count=3),
-         dict(red_actions="blue"), dict(red_speed=0.12), NOISY,
-         dict(ties="draw", red_actions="blue", **NOISY)]
+FORMS = [
+    dict(ties="draw"),
+    dict(red_actions="discrete"),
+    dict(red_actions="discrete", red_turn_count=3),
+    dict(red_actions="blue"),
+    dict(red_speed=0.12),
+    NOISY,
+    dict(ties="draw", red_actions="blue", **NOISY),
+]
 
 
 @pytest.mark.parametrize("fields", FORMS, ids=lambda f: ",".join(f"{k}={v}" for k, v in f.items()))
@@ -414,8 +455,9 @@ def test_api_checks_pass_for_each_variant_form(fields):
     cfg = make_config("reference", **fields)
     parallel_api_test(gs_marl.parallel_env(preset=cfg), num_cycles=200)
     check_env(GreedyShooterEnv(preset=cfg), skip_render_check=True)
-    venv = gym.make_vec("gs_marl/GreedyShooter-v0", num_envs=8,
-                        vectorization_mode="vector_entry_point", preset=cfg)
+    venv = gym.make_vec(
+        "gs_marl/GreedyShooter-v0", num_envs=8, vectorization_mode="vector_entry_point", preset=cfg
+    )
     obs, _ = venv.reset(seed=0)
     for _ in range(120):
         obs, *_ = venv.step(venv.action_space.sample())
@@ -424,14 +466,26 @@ def test_api_checks_pass_for_each_variant_form(fields):
 
 # --------------------------------------------------------------------- validation
 BAD = [
-    ("ties", "blue"), ("ties", None), ("ties", 1),
-    ("red_actions", "continuous"), ("red_actions", None),
-    ("red_turn_count", 1), ("red_turn_count", 0), ("red_turn_count", 2.5), ("red_turn_count", True),
+    ("ties", "blue"),
+    ("ties", None),
+    ("ties", 1),
+    ("red_actions", "continuous"),
+    ("red_actions", None),
+    ("red_turn_count", 1),
+    ("red_turn_count", 0),
+    ("red_turn_count", 2.5),
+    ("red_turn_count", True),
     ("red_turn_count", "9"),
-    ("obs_noise_position", -0.1), ("obs_noise_heading", -1e-9), ("obs_noise_position", math.nan),
-    ("obs_noise_heading", math.inf), ("obs_noise_heading", True),
-    ("targeting_half_angle", 3.2), ("red_turn_limit", 3.5), ("blue_turn_step", -0.1),
-    ("red_speed", 0.0), ("max_steps", 0),
+    ("obs_noise_position", -0.1),
+    ("obs_noise_heading", -1e-9),
+    ("obs_noise_position", math.nan),
+    ("obs_noise_heading", math.inf),
+    ("obs_noise_heading", True),
+    ("targeting_half_angle", 3.2),
+    ("red_turn_limit", 3.5),
+    ("blue_turn_step", -0.1),
+    ("red_speed", 0.0),
+    ("max_steps", 0),
 ]
 
 
@@ -465,8 +519,14 @@ def test_variant_fields_at_their_defaults_keep_the_hash():
         by_preset = {(row["preset"], row["track"]): row["config_hash"] for row in csv.DictReader(f)}
     assert by_preset[("reference", "canonical")] == ref.config_hash()
     assert by_preset[("paper", "paper")] == paper.config_hash()
-    explicit = make_config("reference", ties="red", red_actions="turn", red_turn_count=9,
-                           obs_noise_position=0.0, obs_noise_heading=0.0)
+    explicit = make_config(
+        "reference",
+        ties="red",
+        red_actions="turn",
+        red_turn_count=9,
+        obs_noise_position=0.0,
+        obs_noise_heading=0.0,
+    )
     assert explicit.config_hash() == ref.config_hash() and explicit == ref
     hashes = {make_config("reference", **f).config_hash() for f in FORMS}
     assert len(hashes) == len(FORMS) and ref.config_hash() not in hashes
@@ -478,14 +538,18 @@ def test_defaults_replay_the_leaderboard_rows_bit_for_bit(track, preset):
     # the pure_pursuit submission (baselines/pure_pursuit: GreedyShooter blue, fast) against
     # the greedy shooter: each case's outcome, steps and trajectory hash as on the board
     with open(ROOT / "leaderboard" / "results.csv", newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["submission"] == "pure_pursuit"
-                and r["track"] == track]
+        rows = [r for r in csv.DictReader(f) if r["submission"] == "pure_pursuit" and r["track"] == track]
     assert len(rows) == 80
     cfg = make_config(preset)
-    played = rollout.play(suites.to_states(suites.canonical()),
-                          GreedyShooter(side="blue", preset="reference", speed="fast"), cfg,
-                          record=True)
+    played = rollout.play(
+        suites.to_states(suites.canonical()),
+        GreedyShooter(side="blue", preset="reference", speed="fast"),
+        cfg,
+        record=True,
+    )
     names = {1: "blue_win", 2: "red_win", 3: "draw"}
-    got = [(names[int(o)], str(int(s)), h) for o, s, h in
-           zip(played.outcome, played.steps, trajectory_hashes(played))]
+    got = [
+        (names[int(o)], str(int(s)), h)
+        for o, s, h in zip(played.outcome, played.steps, trajectory_hashes(played))
+    ]
     assert got == [(r["outcome"], r["steps"], r["trajectory_hash"]) for r in rows]

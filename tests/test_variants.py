@@ -51,8 +51,15 @@ FAIR_1000_SUITE_HASH = "9b2faeab5c759d1d"
 # --------------------------------------------------------------------------- the family
 def test_the_family_has_its_members():
     names = [v.name for v in VARIANTS]
-    assert names[:7] == ["reference", "paper", "fast-red", "agile-red", "wide-sector",
-                         "long-range", "short-horizon"]
+    assert names[:7] == [
+        "reference",
+        "paper",
+        "fast-red",
+        "agile-red",
+        "wide-sector",
+        "long-range",
+        "short-horizon",
+    ]
     assert len(set(IDS)) == len(IDS)
     assert gs_marl.get_variant("reference").id == gs_marl.GYMNASIUM_ID == "gs_marl/GreedyShooter-v0"
     assert gs_marl.get_variant("fast-red").id == "gs_marl/GreedyShooter-RedSpeed0.12-v0"
@@ -87,11 +94,13 @@ def test_every_id_encodes_the_fields_that_differ(variant):
 def test_config_hash_is_pinned(variant):
     got = variant.config().config_hash()
     assert variant.id in PINNED_HASHES, (
-        f"{variant.id} has no recorded config_hash: add {variant.id!r}: {got!r} to PINNED_HASHES")
+        f"{variant.id} has no recorded config_hash: add {variant.id!r}: {got!r} to PINNED_HASHES"
+    )
     assert got == PINNED_HASHES[variant.id], (
         f"variant {variant.name}'s configuration changed (config_hash {PINNED_HASHES[variant.id]} "
         f"-> {got}) without a new version: bump its version, register it with "
-        f"supersedes={variant.id!r}, record the new id's hash here and note it in CHANGELOG.md")
+        f"supersedes={variant.id!r}, record the new id's hash here and note it in CHANGELOG.md"
+    )
 
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=[v.name for v in VARIANTS])
@@ -167,8 +176,9 @@ def test_superseding_retires_the_old_id_with_a_message_naming_the_new(throwaway_
     reg = throwaway_registry
     old_id = reg.register(Variant("quick", 0, "q", overrides={"red_speed": 0.12}))
     assert gym.make(old_id).unwrapped.config.red_speed == 0.12
-    new_id = reg.register(Variant("quick", 1, "q", overrides={"red_speed": 0.12, "max_steps": 60}),
-                          supersedes=old_id)
+    new_id = reg.register(
+        Variant("quick", 1, "q", overrides={"red_speed": 0.12, "max_steps": 60}), supersedes=old_id
+    )
     assert new_id == "gs_marl_test/GreedyShooter-RedSpeed0.12-Horizon60-v1"
     assert reg.get("quick").version == 1
     assert reg.retired() == {old_id: new_id}
@@ -191,8 +201,11 @@ def test_superseding_retires_the_old_id_with_a_message_naming_the_new(throwaway_
 def test_superseding_can_keep_the_old_id_on_its_old_config(throwaway_registry):
     reg = throwaway_registry
     old_id = reg.register(Variant("slow", 0, "s", overrides={"red_speed": 0.08}))
-    new_id = reg.register(Variant("slow", 1, "s", overrides={"red_speed": 0.08, "max_steps": 80}),
-                          supersedes="slow", keep_superseded=True)
+    new_id = reg.register(
+        Variant("slow", 1, "s", overrides={"red_speed": 0.08, "max_steps": 80}),
+        supersedes="slow",
+        keep_superseded=True,
+    )
     assert reg.superseded() == {old_id: new_id} and reg.retired() == {}
     assert reg.get(old_id).version == 0 and reg.get("slow").version == 1
     assert gym.make(old_id).unwrapped.config.max_steps == 100
@@ -230,8 +243,10 @@ def test_every_id_passes_the_api_checks(env_id):
 def test_overrides_on_top_of_an_id_and_bad_ones_name_field_and_value():
     env = gym.make("gs_marl/GreedyShooter-RedSpeed0.12-v0", max_steps=30)
     assert (env.unwrapped.config.red_speed, env.unwrapped.config.max_steps) == (0.12, 30)
-    for make in (lambda **kw: gym.make("gs_marl/GreedyShooter-Range0.35-v0", **kw),
-                 lambda **kw: pettingzoo.make("parallel", "gs_marl/GreedyShooter-Range0.35-v0", **kw)):
+    for make in (
+        lambda **kw: gym.make("gs_marl/GreedyShooter-Range0.35-v0", **kw),
+        lambda **kw: pettingzoo.make("parallel", "gs_marl/GreedyShooter-Range0.35-v0", **kw),
+    ):
         with pytest.raises(ValueError, match=r"red_speed must be positive, got -1\.0"):
             make(red_speed=-1)
         with pytest.raises(ValueError, match=r"targeting_half_angle must be in \(0, pi\], got 4\.0"):
@@ -248,7 +263,7 @@ def test_an_unknown_id_is_an_error():
 
 
 # --------------------------------------------------------------------------- reproducible by id
-RECORD = '''
+RECORD = """
 import json, sys
 import numpy as np
 import gymnasium as gym, pettingzoo
@@ -278,13 +293,14 @@ def record(env_id, steps=25):
         pz_log.append([{a: o.tolist() for a, o in obs.items()}, {a: float(r) for a, r in rew.items()},
                        term, trunc, infos, par.state().tolist()])
     return json.loads(json.dumps([gym_log, pz_log], default=int))
-'''
+"""
 
 
 def test_same_id_and_seed_give_the_same_games_across_processes():
     code = RECORD + "\nprint(json.dumps({i: record(i) for i in sys.argv[1:]}, default=int))\n"
-    out = subprocess.run([sys.executable, "-c", code, *IDS], capture_output=True, text=True,
-                         check=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", code, *IDS], capture_output=True, text=True, check=True, timeout=300
+    )
     there = json.loads(out.stdout)
     scope: dict = {}
     exec(RECORD, scope)  # noqa: S102 - the same recorder, in this process
@@ -369,8 +385,7 @@ def test_evaluate_on_a_variant_and_with_set(capsys):
     assert [c["outcome"] for c in same["cases"]] == [c["outcome"] for c in out["cases"]]
     code, out = _evaluate_json(capsys, "--preset", "paper", "--set", "red_turn_limit=pi/8")
     assert code == 0 and out["track"].startswith("canonical@paper+red_turn_limit=")
-    assert out["stamps"]["config_hash"] == make_config(
-        "paper", red_turn_limit=math.pi / 8).config_hash()
+    assert out["stamps"]["config_hash"] == make_config("paper", red_turn_limit=math.pi / 8).config_hash()
     code, colon = _evaluate_json(capsys, "--preset", "paper:red_turn_limit=pi/8")
     assert code == 0 and colon["stamps"] == out["stamps"]
 
@@ -381,16 +396,19 @@ def test_evaluate_preset_is_not_ignored_on_a_track(capsys):
     assert out["stamps"]["config_hash"] == make_config("paper").config_hash()
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--set", "red_speed=-1"], "red_speed must be positive, got -1.0"),
-    (["--set", "red_sped=0.1"], "unknown configuration field 'red_sped'"),
-    (["--set", "red_speed"], "--set takes FIELD=VALUE"),
-    (["--set", "max_steps=40", "--set", "max_steps=50"], "--set max_steps given twice"),
-    (["--variant", "nope"], "unknown variant 'nope' (known: reference"),
-    (["--preset", "papers"], "preset must be one of"),
-    (["--preset", "paper:max_steps=40", "--set", "max_steps=50"], "max_steps is set both"),
-    (["--memory-limit", "100"], "--memory-limit has no effect with --no-sandbox"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--set", "red_speed=-1"], "red_speed must be positive, got -1.0"),
+        (["--set", "red_sped=0.1"], "unknown configuration field 'red_sped'"),
+        (["--set", "red_speed"], "--set takes FIELD=VALUE"),
+        (["--set", "max_steps=40", "--set", "max_steps=50"], "--set max_steps given twice"),
+        (["--variant", "nope"], "unknown variant 'nope' (known: reference"),
+        (["--preset", "papers"], "preset must be one of"),
+        (["--preset", "paper:max_steps=40", "--set", "max_steps=50"], "max_steps is set both"),
+        (["--memory-limit", "100"], "--memory-limit has no effect with --no-sandbox"),
+    ],
+)
 def test_evaluate_refuses_bad_or_idle_options(capsys, args, message):
     code, err = _evaluate_json(capsys, *args)
     assert code == 2 and message in err
@@ -404,21 +422,69 @@ def test_variant_and_preset_together_are_refused(capsys):
 
 def test_show_and_submit_take_a_variant(tmp_path, capsys):
     out = tmp_path / "case.png"
-    assert main(["show", "baselines/pure_pursuit", "--case", "3", "--variant", "fast-red",
-                 "--no-sandbox", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "show",
+                "baselines/pure_pursuit",
+                "--case",
+                "3",
+                "--variant",
+                "fast-red",
+                "--no-sandbox",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert out.stat().st_size > 0
     board_dir = tmp_path / "board"
     board_dir.mkdir()
-    assert main(["submit", "baselines/pure_pursuit", "--board-dir", str(board_dir), "--quiet",
-                 "--no-figures", "--no-sandbox", "--tracks", "canonical", "--variant",
-                 "wide-sector", "--set", "max_steps=60"]) == 0
+    assert (
+        main(
+            [
+                "submit",
+                "baselines/pure_pursuit",
+                "--board-dir",
+                str(board_dir),
+                "--quiet",
+                "--no-figures",
+                "--no-sandbox",
+                "--tracks",
+                "canonical",
+                "--variant",
+                "wide-sector",
+                "--set",
+                "max_steps=60",
+            ]
+        )
+        == 0
+    )
     results = pd.read_csv(board_dir / "results.csv")
     assert set(results["track"]) == {"canonical@wide-sector+max_steps=60"}
-    assert main(["submit", "baselines/pure_pursuit", "--board-dir", str(board_dir), "--quiet",
-                 "--no-figures", "--no-sandbox", "--tracks", "canonical", "paper",
-                 "--variant", "long-range"]) == 0
+    assert (
+        main(
+            [
+                "submit",
+                "baselines/pure_pursuit",
+                "--board-dir",
+                str(board_dir),
+                "--quiet",
+                "--no-figures",
+                "--no-sandbox",
+                "--tracks",
+                "canonical",
+                "paper",
+                "--variant",
+                "long-range",
+            ]
+        )
+        == 0
+    )
     assert "note: paper@long-range plays the games of canonical@long-range" in capsys.readouterr().err
     tracks = set(pd.read_csv(board_dir / "results.csv")["track"])
     assert "canonical@long-range" in tracks and "paper@long-range" not in tracks
     assert set(results["config_hash"]) == {
-        make_config("reference", targeting_half_angle=math.pi / 12, max_steps=60).config_hash()}
+        make_config("reference", targeting_half_angle=math.pi / 12, max_steps=60).config_hash()
+    }

@@ -12,8 +12,9 @@ from gs_marl.policies import RandomPolicy
 
 
 def test_make_vec_vector_entry_point():
-    envs = gym.make_vec(gs_marl.GYMNASIUM_ID, num_envs=8, vectorization_mode="vector_entry_point",
-                        preset="paper")
+    envs = gym.make_vec(
+        gs_marl.GYMNASIUM_ID, num_envs=8, vectorization_mode="vector_entry_point", preset="paper"
+    )
     assert isinstance(envs, GreedyShooterVectorEnv) and envs.num_envs == 8
     assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     obs, info = envs.reset(seed=0)
@@ -72,8 +73,12 @@ def test_bad_actions_leave_state_unchanged():
     envs = GreedyShooterVectorEnv(4)
     envs.reset(seed=0)
     before = envs.world_state()
-    for bad, exc in ((np.array([0, 1, 2, 10]), ValueError), (np.array([0, 1, 2]), ValueError),
-                     (np.array([0.5, 1, 2, 3]), TypeError), (np.array([-1, 0, 0, 0]), ValueError)):
+    for bad, exc in (
+        (np.array([0, 1, 2, 10]), ValueError),
+        (np.array([0, 1, 2]), ValueError),
+        (np.array([0.5, 1, 2, 3]), TypeError),
+        (np.array([-1, 0, 0, 0]), ValueError),
+    ):
         with pytest.raises(exc):
             envs.step(bad)
         np.testing.assert_array_equal(envs.world_state(), before)

@@ -62,16 +62,27 @@ def engagement_params(cfg: EngagementConfig) -> tuple:
     """The rule parameters the numba loops take, in their order: ``(turn_step, slow, fast,
     red_speed, red_limit, targeting_range, half_angle, max_steps)``."""
     if cfg.ties != "red" or cfg.red_actions != "turn":
-        raise ValueError("the planner's step plays the spec's tie rule and red's continuous "
-                         f"turn: ties={cfg.ties!r}, red_actions={cfg.red_actions!r} is not supported")
+        raise ValueError(
+            "the planner's step plays the spec's tie rule and red's continuous "
+            f"turn: ties={cfg.ties!r}, red_actions={cfg.red_actions!r} is not supported"
+        )
     slow, fast = cfg.blue_speeds
-    return (cfg.blue_turn_step, slow, fast, cfg.red_speed, cfg.red_turn_limit,
-            cfg.targeting_range, cfg.targeting_half_angle, cfg.max_steps)
+    return (
+        cfg.blue_turn_step,
+        slow,
+        fast,
+        cfg.red_speed,
+        cfg.red_turn_limit,
+        cfg.targeting_range,
+        cfg.targeting_half_angle,
+        cfg.max_steps,
+    )
 
 
 @_njit
-def step_greedy(S, BO, RO, T, OC, BF, RF, i, action, turn_step, slow, fast, red_speed,
-                red_limit, rng, half, max_steps):
+def step_greedy(
+    S, BO, RO, T, OC, BF, RF, i, action, turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps
+):
     """One step of row i, in place, blue playing ``action`` against the greedy shooter.
 
     The kernel's fused greedy step (``kernel.step_actions_inplace``) for one row, from the
@@ -80,8 +91,9 @@ def step_greedy(S, BO, RO, T, OC, BF, RF, i, action, turn_step, slow, fast, red_
     """
     bt, bv = kernel.blue_controls_one(action, turn_step, slow, fast)
     rt = kernel.pursuit_turn_one(RO[i, 0], RO[i, 1], RO[i, 2], red_limit)
-    kernel.advance_row(S, T, OC, i, bt, bv, rt, red_speed, rng, half, max_steps, BF, RF, BO, RO,
-                       False)  # ties go to red: the planner plays the spec's tie rule
+    kernel.advance_row(
+        S, T, OC, i, bt, bv, rt, red_speed, rng, half, max_steps, BF, RF, BO, RO, False
+    )  # ties go to red: the planner plays the spec's tie rule
 
 
 @dataclass
@@ -103,10 +115,19 @@ def as_start(start) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- the BFS
-def solve(start, config: EngagementConfig | str = "reference", cell: float = DEFAULT_CELL,
-          cell_heading: float = DEFAULT_CELL_HEADING, max_depth: int | None = None,
-          limit_depth: int = 0, closed: bool = True, radius: float = DEFAULT_RADIUS,
-          max_nodes: int | None = None, bound: str = "joint", table=None) -> Plan:
+def solve(
+    start,
+    config: EngagementConfig | str = "reference",
+    cell: float = DEFAULT_CELL,
+    cell_heading: float = DEFAULT_CELL_HEADING,
+    max_depth: int | None = None,
+    limit_depth: int = 0,
+    closed: bool = True,
+    radius: float = DEFAULT_RADIUS,
+    max_nodes: int | None = None,
+    bound: str = "joint",
+    table=None,
+) -> Plan:
     """Upper bound: BFS with grid de-duplication from world state ``start`` (6,).
 
     Returns the first depth at which some kept state wins, with its action sequence.
@@ -154,9 +175,33 @@ def solve(start, config: EngagementConfig | str = "reference", cell: float = DEF
         RF = np.empty(cap, np.bool_)
         if not closed:
             seen[:] = 0
-        m, win = _bfs_layer(S, BO, RO, depth, params, 1.0 / cell, 1.0 / cell_heading,
-                            limit_depth, closing, nS, nBO, nRO, parent, act, T, OC, BF, RF, seen,
-                            half_n, n_h, mode, tab, geom, tab_k)
+        m, win = _bfs_layer(
+            S,
+            BO,
+            RO,
+            depth,
+            params,
+            1.0 / cell,
+            1.0 / cell_heading,
+            limit_depth,
+            closing,
+            nS,
+            nBO,
+            nRO,
+            parent,
+            act,
+            T,
+            OC,
+            BF,
+            RF,
+            seen,
+            half_n,
+            n_h,
+            mode,
+            tab,
+            geom,
+            tab_k,
+        )
         if win >= 0:
             nodes += int(win) + 1
             seq = [int(act[win])]
@@ -173,9 +218,33 @@ def solve(start, config: EngagementConfig | str = "reference", cell: float = DEF
 
 
 @_njit
-def _bfs_layer(S, BO, RO, depth, params, inv_cell, inv_cell_h, limit_depth, closing,
-               nS, nBO, nRO, parent, act, T, OC, BF, RF, seen, half_n, n_h, mode, tab, geom,
-               tab_k):
+def _bfs_layer(
+    S,
+    BO,
+    RO,
+    depth,
+    params,
+    inv_cell,
+    inv_cell_h,
+    limit_depth,
+    closing,
+    nS,
+    nBO,
+    nRO,
+    parent,
+    act,
+    T,
+    OC,
+    BF,
+    RF,
+    seen,
+    half_n,
+    n_h,
+    mode,
+    tab,
+    geom,
+    tab_k,
+):
     """Expand every frontier row by the 10 actions; keep the first state of each grid cell.
 
     Returns (kept count, index of the first winning child or -1). Child rows are written
@@ -195,8 +264,25 @@ def _bfs_layer(S, BO, RO, depth, params, inv_cell, inv_cell_h, limit_depth, clos
                 nRO[m, k] = RO[i, k]
             T[m] = depth - 1
             OC[m] = RUNNING
-            step_greedy(nS, nBO, nRO, T, OC, BF, RF, m, a, turn_step, slow, fast, red_speed,
-                        red_limit, rng, half, max_steps)
+            step_greedy(
+                nS,
+                nBO,
+                nRO,
+                T,
+                OC,
+                BF,
+                RF,
+                m,
+                a,
+                turn_step,
+                slow,
+                fast,
+                red_speed,
+                red_limit,
+                rng,
+                half,
+                max_steps,
+            )
             if OC[m] == BLUE_WIN:
                 parent[m] = i
                 act[m] = a
@@ -207,16 +293,45 @@ def _bfs_layer(S, BO, RO, depth, params, inv_cell, inv_cell_h, limit_depth, clos
                 left = limit_depth - depth
                 if distance_steps(nBO[m, 0], nBO[m, 1], closing, rng) > left:
                     continue
-                if left <= tab_k and table_value(tab, geom, nBO[m, 0], nBO[m, 1],
-                                                 nBO[m, 2]) > left:
+                if left <= tab_k and table_value(tab, geom, nBO[m, 0], nBO[m, 1], nBO[m, 2]) > left:
                     continue
-                if mode == 1 and joint_steps(nBO[m, 0], nBO[m, 1], nBO[m, 2], closing,
-                                             2.0 * turn_step, rng, half, red_speed, slow, fast,
-                                             red_limit, left) > left:
+                if (
+                    mode == 1
+                    and joint_steps(
+                        nBO[m, 0],
+                        nBO[m, 1],
+                        nBO[m, 2],
+                        closing,
+                        2.0 * turn_step,
+                        rng,
+                        half,
+                        red_speed,
+                        slow,
+                        fast,
+                        red_limit,
+                        left,
+                    )
+                    > left
+                ):
                     continue
-                if mode == 2 and fire_steps(nBO[m, 0], nBO[m, 1], nBO[m, 2], closing,
-                                            2.0 * turn_step, rng, half, red_speed, slow, fast,
-                                            red_limit, left) > left:
+                if (
+                    mode == 2
+                    and fire_steps(
+                        nBO[m, 0],
+                        nBO[m, 1],
+                        nBO[m, 2],
+                        closing,
+                        2.0 * turn_step,
+                        rng,
+                        half,
+                        red_speed,
+                        slow,
+                        fast,
+                        red_limit,
+                        left,
+                    )
+                    > left
+                ):
                     continue
             ix = int(math.floor(nBO[m, 0] * inv_cell)) + half_n
             iy = int(math.floor(nBO[m, 1] * inv_cell)) + half_n
@@ -237,10 +352,17 @@ def _bfs_layer(S, BO, RO, depth, params, inv_cell, inv_cell_h, limit_depth, clos
     return m, -1
 
 
-def solve_deepening(start, config: EngagementConfig | str = "reference",
-                    cell: float = DEFAULT_CELL, cell_heading: float = DEFAULT_CELL_HEADING,
-                    max_depth: int | None = None, radius: float = DEFAULT_RADIUS,
-                    bound: str = "joint", table=None, first_depth: int = 0) -> Plan:
+def solve_deepening(
+    start,
+    config: EngagementConfig | str = "reference",
+    cell: float = DEFAULT_CELL,
+    cell_heading: float = DEFAULT_CELL_HEADING,
+    max_depth: int | None = None,
+    radius: float = DEFAULT_RADIUS,
+    bound: str = "joint",
+    table=None,
+    first_depth: int = 0,
+) -> Plan:
     """Upper bound, faster: the BFS of :func:`solve` with a target depth D, every state that
     the admissible bounds prove cannot win within D dropped; D = the root bound (or
     ``first_depth`` if larger), +1, ... (``bound``, ``table``: as in :func:`solve`).
@@ -252,8 +374,17 @@ def solve_deepening(start, config: EngagementConfig | str = "reference",
     max_depth = cfg.max_steps if max_depth is None else min(max_depth, cfg.max_steps)
     nodes = 0
     for D in range(max(root_bound(start, cfg, "joint"), first_depth), max_depth + 1):
-        p = solve(start, cfg, cell=cell, cell_heading=cell_heading, max_depth=D,
-                  limit_depth=D, radius=radius, bound=bound, table=table)
+        p = solve(
+            start,
+            cfg,
+            cell=cell,
+            cell_heading=cell_heading,
+            max_depth=D,
+            limit_depth=D,
+            radius=radius,
+            bound=bound,
+            table=table,
+        )
         nodes += p.nodes
         if p.steps is not None:
             return Plan(p.steps, p.actions, nodes, time.perf_counter() - t0)
@@ -278,14 +409,26 @@ def root_bound(start, config: EngagementConfig | str = "reference", bound: str =
     BO, _ = kernel.observe(S)
     closing = max(cfg.blue_speeds) + cfg.red_speed
     slow, fast = cfg.blue_speeds
-    return int(bound_steps(BO[0, 0], BO[0, 1], BO[0, 2], closing, 2 * cfg.blue_turn_step,
-                           cfg.targeting_range, cfg.targeting_half_angle, BOUNDS.index(bound),
-                           cfg.red_speed, slow, fast, cfg.red_turn_limit))
+    return int(
+        bound_steps(
+            BO[0, 0],
+            BO[0, 1],
+            BO[0, 2],
+            closing,
+            2 * cfg.blue_turn_step,
+            cfg.targeting_range,
+            cfg.targeting_half_angle,
+            BOUNDS.index(bound),
+            cfg.red_speed,
+            slow,
+            fast,
+            cfg.red_turn_limit,
+        )
+    )
 
 
 @_njit
-def bound_steps(bx, by, bh, closing, turn_max, rng, half, mode, red_speed, slow, fast,
-                red_limit):
+def bound_steps(bx, by, bh, closing, turn_max, rng, half, mode, red_speed, slow, fast, red_limit):
     """The bound of index ``mode`` in :data:`BOUNDS` (0 distance, 1 joint, 2 fire) at the
     relative state (bx, by, bh), blue's pose in red's frame: a lower bound on the steps to a
     blue win from there."""
@@ -294,13 +437,11 @@ def bound_steps(bx, by, bh, closing, turn_max, rng, half, mode, red_speed, slow,
         kh = heading_steps(bx, by, bh, closing, turn_max, rng, half)
         if kh > k:
             k = kh
-        kj = joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
-                         red_limit)
+        kj = joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, red_limit)
         if kj > k:
             k = kj
     if mode >= 2:
-        kf = fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
-                        red_limit)
+        kf = fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, red_limit)
         if kf > k:
             k = kf
     return k
@@ -363,8 +504,7 @@ def _sight_rotation(rho, c, perp, cl):
 
 
 @_njit
-def joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, red_limit,
-                max_j=1000):
+def joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, red_limit, max_j=1000):
     """Fewest steps to a state with separation < ``rng`` AND blue's angle-off < ``half``.
 
     Tracks lower bounds together: rho on the separation, L on blue's |angle-off| (blue's
@@ -391,8 +531,9 @@ def joint_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast,
             B = 0.0
         cA = math.cos(A)
         cl = red_speed * math.cos(B) + (fast * cA if cA >= 0.0 else slow * cA)
-        perp = ((red_speed * math.sin(B) if B >= half_pi else red_speed)
-                + (fast * math.sin(A) if A >= half_pi else fast))
+        perp = (red_speed * math.sin(B) if B >= half_pi else red_speed) + (
+            fast * math.sin(A) if A >= half_pi else fast
+        )
         if perp > c:
             perp = c
         theta = _sight_rotation(rho, c, perp, cl)
@@ -431,8 +572,7 @@ def final_step_reach(b_up, rng, half, red_speed, fast):
 
 
 @_njit
-def fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, red_limit,
-               max_j=1000):
+def fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, red_limit, max_j=1000):
     """The joint bound sharpened by red's pursuit and red's fire rule.
 
     On top of the lower bounds of :func:`joint_steps` (rho, L, M) it tracks UPPER bounds on
@@ -510,8 +650,12 @@ def fire_steps(bx, by, bh, closing, turn_max, rng, half, red_speed, slow, fast, 
         rho = rho - cl
         if rho < 0.0:
             rho = 0.0
-        if (L < half + 1e-9 and rho < rng + 1e-9 and U > half - 1e-9
-                and rho_prev < final_step_reach(BU, rng, half, red_speed, fast) + 1e-9):
+        if (
+            L < half + 1e-9
+            and rho < rng + 1e-9
+            and U > half - 1e-9
+            and rho_prev < final_step_reach(BU, rng, half, red_speed, fast) + 1e-9
+        ):
             return j
         if L < 0.0:
             L = 0.0
@@ -548,16 +692,29 @@ class LeafTable:
         return np.array([self.cell, self.cell_phi, self.cell_psi, self.rho0])
 
     def save(self, path) -> None:
-        np.savez_compressed(path, values=self.values, K=self.K, cell=self.cell,
-                            cell_phi=self.cell_phi, cell_psi=self.cell_psi, seconds=self.seconds,
-                            rho0=self.rho0)
+        np.savez_compressed(
+            path,
+            values=self.values,
+            K=self.K,
+            cell=self.cell,
+            cell_phi=self.cell_phi,
+            cell_psi=self.cell_psi,
+            seconds=self.seconds,
+            rho0=self.rho0,
+        )
 
     @classmethod
-    def load(cls, path) -> "LeafTable":
+    def load(cls, path) -> LeafTable:
         z = np.load(path)
-        return cls(z["values"], int(z["K"]), float(z["cell"]), float(z["cell_phi"]),
-                   float(z["cell_psi"]), float(z["seconds"]),
-                   float(z["rho0"]) if "rho0" in z else 0.0)
+        return cls(
+            z["values"],
+            int(z["K"]),
+            float(z["cell"]),
+            float(z["cell_phi"]),
+            float(z["cell_psi"]),
+            float(z["seconds"]),
+            float(z["rho0"]) if "rho0" in z else 0.0,
+        )
 
 
 @_njit

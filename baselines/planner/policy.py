@@ -86,11 +86,17 @@ class PlannerPolicy:
 
     side = "blue"
 
-    def __init__(self, config: EngagementConfig | str = "reference", use_table: bool = True,
-                 nodes_per_plan: int = NODES_PER_PLAN, nodes_per_call: int = NODES_PER_CALL,
-                 cell: float = ONLINE_CELL, cell_heading: float = ONLINE_CELL_HEADING,
-                 max_depth: int = ONLINE_MAX_DEPTH,
-                 nodes_per_episode: int = NODES_PER_EPISODE) -> None:
+    def __init__(
+        self,
+        config: EngagementConfig | str = "reference",
+        use_table: bool = True,
+        nodes_per_plan: int = NODES_PER_PLAN,
+        nodes_per_call: int = NODES_PER_CALL,
+        cell: float = ONLINE_CELL,
+        cell_heading: float = ONLINE_CELL_HEADING,
+        max_depth: int = ONLINE_MAX_DEPTH,
+        nodes_per_episode: int = NODES_PER_EPISODE,
+    ) -> None:
         self.config = make_config(config) if isinstance(config, str) else config
         self.nodes_per_plan = nodes_per_plan
         self.nodes_per_call = nodes_per_call
@@ -136,8 +142,7 @@ class PlannerPolicy:
         bo, ro = kernel.observe(s)
         out = np.empty((len(actions), 3))
         for k, a in enumerate(actions):
-            kernel.step_actions_inplace(s, t, oc, np.array([a], np.int64), self.config,
-                                        None, bo, ro)
+            kernel.step_actions_inplace(s, t, oc, np.array([a], np.int64), self.config, None, bo, ro)
             out[k] = bo[0]
         return out
 
@@ -149,8 +154,14 @@ class PlannerPolicy:
         bf, rf = kernel.can_fire(world, self.config)
         if bf[0] or rf[0]:
             return None, 0
-        p = planner.solve(world, self.config, cell=self.cell, cell_heading=self.cell_heading,
-                          max_depth=self.max_depth, max_nodes=min(budget, self.nodes_per_plan))
+        p = planner.solve(
+            world,
+            self.config,
+            cell=self.cell,
+            cell_heading=self.cell_heading,
+            max_depth=self.max_depth,
+            max_nodes=min(budget, self.nodes_per_plan),
+        )
         if p.steps is None:
             return None, p.nodes
         return (p.actions, self._predict(world, p.actions), 0), p.nodes
@@ -187,8 +198,9 @@ class PlannerPolicy:
             if cfg == self.config:
                 continue
             s = kernel.as_states(world)
-            kernel.step_actions_inplace(s, np.zeros(1, np.int64), np.zeros(1, np.int8),
-                                        np.array([action], np.int64), cfg)
+            kernel.step_actions_inplace(
+                s, np.zeros(1, np.int64), np.zeros(1, np.int8), np.array([action], np.int64), cfg
+            )
             bo, _ = kernel.observe(s)
             if np.all(np.abs(bo[0] - o) <= TOLERANCE):
                 self._switch(cfg)

@@ -35,8 +35,13 @@ EXTENT = 1.5
 UNSOLVED = 255
 
 
-def build(config: EngagementConfig, cell: float = CELL, cell_heading_deg: float = CELL_HEADING_DEG,
-          extent: float = EXTENT, max_iterations: int = 254) -> dict:
+def build(
+    config: EngagementConfig,
+    cell: float = CELL,
+    cell_heading_deg: float = CELL_HEADING_DEG,
+    extent: float = EXTENT,
+    max_iterations: int = 254,
+) -> dict:
     """Transitions of every cell centre under the 10 actions, then value iteration."""
     n = int(round(2 * extent / cell))
     nh = int(round(360.0 / cell_heading_deg))
@@ -67,8 +72,12 @@ def build(config: EngagementConfig, cell: float = CELL, cell_heading_deg: float 
         if np.array_equal(new, V):
             break
         V = new
-    return {"values": V.astype(np.uint8).reshape(n, n, nh), "cell": cell, "cell_heading": ch,
-            "extent": extent}
+    return {
+        "values": V.astype(np.uint8).reshape(n, n, nh),
+        "cell": cell,
+        "cell_heading": ch,
+        "extent": extent,
+    }
 
 
 def _cells(obs, n, nh, cell, ch, extent) -> np.ndarray:

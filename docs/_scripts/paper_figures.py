@@ -53,11 +53,13 @@ def play_cases(policy_spec: str, preset: str, cases=PAPER_CASES):
 
 
 def outcome_table(suite: pd.DataFrame, rollout) -> pd.DataFrame:
-    return pd.DataFrame({
-        "case": suite["case"].astype(int),
-        "outcome": [Outcome(int(o)).name.lower() for o in rollout.outcome],
-        "steps": rollout.steps.astype(int),
-    })
+    return pd.DataFrame(
+        {
+            "case": suite["case"].astype(int),
+            "outcome": [Outcome(int(o)).name.lower() for o in rollout.outcome],
+            "steps": rollout.steps.astype(int),
+        }
+    )
 
 
 def save(fig, path: Path) -> Path:
@@ -79,7 +81,7 @@ def trajectory_figures(suite, rollout, config, label: str, out: Path, tag: str) 
         ax.legend(loc="best", fontsize=8)
         fig.tight_layout()
         written.append(save(fig, out / f"{tag}_case_{case:02d}.png"))
-    for ax in list(axes.flat)[len(suite):]:
+    for ax in list(axes.flat)[len(suite) :]:
         ax.axis("off")
     handles, labels = axes.flat[0].get_legend_handles_labels()
     grid.legend(handles, labels, loc="lower center", ncol=2, frameon=False, fontsize=8)
@@ -93,18 +95,26 @@ def training_curve(log: Path, out: Path, tag: str, title: str) -> Path:
     frame = pd.read_csv(log)
     missing = [c for c in LOG_COLUMNS if c not in frame.columns]
     if missing:
-        raise SystemExit(f"{log}: no column {', '.join(missing)} (expected the log.csv of "
-                         f"`gs-marl train dqn`, with {', '.join(LOG_COLUMNS)})")
+        raise SystemExit(
+            f"{log}: no column {', '.join(missing)} (expected the log.csv of "
+            f"`gs-marl train dqn`, with {', '.join(LOG_COLUMNS)})"
+        )
     return training.plot_win_rates(frame, out / f"{tag}_training_curve.png", title=title)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="baselines/dqn", help="policy spec (default baselines/dqn)")
-    parser.add_argument("--preset", default="reference",
-                        help="preset to play (default reference, the one baselines/dqn was trained for)")
-    parser.add_argument("--log", default="baselines/dqn/training_log.csv",
-                        help="training log for the curve (a `gs-marl train dqn` log.csv)")
+    parser.add_argument(
+        "--preset",
+        default="reference",
+        help="preset to play (default reference, the one baselines/dqn was trained for)",
+    )
+    parser.add_argument(
+        "--log",
+        default="baselines/dqn/training_log.csv",
+        help="training log for the curve (a `gs-marl train dqn` log.csv)",
+    )
     parser.add_argument("--out", default="docs/figures", help="output folder (default docs/figures)")
     parser.add_argument("--tag", default="paper", help="file name prefix (default paper)")
     args = parser.parse_args(argv)
@@ -121,9 +131,12 @@ def main(argv: list[str] | None = None) -> int:
 
     log = Path(args.log)
     if not log.is_file():
-        print(f"paper_figures: no training log at {log}: the training curve (the paper's Figure 1) "
-              f"needs the log.csv of the shipped recipe's `gs-marl train dqn` run, saved there; "
-              f"the trajectory figures were written, the curve was not", file=sys.stderr)
+        print(
+            f"paper_figures: no training log at {log}: the training curve (the paper's Figure 1) "
+            f"needs the log.csv of the shipped recipe's `gs-marl train dqn` run, saved there; "
+            f"the trajectory figures were written, the curve was not",
+            file=sys.stderr,
+        )
         return 1
     print(f"wrote {training_curve(log, out, args.tag, title=f'training log {log.as_posix()}')}")
     return 0

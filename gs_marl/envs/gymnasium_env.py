@@ -128,12 +128,19 @@ class GreedyShooterEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(self, preset: str | EngagementConfig = "reference", render_mode: str | None = None,
-                 red_policy: Any = None, max_cycles: int | None = None, **overrides: Any) -> None:
+    def __init__(
+        self,
+        preset: str | EngagementConfig = "reference",
+        render_mode: str | None = None,
+        red_policy: Any = None,
+        max_cycles: int | None = None,
+        **overrides: Any,
+    ) -> None:
         self.config = resolve_config(preset, max_cycles, overrides)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
-                             f"None, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(NUM_BLUE_ACTIONS)
         self.observation_space = observation_space(self.config)
@@ -143,8 +150,9 @@ class GreedyShooterEnv(gym.Env):
         # (Under observation noise red acts on its noisy observation: GreedyShooter.act.)
         self._noisy = self.config.observation_noise
         self._fused_red = red_policy is None and not self._noisy
-        self.red_policy = (GreedyShooter("red", config=self.config) if red_policy is None
-                           else as_policy(red_policy, "red"))
+        self.red_policy = (
+            GreedyShooter("red", config=self.config) if red_policy is None else as_policy(red_policy, "red")
+        )
         self._game = Game(self.config)
         self._blue_rewards = {o: r[0] for o, r in reward_table(self.config).items()}
         self._trail: list[np.ndarray] = []
@@ -169,8 +177,9 @@ class GreedyShooterEnv(gym.Env):
         game = self._game
         if not self._noisy:
             return game.blue_row.copy()
-        blue_seen, self._red_seen = kernel.noisy_observations(game.blue_obs, game.red_obs,
-                                                              self.config, self.np_random)
+        blue_seen, self._red_seen = kernel.noisy_observations(
+            game.blue_obs, game.red_obs, self.config, self.np_random
+        )
         return blue_seen[0]
 
     def step(self, action):
@@ -191,9 +200,13 @@ class GreedyShooterEnv(gym.Env):
             if self.render_mode == "human":
                 self.render()
         obs = self._observe() if self._noisy else game.blue_row.copy()
-        return (obs, self._blue_rewards[outcome],
-                outcome == _BLUE_WIN or outcome == _RED_WIN or outcome == _TIE, outcome == _DRAW,
-                {"outcome": outcome, "step": game.t.item()})
+        return (
+            obs,
+            self._blue_rewards[outcome],
+            outcome == _BLUE_WIN or outcome == _RED_WIN or outcome == _TIE,
+            outcome == _DRAW,
+            {"outcome": outcome, "step": game.t.item()},
+        )
 
     def state(self) -> np.ndarray:
         """The world 6-vector ``(xb, yb, hb, xr, yr, hr)``."""
@@ -201,8 +214,9 @@ class GreedyShooterEnv(gym.Env):
 
     def render(self):
         if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode: pass "
-                            "render_mode='rgb_array' or 'human' to gym.make")
+            gym.logger.warn(
+                "render() called without a render_mode: pass render_mode='rgb_array' or 'human' to gym.make"
+            )
             return None
         from gs_marl import render
 

@@ -33,20 +33,24 @@ NUM_BLUE_ACTIONS = 10
 TWO_PI = 2.0 * math.pi
 
 # Scalar types taken without a trip through numpy (the per-step fast path).
-_INT_TYPES = frozenset({int, np.int64, np.int32, np.int16, np.int8, np.uint8, np.uint16,
-                        np.uint32, np.uint64, np.intp})
+_INT_TYPES = frozenset(
+    {int, np.int64, np.int32, np.int16, np.int8, np.uint8, np.uint16, np.uint32, np.uint64, np.intp}
+)
 _FLOAT_TYPES = frozenset({float, np.float64, np.float32, int, np.int64, np.int32})
 
 
 # --------------------------------------------------------------------- shared helpers
-def resolve_config(preset: str | EngagementConfig, max_cycles: int | None,
-                   overrides: dict[str, Any]) -> EngagementConfig:
+def resolve_config(
+    preset: str | EngagementConfig, max_cycles: int | None, overrides: dict[str, Any]
+) -> EngagementConfig:
     """``make_config(preset, **overrides)``, with PettingZoo's ``max_cycles`` as an alias of
     ``max_steps`` (``pettingzoo.test.max_cycles_test`` passes it)."""
     if max_cycles is not None:
         if "max_steps" in overrides and overrides["max_steps"] != max_cycles:
-            raise ValueError(f"max_cycles={max_cycles!r} and max_steps={overrides['max_steps']!r}"
-                             " disagree: max_cycles is an alias of max_steps, give one")
+            raise ValueError(
+                f"max_cycles={max_cycles!r} and max_steps={overrides['max_steps']!r}"
+                " disagree: max_cycles is an alias of max_steps, give one"
+            )
         overrides = {**overrides, "max_steps": max_cycles}
     return make_config(preset, **overrides)
 
@@ -54,8 +58,7 @@ def resolve_config(preset: str | EngagementConfig, max_cycles: int | None,
 def observation_space(config: EngagementConfig) -> spaces.Box:
     """One side's paper-form observation: ``(x_rel, y_rel, heading_rel)``, float64."""
     p = config.position_bound
-    return spaces.Box(low=np.array([-p, -p, 0.0]), high=np.array([p, p, TWO_PI]),
-                      dtype=np.float64)
+    return spaces.Box(low=np.array([-p, -p, 0.0]), high=np.array([p, p, TWO_PI]), dtype=np.float64)
 
 
 def state_space(config: EngagementConfig) -> spaces.Box:
@@ -94,11 +97,12 @@ def discrete_action(value: Any, count: int, who: str) -> int:
         except Exception:  # noqa: BLE001 - any unconvertible object is a type error here
             raise TypeError(f"{who}: action must be an integer in {span}, got {value!r}") from None
         if arr.size != 1:
-            raise ValueError(f"{who}: action must be one integer in {span}, got shape "
-                             f"{arr.shape}: {value!r}")
+            raise ValueError(f"{who}: action must be one integer in {span}, got shape {arr.shape}: {value!r}")
         if arr.dtype.kind not in "iu":
-            raise TypeError(f"{who}: action must be an integer in {span}, got {value!r} "
-                            f"({type(value).__name__}, dtype {arr.dtype})")
+            raise TypeError(
+                f"{who}: action must be an integer in {span}, got {value!r} "
+                f"({type(value).__name__}, dtype {arr.dtype})"
+            )
         a = int(arr.reshape(()))
     if not 0 <= a < count:
         raise ValueError(f"{who}: action out of range {span}: {value!r}")
@@ -133,15 +137,17 @@ def red_turn(value: Any, limit: float, who: str = RED) -> float:
         except Exception:  # noqa: BLE001
             raise TypeError(f"{who}: turn must be a real number, got {value!r}") from None
         if arr.size != 1:
-            raise ValueError(f"{who}: turn must be one number (shape (1,)), got shape "
-                             f"{arr.shape}: {value!r}")
+            raise ValueError(f"{who}: turn must be one number (shape (1,)), got shape {arr.shape}: {value!r}")
         if arr.dtype.kind not in "fiu":
-            raise TypeError(f"{who}: turn must be a real number, got {value!r} "
-                            f"({type(value).__name__}, dtype {arr.dtype})")
+            raise TypeError(
+                f"{who}: turn must be a real number, got {value!r} "
+                f"({type(value).__name__}, dtype {arr.dtype})"
+            )
         r = float(arr.reshape(()))
     if not -limit <= r <= limit:  # also false for NaN
-        raise ValueError(f"{who}: turn must be a finite number in [-{limit!r}, {limit!r}] "
-                         f"(the red_turn_limit), got {r!r}")
+        raise ValueError(
+            f"{who}: turn must be a finite number in [-{limit!r}, {limit!r}] (the red_turn_limit), got {r!r}"
+        )
     return r
 
 
@@ -162,8 +168,10 @@ def start_states(options: Any, config: EngagementConfig, n: int = 1) -> np.ndarr
     if not given:
         return None
     if len(given) == 1:
-        raise ValueError(f"reset options give {given[0]!r} but not "
-                         f"{'red' if given[0] == 'blue' else 'blue'!r}: give both start poses")
+        raise ValueError(
+            f"reset options give {given[0]!r} but not "
+            f"{'red' if given[0] == 'blue' else 'blue'!r}: give both start poses"
+        )
     poses = []
     for side in ("blue", "red"):
         raw = options[side]
@@ -175,14 +183,14 @@ def start_states(options: Any, config: EngagementConfig, n: int = 1) -> np.ndarr
             pose = np.broadcast_to(pose, (n, 3))
         elif pose.shape != (n, 3):
             want = "(3,)" if n == 1 else f"(3,) or ({n}, 3)"
-            raise ValueError(f"options[{side!r}] must have shape {want} (x, y, heading), "
-                             f"got shape {pose.shape}: {raw!r}")
+            raise ValueError(
+                f"options[{side!r}] must have shape {want} (x, y, heading), got shape {pose.shape}: {raw!r}"
+            )
         if not np.all(np.isfinite(pose)):
             raise ValueError(f"options[{side!r}] must be finite numbers, got {raw!r}")
         bound = config.position_bound
         if np.any(np.abs(pose[:, :2]) > bound):
-            raise ValueError(f"options[{side!r}]: a coordinate is beyond position_bound "
-                             f"{bound!r}: {raw!r}")
+            raise ValueError(f"options[{side!r}]: a coordinate is beyond position_bound {bound!r}: {raw!r}")
         poses.append(pose)
     state = np.ascontiguousarray(np.concatenate(poses, axis=1))
     state[:, 2] %= TWO_PI
@@ -191,30 +199,50 @@ def start_states(options: Any, config: EngagementConfig, n: int = 1) -> np.ndarr
     far = np.flatnonzero(sep > config.max_start_separation)
     if far.size:
         i = int(far[0])
-        raise ValueError(f"start {'' if n == 1 else f'{i} '}separation {sep[i]!r} is beyond "
-                         f"max_start_separation {config.max_start_separation!r}")
+        raise ValueError(
+            f"start {'' if n == 1 else f'{i} '}separation {sep[i]!r} is beyond "
+            f"max_start_separation {config.max_start_separation!r}"
+        )
     bf, rf = kernel.can_fire(state, config)
     firing = np.flatnonzero(bf | rf)
     if firing.size:
         i = int(firing[0])
         who = " and ".join(s for s, f in (("red", rf[i]), ("blue", bf[i])) if f)
-        raise ValueError(f"start {'' if n == 1 else f'{i} '}is a firing state ({who} can already "
-                         f"fire): {state[i].tolist()}")
+        raise ValueError(
+            f"start {'' if n == 1 else f'{i} '}is a firing state ({who} can already "
+            f"fire): {state[i].tolist()}"
+        )
     return state
 
 
 def reward_table(config: EngagementConfig) -> dict[int, tuple[float, float]]:
     """(blue, red) reward for each outcome code (docs/rules.md, "Rewards")."""
     loss = -1.0 if config.reward_scheme == "zero_sum" else 0.0
-    return {Outcome.NONE: (0.0, 0.0), Outcome.BLUE_WIN: (1.0, loss),
-            Outcome.RED_WIN: (loss, 1.0), Outcome.DRAW: (0.0, 0.0), Outcome.TIE: (0.0, 0.0)}
+    return {
+        Outcome.NONE: (0.0, 0.0),
+        Outcome.BLUE_WIN: (1.0, loss),
+        Outcome.RED_WIN: (loss, 1.0),
+        Outcome.DRAW: (0.0, 0.0),
+        Outcome.TIE: (0.0, 0.0),
+    }
 
 
 class Game:
     """One engagement's arrays, advanced in place by the kernel (shared by the envs)."""
 
-    __slots__ = ("config", "state", "t", "outcome", "actions", "red_turns", "blue_obs",
-                 "red_obs", "blue_row", "red_row", "started")
+    __slots__ = (
+        "config",
+        "state",
+        "t",
+        "outcome",
+        "actions",
+        "red_turns",
+        "blue_obs",
+        "red_obs",
+        "blue_row",
+        "red_row",
+        "started",
+    )
 
     def __init__(self, config: EngagementConfig) -> None:
         self.config = config
@@ -243,12 +271,21 @@ class Game:
         form); None lets the kernel play red's greedy shooter. Returns the outcome."""
         self.actions[0] = action
         if turn is None:
-            kernel.step_actions_inplace(self.state, self.t, self.outcome, self.actions,
-                                        self.config, None, self.blue_obs, self.red_obs)
+            kernel.step_actions_inplace(
+                self.state, self.t, self.outcome, self.actions, self.config, None, self.blue_obs, self.red_obs
+            )
         else:
             self.red_turns[0] = turn
-            kernel.step_actions_inplace(self.state, self.t, self.outcome, self.actions,
-                                        self.config, self.red_turns, self.blue_obs, self.red_obs)
+            kernel.step_actions_inplace(
+                self.state,
+                self.t,
+                self.outcome,
+                self.actions,
+                self.config,
+                self.red_turns,
+                self.blue_obs,
+                self.red_obs,
+            )
         return self.outcome.item()
 
     @property
@@ -358,20 +395,24 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
         "is_parallelizable": True,
     }
 
-    def __init__(self, preset: str | EngagementConfig = "reference", render_mode: str | None = None,
-                 max_cycles: int | None = None, **overrides: Any) -> None:
-        EzPickle.__init__(self, preset=preset, render_mode=render_mode, max_cycles=max_cycles,
-                          **overrides)
+    def __init__(
+        self,
+        preset: str | EngagementConfig = "reference",
+        render_mode: str | None = None,
+        max_cycles: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        EzPickle.__init__(self, preset=preset, render_mode=render_mode, max_cycles=max_cycles, **overrides)
         self.config = resolve_config(preset, max_cycles, overrides)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
-                             f"None, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
         self.render_mode = render_mode
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         self.observation_spaces = {a: observation_space(self.config) for a in AGENTS}
-        self.action_spaces = {BLUE: spaces.Discrete(NUM_BLUE_ACTIONS),
-                              RED: red_action_space(self.config)}
+        self.action_spaces = {BLUE: spaces.Discrete(NUM_BLUE_ACTIONS), RED: red_action_space(self.config)}
         self.state_space = state_space(self.config)
         self._game = Game(self.config)
         self._rewards = reward_table(self.config)
@@ -420,24 +461,26 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
         if not self.agents:
             if not self._game.started:
                 raise RuntimeError("step() called before reset(): call reset() first")
-            raise RuntimeError("step() called after the episode ended (agents is empty): "
-                               "call reset() to start a new episode")
+            raise RuntimeError(
+                "step() called after the episode ended (agents is empty): call reset() to start a new episode"
+            )
         if not isinstance(actions, Mapping):
             raise TypeError(f"actions must be a dict {{agent: action}}, got {actions!r}")
         try:
             a = actions[BLUE]
         except KeyError:
-            raise ValueError(f"actions has no entry for agent {BLUE!r} (got keys "
-                             f"{sorted(map(str, actions))})") from None
+            raise ValueError(
+                f"actions has no entry for agent {BLUE!r} (got keys {sorted(map(str, actions))})"
+            ) from None
         try:
             r = actions[RED]
         except KeyError:
-            raise ValueError(f"actions has no entry for agent {RED!r} (got keys "
-                             f"{sorted(map(str, actions))})") from None
+            raise ValueError(
+                f"actions has no entry for agent {RED!r} (got keys {sorted(map(str, actions))})"
+            ) from None
         if len(actions) != 2:
             extra = sorted(str(k) for k in actions if k not in AGENTS)
-            raise ValueError(f"actions has entries for unknown agents {extra} "
-                             f"(agents are {list(AGENTS)})")
+            raise ValueError(f"actions has entries for unknown agents {extra} (agents are {list(AGENTS)})")
         if self._red_discrete:
             return blue_action(a, BLUE), red_action(r, self.config, RED)
         return blue_action(a, BLUE), red_turn(r, self._red_limit, RED)
@@ -445,8 +488,9 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
     def _observations(self) -> dict[str, np.ndarray]:
         game = self._game
         if self._noisy:
-            blue_seen, red_seen = kernel.noisy_observations(game.blue_obs, game.red_obs,
-                                                            self.config, self.np_random)
+            blue_seen, red_seen = kernel.noisy_observations(
+                game.blue_obs, game.red_obs, self.config, self.np_random
+            )
             return {BLUE: blue_seen[0], RED: red_seen[0]}
         return {BLUE: game.blue_row.copy(), RED: game.red_row.copy()}
 
@@ -496,8 +540,10 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
         if mode is None:
             import gymnasium
 
-            gymnasium.logger.warn("render() called without a render_mode: pass "
-                                  "render_mode='rgb_array' or 'human' to the constructor")
+            gymnasium.logger.warn(
+                "render() called without a render_mode: pass "
+                "render_mode='rgb_array' or 'human' to the constructor"
+            )
             return None
         if mode not in self.metadata["render_modes"]:
             raise ValueError(f"render mode must be one of {self.metadata['render_modes']}, got {mode!r}")
@@ -520,20 +566,33 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
 
 
 # --------------------------------------------------------------------- module functions
-def parallel_env(preset: str | EngagementConfig = "reference", render_mode: str | None = None,
-                 max_cycles: int | None = None, **overrides: Any) -> GreedyShooterParallelEnv:
+def parallel_env(
+    preset: str | EngagementConfig = "reference",
+    render_mode: str | None = None,
+    max_cycles: int | None = None,
+    **overrides: Any,
+) -> GreedyShooterParallelEnv:
     """The ParallelEnv; every argument is documented on :class:`GreedyShooterParallelEnv`."""
-    return GreedyShooterParallelEnv(preset=preset, render_mode=render_mode,
-                                    max_cycles=max_cycles, **overrides)
+    return GreedyShooterParallelEnv(
+        preset=preset, render_mode=render_mode, max_cycles=max_cycles, **overrides
+    )
 
 
-def raw_env(preset: str | EngagementConfig = "reference", render_mode: str | None = None,
-            max_cycles: int | None = None, **overrides: Any):
+def raw_env(
+    preset: str | EngagementConfig = "reference",
+    render_mode: str | None = None,
+    max_cycles: int | None = None,
+    **overrides: Any,
+):
     """The AEC form without PettingZoo's order-enforcing wrapper."""
     return parallel_to_aec_wrapper(parallel_env(preset, render_mode, max_cycles, **overrides))
 
 
-def env(preset: str | EngagementConfig = "reference", render_mode: str | None = None,
-        max_cycles: int | None = None, **overrides: Any):
+def env(
+    preset: str | EngagementConfig = "reference",
+    render_mode: str | None = None,
+    max_cycles: int | None = None,
+    **overrides: Any,
+):
     """The AEC form (``parallel_to_aec``): blue then red act each cycle."""
     return parallel_to_aec(parallel_env(preset, render_mode, max_cycles, **overrides))

@@ -106,14 +106,22 @@ class GreedyShooterVectorEnv(VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, preset: str | EngagementConfig = "reference",
-                 red_policy: Any = None, render_mode: str | None = None,
-                 max_cycles: int | None = None, **overrides: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int = 1,
+        preset: str | EngagementConfig = "reference",
+        red_policy: Any = None,
+        render_mode: str | None = None,
+        max_cycles: int | None = None,
+        **overrides: Any,
+    ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if render_mode is not None:
-            raise ValueError("GreedyShooterVectorEnv does not render; render a single "
-                             f"GreedyShooterEnv instead (got render_mode={render_mode!r})")
+            raise ValueError(
+                "GreedyShooterVectorEnv does not render; render a single "
+                f"GreedyShooterEnv instead (got render_mode={render_mode!r})"
+            )
         self.config = resolve_config(preset, max_cycles, overrides)
         self.num_envs = n = int(num_envs)
         self.render_mode = None
@@ -159,8 +167,9 @@ class GreedyShooterVectorEnv(VectorEnv):
         """Blue's observations to return; under noise also keeps red's noisy ones for red."""
         if not self._noisy:
             return self.blue_obs.copy()
-        blue_seen, self._red_seen = kernel.noisy_observations(self.blue_obs, self.red_obs,
-                                                              self.config, self.np_random)
+        blue_seen, self._red_seen = kernel.noisy_observations(
+            self.blue_obs, self.red_obs, self.config, self.np_random
+        )
         return blue_seen
 
     def _clear_pool(self) -> None:
@@ -184,8 +193,9 @@ class GreedyShooterVectorEnv(VectorEnv):
             turns = check_red_actions(self._red_player.act(seen), n, self.config)
         # Games that ended last step are frozen in the kernel (outcome != NONE): step the
         # rest, then restart those (NEXT_STEP autoreset).
-        kernel.step_actions_inplace(self.state, self.t, self.outcome, a, self.config,
-                                    turns, self.blue_obs, self.red_obs)
+        kernel.step_actions_inplace(
+            self.state, self.t, self.outcome, a, self.config, turns, self.blue_obs, self.red_obs
+        )
         done_before = self._prev_done
         if done_before.any():
             idx = np.flatnonzero(done_before)
@@ -198,8 +208,7 @@ class GreedyShooterVectorEnv(VectorEnv):
         outcome = self.outcome  # restarted games are back to NONE: set means "ended now"
         rewards = self._reward_by_outcome[outcome]
         truncated = outcome == Outcome.DRAW
-        terminated = ((outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN)
-                      | (outcome == Outcome.TIE))
+        terminated = (outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN) | (outcome == Outcome.TIE)
         self._prev_done = outcome != Outcome.NONE
         return self._seen_blue_obs(), rewards, terminated, truncated, self._info()
 
@@ -227,8 +236,7 @@ class GreedyShooterVectorEnv(VectorEnv):
 
     def _info(self) -> dict[str, np.ndarray]:
         mask = np.ones(self.num_envs, np.bool_)
-        return {"outcome": self.outcome.copy(), "_outcome": mask,
-                "step": self.t.copy(), "_step": mask}
+        return {"outcome": self.outcome.copy(), "_outcome": mask, "step": self.t.copy(), "_step": mask}
 
     def world_state(self) -> np.ndarray:
         """The (N, 6) world states ``(xb, yb, hb, xr, yr, hr)``."""

@@ -35,8 +35,9 @@ class SingleAgentParallelEnv(ParallelEnv):
     Your action is checked before the opponent is asked, so a bad one changes nothing.
     """
 
-    def __init__(self, env: GreedyShooterParallelEnv, opponent: Any,
-                 opponent_side: str | None = None) -> None:
+    def __init__(
+        self, env: GreedyShooterParallelEnv, opponent: Any, opponent_side: str | None = None
+    ) -> None:
         if opponent_side is None:
             side = getattr(opponent, "side", None)
             if side is None:
@@ -82,8 +83,10 @@ class SingleAgentParallelEnv(ParallelEnv):
             got = sorted(map(str, actions)) if isinstance(actions, dict) else repr(actions)
             raise ValueError(f"actions must be a dict with an entry for {self.agent!r}, got {got}")
         if len(actions) != 1:
-            raise ValueError(f"actions has entries for agents other than {self.agent!r}: "
-                             f"{sorted(map(str, actions))} (the opponent is played by the wrapper)")
+            raise ValueError(
+                f"actions has entries for agents other than {self.agent!r}: "
+                f"{sorted(map(str, actions))} (the opponent is played by the wrapper)"
+            )
         red_turns = self.env.config.red_action_count is None
         placeholder = 0.0 if self.opponent_agent == RED and red_turns else 0
         both = {self.agent: actions[self.agent], self.opponent_agent: placeholder}

@@ -31,8 +31,7 @@ from gs_marl.policies.scripted import _config
 SPEEDS = ("slow", "fast")
 
 
-def intercept_time(obs: np.ndarray, target_speed: float, own_speed: float,
-                   horizon: float) -> np.ndarray:
+def intercept_time(obs: np.ndarray, target_speed: float, own_speed: float, horizon: float) -> np.ndarray:
     """Steps ``tau`` until one can meet an opponent flying straight on, per game.
 
     The smallest ``tau >= 0`` with ``|(v_t * tau, 0) - (x, y)| = v_o * tau``, i.e. a root of
@@ -43,7 +42,7 @@ def intercept_time(obs: np.ndarray, target_speed: float, own_speed: float,
     o = np.asarray(obs, dtype=np.float64).reshape(-1, 3)
     x, y = o[:, 0], o[:, 1]
     r2 = x * x + y * y
-    a = target_speed ** 2 - own_speed ** 2
+    a = target_speed**2 - own_speed**2
     b = -2.0 * target_speed * x
     fallback = np.sqrt(r2) / own_speed
     if abs(a) < 1e-12:
@@ -122,8 +121,13 @@ class PurePursuit(_BluePolicy):
     law as :class:`~gs_marl.policies.GreedyShooter` with ``side="blue"``.
     """
 
-    def __init__(self, speed: str = "fast", config: EngagementConfig | None = None,
-                 preset: str = "reference", **overrides) -> None:
+    def __init__(
+        self,
+        speed: str = "fast",
+        config: EngagementConfig | None = None,
+        preset: str = "reference",
+        **overrides,
+    ) -> None:
         super().__init__(config, preset, overrides, speed)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -138,9 +142,14 @@ class LeadPursuit(_BluePolicy):
     then ``action = snap(pursuit(v_red * tau, 0, L))`` at a fixed speed.
     """
 
-    def __init__(self, speed: str = "fast", horizon: float = 10.0,
-                 config: EngagementConfig | None = None, preset: str = "reference",
-                 **overrides) -> None:
+    def __init__(
+        self,
+        speed: str = "fast",
+        horizon: float = 10.0,
+        config: EngagementConfig | None = None,
+        preset: str = "reference",
+        **overrides,
+    ) -> None:
         super().__init__(config, preset, overrides, speed)
         if not horizon >= 0:
             raise ValueError(f"horizon must be non-negative, got {horizon!r}")
@@ -162,9 +171,14 @@ class LagPursuit(_BluePolicy):
     chaser outside its turn, trading closure for angle.
     """
 
-    def __init__(self, speed: str = "fast", lag_steps: float = 3.0,
-                 config: EngagementConfig | None = None, preset: str = "reference",
-                 **overrides) -> None:
+    def __init__(
+        self,
+        speed: str = "fast",
+        lag_steps: float = 3.0,
+        config: EngagementConfig | None = None,
+        preset: str = "reference",
+        **overrides,
+    ) -> None:
         super().__init__(config, preset, overrides, speed)
         if not lag_steps >= 0:
             raise ValueError(f"lag_steps must be non-negative, got {lag_steps!r}")
@@ -172,8 +186,7 @@ class LagPursuit(_BluePolicy):
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = self._obs(obs)
-        turn = kernel.pursuit_turn(aim_at(o, -self.config.red_speed * self.lag_steps),
-                                   self.turn_limit)
+        turn = kernel.pursuit_turn(aim_at(o, -self.config.red_speed * self.lag_steps), self.turn_limit)
         return snap_to_actions(turn, self.config, self.speed == "fast")
 
 
@@ -189,9 +202,15 @@ class ProportionalNavigation(_BluePolicy):
     alone never brings the nose round, it falls back to pure pursuit ``snap(pursuit(0, 0, L))``.
     """
 
-    def __init__(self, gain: float = 3.0, speed: str = "fast", pursuit_beyond: float = math.pi / 2,
-                 config: EngagementConfig | None = None, preset: str = "reference",
-                 **overrides) -> None:
+    def __init__(
+        self,
+        gain: float = 3.0,
+        speed: str = "fast",
+        pursuit_beyond: float = math.pi / 2,
+        config: EngagementConfig | None = None,
+        preset: str = "reference",
+        **overrides,
+    ) -> None:
         super().__init__(config, preset, overrides, speed)
         self.gain = float(gain)
         self.pursuit_beyond = float(pursuit_beyond)
@@ -215,7 +234,9 @@ class ProportionalNavigation(_BluePolicy):
         return snap_to_actions(turn, self.config, self.speed == "fast")
 
     def __repr__(self) -> str:
-        return f"ProportionalNavigation(gain={self.gain!r}, speed={self.speed!r}, config={self.config.name!r})"
+        return (
+            f"ProportionalNavigation(gain={self.gain!r}, speed={self.speed!r}, config={self.config.name!r})"
+        )
 
 
 class BrakeAndTurn(_BluePolicy):
@@ -239,9 +260,15 @@ class BrakeAndTurn(_BluePolicy):
     canonical suite.
     """
 
-    def __init__(self, brake_angle: float = math.pi / 6, front_angle: float = math.pi / 2,
-                 horizon: float = 10.0, config: EngagementConfig | None = None,
-                 preset: str = "reference", **overrides) -> None:
+    def __init__(
+        self,
+        brake_angle: float = math.pi / 6,
+        front_angle: float = math.pi / 2,
+        horizon: float = 10.0,
+        config: EngagementConfig | None = None,
+        preset: str = "reference",
+        **overrides,
+    ) -> None:
         super().__init__(config, preset, overrides, "slow")
         self.brake_angle = float(brake_angle)
         self.front_angle = float(front_angle)
@@ -258,8 +285,10 @@ class BrakeAndTurn(_BluePolicy):
         return snap_to_actions(turn, self.config, ~slow)
 
     def __repr__(self) -> str:
-        return (f"BrakeAndTurn(brake_angle={self.brake_angle!r}, front_angle={self.front_angle!r},"
-                f" horizon={self.horizon!r}, config={self.config.name!r})")
+        return (
+            f"BrakeAndTurn(brake_angle={self.brake_angle!r}, front_angle={self.front_angle!r},"
+            f" horizon={self.horizon!r}, config={self.config.name!r})"
+        )
 
 
 class LeadPursuitRed:
@@ -274,9 +303,14 @@ class LeadPursuitRed:
 
     side = "red"
 
-    def __init__(self, horizon: float = 10.0, blue_speed: float | None = None,
-                 config: EngagementConfig | None = None, preset: str = "reference",
-                 **overrides) -> None:
+    def __init__(
+        self,
+        horizon: float = 10.0,
+        blue_speed: float | None = None,
+        config: EngagementConfig | None = None,
+        preset: str = "reference",
+        **overrides,
+    ) -> None:
         self.config = _config(config, preset, overrides)
         if not horizon >= 0:
             raise ValueError(f"horizon must be non-negative, got {horizon!r}")
@@ -292,5 +326,7 @@ class LeadPursuitRed:
         pass
 
     def __repr__(self) -> str:
-        return (f"LeadPursuitRed(horizon={self.horizon!r}, blue_speed={self.blue_speed!r},"
-                f" config={self.config.name!r})")
+        return (
+            f"LeadPursuitRed(horizon={self.horizon!r}, blue_speed={self.blue_speed!r},"
+            f" config={self.config.name!r})"
+        )

@@ -30,8 +30,14 @@ class GreedyShooter:
     Computed from the side's own paper-form observation by ``gs_marl.kernel.pursuit_turn``.
     """
 
-    def __init__(self, side: str = "red", config: EngagementConfig | None = None,
-                 preset: str = "reference", speed: str = "fast", **overrides) -> None:
+    def __init__(
+        self,
+        side: str = "red",
+        config: EngagementConfig | None = None,
+        preset: str = "reference",
+        speed: str = "fast",
+        **overrides,
+    ) -> None:
         self.side = check_side(side)
         self.config = _config(config, preset, overrides)
         if speed not in ("slow", "fast"):
@@ -59,8 +65,14 @@ class RandomPolicy:
 
     Red's are turns in [-R, R], or indices under a discrete ``red_actions`` form."""
 
-    def __init__(self, side: str = "blue", seed: int = 0, config: EngagementConfig | None = None,
-                 preset: str = "reference", **overrides) -> None:
+    def __init__(
+        self,
+        side: str = "blue",
+        seed: int = 0,
+        config: EngagementConfig | None = None,
+        preset: str = "reference",
+        **overrides,
+    ) -> None:
         self.side = check_side(side)
         self.config = _config(config, preset, overrides)
         self.seed = seed
