@@ -16,7 +16,7 @@ from gs_marl.config import EngagementConfig
 
 BLUE_COLOR = "#1f5fbf"
 RED_COLOR = "#c8312b"
-OUTCOME_TEXT = {0: "", 1: "blue wins", 2: "red wins", 3: "draw"}
+OUTCOME_TEXT = {0: "", 1: "blue wins", 2: "red wins", 3: "draw", 4: "tie"}
 
 
 def _axes_limits(trail: np.ndarray, config: EngagementConfig) -> tuple[float, float, float, float]:
