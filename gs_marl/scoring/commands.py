@@ -70,8 +70,15 @@ def default_board() -> Path:
 
 
 def _add_board(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--board", "--board-dir", dest="board_dir", type=Path, default=None,
-                   metavar="DIR", help="board directory (default: the repository's leaderboard/)")
+    p.add_argument(
+        "--board",
+        "--board-dir",
+        dest="board_dir",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="board directory (default: the repository's leaderboard/)",
+    )
 
 
 def _board_dir(args) -> Path:
@@ -82,26 +89,47 @@ def _board_dir(args) -> Path:
 def _add_limits(p: argparse.ArgumentParser) -> None:
     d = sandbox.Limits()
     g = p.add_argument_group("sandbox limits")
-    g.add_argument("--call-limit", type=float, default=d.call_s, metavar="S",
-                   help=f"seconds per act() call on the whole batch (default {d.call_s:g})")
-    g.add_argument("--episode-limit", type=float, default=d.episode_s, metavar="S",
-                   help=f"seconds in act() per play of a suite (default {d.episode_s:g})")
-    g.add_argument("--memory-limit", type=float, default=None, metavar="MIB",
-                   help=f"MiB of memory the policy may add (default {d.memory_mb:g}; the sandbox "
-                        "only, so not with --no-sandbox)")
-    g.add_argument("--no-sandbox", action="store_true",
-                   help="play in this process (same checks, no isolation or memory cap; for "
-                        "debugging)")
-    g.add_argument("--require-isolation", action="store_true",
-                   help="refuse to score unless the sandbox can isolate the submission "
-                        "(Landlock); without it, where isolation is unavailable, changes to "
-                        "the board are detected and undone")
+    g.add_argument(
+        "--call-limit",
+        type=float,
+        default=d.call_s,
+        metavar="S",
+        help=f"seconds per act() call on the whole batch (default {d.call_s:g})",
+    )
+    g.add_argument(
+        "--episode-limit",
+        type=float,
+        default=d.episode_s,
+        metavar="S",
+        help=f"seconds in act() per play of a suite (default {d.episode_s:g})",
+    )
+    g.add_argument(
+        "--memory-limit",
+        type=float,
+        default=None,
+        metavar="MIB",
+        help=f"MiB of memory the policy may add (default {d.memory_mb:g}; the sandbox "
+        "only, so not with --no-sandbox)",
+    )
+    g.add_argument(
+        "--no-sandbox",
+        action="store_true",
+        help="play in this process (same checks, no isolation or memory cap; for debugging)",
+    )
+    g.add_argument(
+        "--require-isolation",
+        action="store_true",
+        help="refuse to score unless the sandbox can isolate the submission "
+        "(Landlock); without it, where isolation is unavailable, changes to "
+        "the board are detected and undone",
+    )
 
 
 def _limits(args) -> sandbox.Limits:
     if args.memory_limit is not None and getattr(args, "no_sandbox", False):
-        raise ValueError("--memory-limit has no effect with --no-sandbox (no memory cap in "
-                         "this process): give one of them")
+        raise ValueError(
+            "--memory-limit has no effect with --no-sandbox (no memory cap in this process): give one of them"
+        )
     memory = sandbox.Limits().memory_mb if args.memory_limit is None else args.memory_limit
     return sandbox.Limits(call_s=args.call_limit, episode_s=args.episode_limit, memory_mb=memory)
 
@@ -109,19 +137,35 @@ def _limits(args) -> sandbox.Limits:
 def _add_config_options(p: argparse.ArgumentParser, tracks: str = "the track") -> None:
     g = p.add_argument_group("configuration")
     which = g.add_mutually_exclusive_group()
-    which.add_argument("--variant", metavar="ID",
-                       help=f"play {tracks} under this variant (id or name; `gs-marl variants` "
-                            "lists them)")
-    which.add_argument("--preset", metavar="NAME",
-                       help=f"play {tracks} under this preset (reference, paper; for --suite the "
-                            "default is reference)")
-    g.add_argument("--set", dest="set_", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override one configuration field (repeatable; VALUE a Python literal, "
-                        "pi allowed: --set red_speed=0.12 --set red_turn_limit=pi/8)")
+    which.add_argument(
+        "--variant",
+        metavar="ID",
+        help=f"play {tracks} under this variant (id or name; `gs-marl variants` lists them)",
+    )
+    which.add_argument(
+        "--preset",
+        metavar="NAME",
+        help=f"play {tracks} under this preset (reference, paper; for --suite the default is reference)",
+    )
+    g.add_argument(
+        "--set",
+        dest="set_",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override one configuration field (repeatable; VALUE a Python literal, "
+        "pi allowed: --set red_speed=0.12 --set red_turn_limit=pi/8)",
+    )
 
 
-_OPERATORS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
-              ast.Div: operator.truediv, ast.USub: operator.neg, ast.UAdd: operator.pos}
+_OPERATORS = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.USub: operator.neg,
+    ast.UAdd: operator.pos,
+}
 
 
 def parse_value(text: str):
@@ -198,8 +242,9 @@ def _config_args(args) -> tuple[str | None, str | None, dict]:
 def _configured(track, args):
     """``track`` under the command line's --variant / --preset / --set / --red."""
     variant, preset, overrides = _config_args(args)
-    return with_config(track, variant=variant, preset=preset, overrides=overrides,
-                       red=getattr(args, "red", None))
+    return with_config(
+        track, variant=variant, preset=preset, overrides=overrides, red=getattr(args, "red", None)
+    )
 
 
 def _track_from_args(args):
@@ -219,8 +264,9 @@ def _score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False)
     if not quiet:
         from tqdm import tqdm
 
-        bar = tqdm(total=2 * len(tracks), desc=_short(spec), unit="play", leave=False,
-                   file=sys.stderr, disable=None)
+        bar = tqdm(
+            total=2 * len(tracks), desc=_short(spec), unit="play", leave=False, file=sys.stderr, disable=None
+        )
 
     def progress(msg):
         if bar is None:
@@ -235,12 +281,14 @@ def _score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False)
     board_dir = _board_dir(args)
     try:
         if getattr(args, "no_sandbox", False):
-            result = sandbox.check_and_score(spec, tracks, limits, lambda *m: progress(m), want_rows,
-                                             board_dir=board_dir)
+            result = sandbox.check_and_score(
+                spec, tracks, limits, lambda *m: progress(m), want_rows, board_dir=board_dir
+            )
         else:
             isolation = "require" if getattr(args, "require_isolation", False) else "auto"
-            result = sandbox.run(spec, tracks, limits, want_rows, progress, isolation=isolation,
-                                 board_dir=board_dir)
+            result = sandbox.run(
+                spec, tracks, limits, want_rows, progress, isolation=isolation, board_dir=board_dir
+            )
     finally:
         if bar is not None:
             bar.close()
@@ -253,17 +301,26 @@ def _short(spec: str) -> str:
 
 # --------------------------------------------------------------------------- evaluate
 def configure_evaluate(p: argparse.ArgumentParser) -> None:
-    p.add_argument("spec", metavar="SPEC",
-                   help="package.module:attr, FILE.py[:attr], or a submission directory")
+    p.add_argument(
+        "spec", metavar="SPEC", help="package.module:attr, FILE.py[:attr], or a submission directory"
+    )
     which = p.add_mutually_exclusive_group()
-    which.add_argument("--track", default=None, choices=list(board_tracks()),
-                       help=f"track to score (default {HEADLINE})")
+    which.add_argument(
+        "--track", default=None, choices=list(board_tracks()), help=f"track to score (default {HEADLINE})"
+    )
     which.add_argument("--suite", metavar="FILE.csv", help="score a custom suite from a CSV file")
     _add_config_options(p)
-    p.add_argument("--red", default=None, choices=list(OPPONENTS),
-                   help="red opponent (default: the track's; greedy for --suite)")
-    p.add_argument("--json", action="store_true",
-                   help="print JSON (summary and per-case outcomes and steps) instead of a table")
+    p.add_argument(
+        "--red",
+        default=None,
+        choices=list(OPPONENTS),
+        help="red opponent (default: the track's; greedy for --suite)",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print JSON (summary and per-case outcomes and steps) instead of a table",
+    )
     _add_board(p)
     _add_limits(p)
 
@@ -282,8 +339,12 @@ def run_evaluate(args) -> int:
     result = _score(args.spec, [track], args, quiet=args.json)
     if not result.verdict.ok:
         if args.json:
-            print(json.dumps({"spec": args.spec, "track": track.name,
-                              "verdict": _verdict_dict(result.verdict)}, indent=2))
+            print(
+                json.dumps(
+                    {"spec": args.spec, "track": track.name, "verdict": _verdict_dict(result.verdict)},
+                    indent=2,
+                )
+            )
         else:
             print(f"{args.spec}: {result.verdict}", file=sys.stderr)
         return 1
@@ -291,40 +352,70 @@ def run_evaluate(args) -> int:
     summary = evaluate.summarize(rows).iloc[0]
     if args.json:
         payload = {
-            "spec": args.spec, "submission": result.submission["name"], "track": track.name,
+            "spec": args.spec,
+            "submission": result.submission["name"],
+            "track": track.name,
             "verdict": _verdict_dict(result.verdict),
-            "summary": {k: _plain(summary[k]) for k in (
-                "n", "wins", "losses", "draws", "win_rate", "win_rate_low", "win_rate_high",
-                "mean_steps_to_win", "max_steps_to_win")},
+            "summary": {
+                k: _plain(summary[k])
+                for k in (
+                    "n",
+                    "wins",
+                    "losses",
+                    "draws",
+                    "win_rate",
+                    "win_rate_low",
+                    "win_rate_high",
+                    "mean_steps_to_win",
+                    "max_steps_to_win",
+                )
+            },
             "act_seconds": list(result.act_seconds.get(track.name, ())),
-            "stamps": {k: str(rows[k].iloc[0]) for k in (
-                "package_version", "suite_hash", "config_hash", "submission_hash")},
+            "stamps": {
+                k: str(rows[k].iloc[0])
+                for k in ("package_version", "suite_hash", "config_hash", "submission_hash")
+            },
             "protection": result.verdict.protection,
-            "cases": [{"case": int(c), "outcome": o, "steps": int(s), "trajectory_hash": h}
-                      for c, o, s, h in zip(rows["case"], rows["outcome"], rows["steps"],
-                                            rows["trajectory_hash"])],
+            "cases": [
+                {"case": int(c), "outcome": o, "steps": int(s), "trajectory_hash": h}
+                for c, o, s, h in zip(rows["case"], rows["outcome"], rows["steps"], rows["trajectory_hash"])
+            ],
         }
         print(json.dumps(payload, indent=2))
         return 0
     print(f"{result.submission['name']} on {track.name}: {track.description}")
-    print(f"  wins {summary['wins']}/{summary['n']}, losses {summary['losses']}, "
-          f"draws {summary['draws']}")
-    print(f"  win rate {summary['win_rate']:.1%} (95% CI {summary['win_rate_low']:.1%} to "
-          f"{summary['win_rate_high']:.1%})")
-    print(f"  steps to win: mean {_fmt(summary['mean_steps_to_win'], 1)}, "
-          f"max {_fmt(summary['max_steps_to_win'], 0)}")
-    print(f"  stamps: version {rows['package_version'].iloc[0]}, suite {rows['suite_hash'].iloc[0]}, "
-          f"config {rows['config_hash'].iloc[0]}, submission {rows['submission_hash'].iloc[0]}; "
-          f"sandbox {result.verdict.protection}")
+    print(f"  wins {summary['wins']}/{summary['n']}, losses {summary['losses']}, draws {summary['draws']}")
+    print(
+        f"  win rate {summary['win_rate']:.1%} (95% CI {summary['win_rate_low']:.1%} to "
+        f"{summary['win_rate_high']:.1%})"
+    )
+    print(
+        f"  steps to win: mean {_fmt(summary['mean_steps_to_win'], 1)}, "
+        f"max {_fmt(summary['max_steps_to_win'], 0)}"
+    )
+    print(
+        f"  stamps: version {rows['package_version'].iloc[0]}, suite {rows['suite_hash'].iloc[0]}, "
+        f"config {rows['config_hash'].iloc[0]}, submission {rows['submission_hash'].iloc[0]}; "
+        f"sandbox {result.verdict.protection}"
+    )
     acts = result.act_seconds.get(track.name, ())
-    print(f"  {result.verdict}  ({result.seconds:.1f} s in all; the policy's act() took "
-          f"{' and '.join(f'{a:.2f} s' for a in acts)} in the two plays)")
+    print(
+        f"  {result.verdict}  ({result.seconds:.1f} s in all; the policy's act() took "
+        f"{' and '.join(f'{a:.2f} s' for a in acts)} in the two plays)"
+    )
     return 0
 
 
 def _verdict_dict(v: sandbox.Verdict) -> dict:
-    return {"status": v.status, "message": v.message, "track": v.track, "case": v.case,
-            "step": v.step, "check": v.check, "protection": v.protection}
+    return {
+        "status": v.status,
+        "message": v.message,
+        "track": v.track,
+        "case": v.case,
+        "step": v.step,
+        "check": v.check,
+        "protection": v.protection,
+    }
 
 
 def _check_isolation(args) -> None:
@@ -333,9 +424,11 @@ def _check_isolation(args) -> None:
     if getattr(args, "no_sandbox", False):
         raise ValueError("--require-isolation and --no-sandbox contradict each other: give one")
     if not sandbox.isolation_available():
-        raise ValueError("--require-isolation: the sandbox cannot isolate a submission here "
-                         "(no Landlock: Linux 5.13 or later with Landlock enabled); refusing to "
-                         "score")
+        raise ValueError(
+            "--require-isolation: the sandbox cannot isolate a submission here "
+            "(no Landlock: Linux 5.13 or later with Landlock enabled); refusing to "
+            "score"
+        )
 
 
 def _plain(value):
@@ -352,19 +445,33 @@ def _fmt(value, digits: int) -> str:
 
 # --------------------------------------------------------------------------- submit
 def configure_submit(p: argparse.ArgumentParser) -> None:
-    p.add_argument("specs", nargs="+", metavar="SPEC",
-                   help="submission directories (or any SPEC form); several allowed")
+    p.add_argument(
+        "specs", nargs="+", metavar="SPEC", help="submission directories (or any SPEC form); several allowed"
+    )
     p.add_argument("--quiet", action="store_true", help="one line per submission, no progress bars")
     _add_board(p)
-    p.add_argument("--name", default=None,
-                   help="the board name of a bare file or module (required for one; a "
-                        "directory's name is its manifest's)")
-    p.add_argument("--authors", default=None, metavar="A[,B]",
-                   help="the authors of a bare file or module (comma-separated; required for one)")
-    p.add_argument("--tracks", nargs="+", choices=list(board_tracks()), default=None,
-                   metavar="TRACK", help=f"tracks to score (default all: {', '.join(TRACKS)} and "
-                                         f"{HELD_OUT}@VARIANT for every variant; under --variant, "
-                                         "--preset or --set the first four only)")
+    p.add_argument(
+        "--name",
+        default=None,
+        help="the board name of a bare file or module (required for one; a "
+        "directory's name is its manifest's)",
+    )
+    p.add_argument(
+        "--authors",
+        default=None,
+        metavar="A[,B]",
+        help="the authors of a bare file or module (comma-separated; required for one)",
+    )
+    p.add_argument(
+        "--tracks",
+        nargs="+",
+        choices=list(board_tracks()),
+        default=None,
+        metavar="TRACK",
+        help=f"tracks to score (default all: {', '.join(TRACKS)} and "
+        f"{HELD_OUT}@VARIANT for every variant; under --variant, "
+        "--preset or --set the first four only)",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip regenerating the figures")
     _add_config_options(p, "every track")
     _add_limits(p)
@@ -377,8 +484,10 @@ def _distinct(tracks: list) -> list:
     for track in tracks:
         key = (track.suite, track.red, track.config().config_hash())
         if key in seen:
-            print(f"note: {track.name} plays the games of {seen[key]}: scored once, as "
-                  f"{seen[key]}", file=sys.stderr)
+            print(
+                f"note: {track.name} plays the games of {seen[key]}: scored once, as {seen[key]}",
+                file=sys.stderr,
+            )
             continue
         seen[key] = track.name
         out.append(track)
@@ -416,12 +525,17 @@ def run_submit(args) -> int:
     accepted, failed, notes = [], [], {}
     bare = [s for s in args.specs if not Path(s).is_dir() and not classify_spec(s)]
     if bare and not identity:
-        print(f"gs-marl submit: {bare[0]} is a bare file or module (no {MANIFEST}): give "
-              "--name and --authors, or make it a submission directory", file=sys.stderr)
+        print(
+            f"gs-marl submit: {bare[0]} is a bare file or module (no {MANIFEST}): give "
+            "--name and --authors, or make it a submission directory",
+            file=sys.stderr,
+        )
         return 2
     if identity and len(bare) != 1:
-        print("gs-marl submit: --name and --authors name one bare file or module; "
-              f"{len(bare)} given", file=sys.stderr)
+        print(
+            f"gs-marl submit: --name and --authors name one bare file or module; {len(bare)} given",
+            file=sys.stderr,
+        )
         return 2
     for spec in args.specs:
         reason = classify_spec(spec)
@@ -467,11 +581,17 @@ def _note_replacements(existing, accepted) -> None:
             continue
         old = before.loc[name]
         if old["spec"] != rows["spec"].iloc[0]:
-            print(f"note: {name} ({rows['spec'].iloc[0]}) replaces the board rows of {old['spec']}, "
-                  "which used the same name", file=sys.stderr)
+            print(
+                f"note: {name} ({rows['spec'].iloc[0]}) replaces the board rows of {old['spec']}, "
+                "which used the same name",
+                file=sys.stderr,
+            )
         elif old["submission_hash"] != rows["submission_hash"].iloc[0]:
-            print(f"note: {name}: new content {rows['submission_hash'].iloc[0]} replaces "
-                  f"{old['submission_hash']}", file=sys.stderr)
+            print(
+                f"note: {name}: new content {rows['submission_hash'].iloc[0]} replaces "
+                f"{old['submission_hash']}",
+                file=sys.stderr,
+            )
 
 
 def _bare_identity(args) -> dict:
@@ -529,8 +649,13 @@ def run_board(args) -> int:
         results = board.read_results(board_dir)
         path = board.generate(board_dir, results, figures=not args.no_figures)
     if args.print_:
-        print(board.terminal_tables(board.board_table(results, board.read_optimal(board_dir)),
-                                    results, board.read_variant_capture(board_dir)))
+        print(
+            board.terminal_tables(
+                board.board_table(results, board.read_optimal(board_dir)),
+                results,
+                board.read_variant_capture(board_dir),
+            )
+        )
     else:
         print(f"wrote {path}")
     return 0
@@ -541,12 +666,17 @@ def configure_show(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", metavar="SPEC")
     p.add_argument("--case", type=int, required=True, metavar="N", help="case number")
     which = p.add_mutually_exclusive_group()
-    which.add_argument("--track", default=None, choices=list(board_tracks()),
-                       help=f"track of the case (default {HEADLINE})")
+    which.add_argument(
+        "--track", default=None, choices=list(board_tracks()), help=f"track of the case (default {HEADLINE})"
+    )
     which.add_argument("--suite", metavar="FILE.csv", help="a custom suite from a CSV file")
     _add_config_options(p)
-    p.add_argument("--red", default=None, choices=list(OPPONENTS),
-                   help="red opponent (default: the track's; greedy for --suite)")
+    p.add_argument(
+        "--red",
+        default=None,
+        choices=list(OPPONENTS),
+        help="red opponent (default: the track's; greedy for --suite)",
+    )
     p.add_argument("--out", required=True, metavar="FILE.png")
     _add_board(p)
     _add_limits(p)
@@ -565,8 +695,11 @@ def run_show(args) -> int:
         print(f"gs-marl show: {exc}", file=sys.stderr)
         return 2
     if args.case not in set(suite["case"]):
-        print(f"gs-marl show: track {track.name} has no case {args.case} "
-              f"(cases {suite['case'].min()}..{suite['case'].max()})", file=sys.stderr)
+        print(
+            f"gs-marl show: track {track.name} has no case {args.case} "
+            f"(cases {suite['case'].min()}..{suite['case'].max()})",
+            file=sys.stderr,
+        )
         return 2
     result = _score(args.spec, [track], args)
     if not result.verdict.ok:
@@ -575,9 +708,15 @@ def run_show(args) -> int:
     row = result.rows[result.rows["case"] == args.case].iloc[0]
     rollout = evaluate.replay_row(row, track, suite)
     title = f"{result.submission['name']}, {track.name} case {args.case}"
-    out = figures.single_engagement(rollout.states[:, 0], int(rollout.outcome[0]),
-                                    int(rollout.steps[0]), track.config(), title, Path(args.out),
-                                    red=track.red)
+    out = figures.single_engagement(
+        rollout.states[:, 0],
+        int(rollout.outcome[0]),
+        int(rollout.steps[0]),
+        track.config(),
+        title,
+        Path(args.out),
+        red=track.red,
+    )
     print(f"wrote {out}: {row['outcome']} in {row['steps']} steps")
     return 0
 
@@ -603,14 +742,18 @@ def run_withdraw(args) -> int:
         mine = results["submission"] == args.name
         if not mine.any():
             names = ", ".join(sorted(results["submission"].unique())) or "none"
-            print(f"gs-marl withdraw: no entry named {args.name!r} on {board_dir} "
-                  f"(entries: {names})", file=sys.stderr)
+            print(
+                f"gs-marl withdraw: no entry named {args.name!r} on {board_dir} (entries: {names})",
+                file=sys.stderr,
+            )
             return 1
         kept = results.loc[~mine].reset_index(drop=True)
         board.atomic_write(board_dir / board.RESULTS, board.results_text(kept))
         board.write_submission_notes(board_dir, {}, remove=[args.name])
         board.generate(board_dir, kept, figures=not args.no_figures)
     tracks = results.loc[mine, "track"].nunique()
-    print(f"withdrew {args.name}: {int(mine.sum())} row(s) on {tracks} track(s) removed from "
-          f"{board_dir / board.RESULTS}")
+    print(
+        f"withdrew {args.name}: {int(mine.sum())} row(s) on {tracks} track(s) removed from "
+        f"{board_dir / board.RESULTS}"
+    )
     return 0

@@ -38,8 +38,18 @@ DEFAULT_ATTRS = ("policy", "make_policy")
 #: Never part of a content hash: caches and editor/VCS litter.
 _IGNORED_PARTS = {"__pycache__", ".git", ".ipynb_checkpoints", ".pytest_cache"}
 _IGNORED_SUFFIXES = {".pyc", ".pyo"}
-_MANIFEST_KEYS = {"name", "authors", "side", "entry_point", "description", "link", "preset",
-                  "variant", "files", "reads"}
+_MANIFEST_KEYS = {
+    "name",
+    "authors",
+    "side",
+    "entry_point",
+    "description",
+    "link",
+    "preset",
+    "variant",
+    "files",
+    "reads",
+}
 
 
 class SubmissionError(ValueError):
@@ -65,10 +75,18 @@ class Submission:
     variant: str = ""
 
     def metadata(self) -> dict[str, Any]:
-        return {"name": self.name, "spec": self.spec, "side": self.side, "kind": self.kind,
-                "content_hash": self.content_hash, "authors": list(self.authors),
-                "description": self.description, "link": self.link, "preset": self.preset,
-                "variant": self.variant or _trained_variant(None, "")}
+        return {
+            "name": self.name,
+            "spec": self.spec,
+            "side": self.side,
+            "kind": self.kind,
+            "content_hash": self.content_hash,
+            "authors": list(self.authors),
+            "description": self.description,
+            "link": self.link,
+            "preset": self.preset,
+            "variant": self.variant or _trained_variant(None, ""),
+        }
 
 
 # --------------------------------------------------------------------------- public API
@@ -89,15 +107,21 @@ def load_submission(spec: str | Path, side: str | None = None) -> Submission:
         if not file_path.is_file():
             raise SubmissionError(f"{text}: no such file {file_path}")
         obj = _attr_of(import_file(file_path), attr, text)
-        sub = Submission(policy=None, name=file_path.stem, spec=text, kind="file",
-                         root=file_path.parent.resolve(), content_hash=hash_files([file_path]))
+        sub = Submission(
+            policy=None,
+            name=file_path.stem,
+            spec=text,
+            kind="file",
+            root=file_path.parent.resolve(),
+            content_hash=hash_files([file_path]),
+        )
     elif path.exists():
-        raise SubmissionError(f"{text}: not a submission (a directory with {MANIFEST}, a .py "
-                              "file, or package.module:attr)")
+        raise SubmissionError(
+            f"{text}: not a submission (a directory with {MANIFEST}, a .py file, or package.module:attr)"
+        )
     else:
         if not _looks_like_module(file_part):
-            raise SubmissionError(f"{text}: no such file or directory, and not a "
-                                  "package.module:attr spec")
+            raise SubmissionError(f"{text}: no such file or directory, and not a package.module:attr spec")
         try:
             module = importlib.import_module(file_part)
         except ImportError as exc:
@@ -132,8 +156,9 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
             raise SubmissionError(f"{manifest}: {key!r} is required (a non-empty string)")
     unknown = sorted(set(data) - _MANIFEST_KEYS)
     if unknown:
-        raise SubmissionError(f"{manifest}: unknown key {unknown[0]!r} "
-                              f"(known: {', '.join(sorted(_MANIFEST_KEYS))})")
+        raise SubmissionError(
+            f"{manifest}: unknown key {unknown[0]!r} (known: {', '.join(sorted(_MANIFEST_KEYS))})"
+        )
     side = data.get("side", "blue")
     try:
         check_side(side)
@@ -155,16 +180,24 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
     files = _manifest_files(directory, data, entry_point) if "files" in data else None
     variant = _trained_variant(data.get("variant"), data.get("preset", ""), manifest)
     reads = _manifest_reads(directory, data.get("reads", []))
-    return {"name": name, "entry_point": entry_point, "side": side,
-            "authors": authors, "description": data.get("description", ""),
-            "link": data.get("link", ""), "preset": data.get("preset", ""), "variant": variant,
-            "files": files, "reads": reads}
+    return {
+        "name": name,
+        "entry_point": entry_point,
+        "side": side,
+        "authors": authors,
+        "description": data.get("description", ""),
+        "link": data.get("link", ""),
+        "preset": data.get("preset", ""),
+        "variant": variant,
+        "files": files,
+        "reads": reads,
+    }
 
 
 def valid_name(name: str) -> str:
     """A board name, stripped: non-empty, without , | quotes or newlines (a ValueError)."""
     name = name.strip()
-    if not name or any(c in name for c in ",\n\r\"|"):
+    if not name or any(c in name for c in ',\n\r"|'):
         raise ValueError(f"name {name!r} must be non-empty, without , | quotes or newlines")
     return name
 
@@ -184,15 +217,18 @@ def _manifest_reads(directory: Path, reads: Any) -> list[Path]:
     repository (:func:`repository_of`), so a manifest cannot open the rest of the machine."""
     manifest = directory / MANIFEST
     if not isinstance(reads, list) or not all(isinstance(r, str) and r.strip() for r in reads):
-        raise SubmissionError(f"{manifest}: 'reads' must be a list of paths relative to the "
-                              f"submission directory, got {reads!r}")
+        raise SubmissionError(
+            f"{manifest}: 'reads' must be a list of paths relative to the submission directory, got {reads!r}"
+        )
     repository = repository_of(directory)
     out = []
     for entry in reads:
         target = (directory / entry.strip()).resolve()
         if repository is None or not target.is_relative_to(repository) or not target.exists():
-            raise SubmissionError(f"{manifest}: 'reads' entry {entry!r} must name an existing "
-                                  f"path inside the submission's repository ({repository})")
+            raise SubmissionError(
+                f"{manifest}: 'reads' entry {entry!r} must name an existing "
+                f"path inside the submission's repository ({repository})"
+            )
         out.append(target)
     return out
 
@@ -225,24 +261,32 @@ def _manifest_files(directory: Path, data: dict[str, Any], entry_point: str) -> 
     entry point's file among them (else the content hash would not cover the code that runs)."""
     manifest = directory / MANIFEST
     files = data["files"]
-    if not isinstance(files, list) or not files or not all(isinstance(f, str) and f.strip()
-                                                           for f in files):
-        raise SubmissionError(f"{manifest}: 'files' must be a non-empty list of paths "
-                              f"relative to the submission directory, got {files!r}")
+    if not isinstance(files, list) or not files or not all(isinstance(f, str) and f.strip() for f in files):
+        raise SubmissionError(
+            f"{manifest}: 'files' must be a non-empty list of paths "
+            f"relative to the submission directory, got {files!r}"
+        )
     out = []
     for entry in files:
         relative = PurePosixPath(entry.strip().replace("\\", "/"))
-        if (relative.is_absolute() or PureWindowsPath(entry).is_absolute()
-                or PureWindowsPath(entry).drive or ".." in relative.parts):
-            raise SubmissionError(f"{manifest}: 'files' entry {entry!r} must be a path inside "
-                                  "the submission directory (not absolute, no '..')")
+        if (
+            relative.is_absolute()
+            or PureWindowsPath(entry).is_absolute()
+            or PureWindowsPath(entry).drive
+            or ".." in relative.parts
+        ):
+            raise SubmissionError(
+                f"{manifest}: 'files' entry {entry!r} must be a path inside "
+                "the submission directory (not absolute, no '..')"
+            )
         if not (directory / relative).is_file():
             raise SubmissionError(f"{manifest}: 'files' entry {entry!r} is not a file in {directory}")
         out.append(relative.as_posix())
     entry_file, _ = split_spec(entry_point)
     if entry_file.endswith(".py") and PurePosixPath(entry_file).as_posix() not in out:
-        raise SubmissionError(f"{manifest}: 'files' must list the entry point's file {entry_file!r} "
-                              f"(got {files!r})")
+        raise SubmissionError(
+            f"{manifest}: 'files' must list the entry point's file {entry_file!r} (got {files!r})"
+        )
     return sorted(set(out))
 
 
@@ -252,8 +296,9 @@ def hash_directory(directory: str | Path) -> str:
     directory = Path(directory)
     listed = _listed_files(directory)
     if listed is not None:
-        return hash_files([directory / MANIFEST] + [directory / f for f in listed if f != MANIFEST],
-                          base=directory)
+        return hash_files(
+            [directory / MANIFEST] + [directory / f for f in listed if f != MANIFEST], base=directory
+        )
     files = [p for p in directory.rglob("*") if p.is_file() and not _ignored(p.relative_to(directory))]
     return hash_files(files, base=directory)
 
@@ -296,8 +341,10 @@ def _load_directory(directory: Path, spec: str, side: str | None) -> Submission:
         obj = _attr_of(import_file(target, extra_path=directory), attr, spec)
     else:
         if not _looks_like_module(file_part):
-            raise SubmissionError(f"{directory / MANIFEST}: entry_point {entry!r} is neither "
-                                  "FILE.py:ATTR nor package.module:attr")
+            raise SubmissionError(
+                f"{directory / MANIFEST}: entry_point {entry!r} is neither "
+                "FILE.py:ATTR nor package.module:attr"
+            )
         sys.path.insert(0, str(directory.resolve()))
         try:
             module = importlib.import_module(file_part)
@@ -307,11 +354,20 @@ def _load_directory(directory: Path, spec: str, side: str | None) -> Submission:
             _remove_path(directory)
         obj = _attr_of(module, attr, spec)
     policy = _instantiate(obj, spec, meta["side"])
-    return Submission(policy=policy, name=meta["name"], spec=spec, side=meta["side"],
-                      content_hash=hash_directory(directory), kind="directory",
-                      root=directory.resolve(), authors=meta["authors"],
-                      description=meta["description"], link=meta["link"], preset=meta["preset"],
-                      variant=meta["variant"])
+    return Submission(
+        policy=policy,
+        name=meta["name"],
+        spec=spec,
+        side=meta["side"],
+        content_hash=hash_directory(directory),
+        kind="directory",
+        root=directory.resolve(),
+        authors=meta["authors"],
+        description=meta["description"],
+        link=meta["link"],
+        preset=meta["preset"],
+        variant=meta["variant"],
+    )
 
 
 def _trained_variant(value: Any, preset: str, manifest: Path | None = None) -> str:
@@ -326,8 +382,10 @@ def _trained_variant(value: Any, preset: str, manifest: Path | None = None) -> s
         except ValueError:
             return get_variant("reference").id
     if not isinstance(value, str) or not value.strip():
-        raise SubmissionError(f"{manifest}: 'variant' must be a registered variant's name or id "
-                              f"(`gs-marl variants` lists them), got {value!r}")
+        raise SubmissionError(
+            f"{manifest}: 'variant' must be a registered variant's name or id "
+            f"(`gs-marl variants` lists them), got {value!r}"
+        )
     try:
         return get_variant(value.strip()).id
     except ValueError as exc:
@@ -389,26 +447,30 @@ def _attr_of(module, attr: str | None, spec: str) -> Any:
         obj = module
         for part in attr.split("."):
             if not hasattr(obj, part):
-                raise SubmissionError(f"{spec}: {getattr(module, '__name__', module)!r} has no "
-                                      f"attribute {attr!r}")
+                raise SubmissionError(
+                    f"{spec}: {getattr(module, '__name__', module)!r} has no attribute {attr!r}"
+                )
             obj = getattr(obj, part)
         return obj
     for name in DEFAULT_ATTRS:
         if hasattr(module, name):
             return getattr(module, name)
-    raise SubmissionError(f"{spec}: defines neither {' nor '.join(DEFAULT_ATTRS)} "
-                          "(or name the object: SPEC:attr)")
+    raise SubmissionError(
+        f"{spec}: defines neither {' nor '.join(DEFAULT_ATTRS)} (or name the object: SPEC:attr)"
+    )
 
 
 def _instantiate(obj: Any, spec: str, side: str | None) -> Any:
     """A policy object from an object, a class, a factory or a per-observation callable."""
-    if isinstance(obj, type) or (not callable(getattr(obj, "act", None)) and callable(obj)
-                                 and _is_factory(obj)):
+    if isinstance(obj, type) or (
+        not callable(getattr(obj, "act", None)) and callable(obj) and _is_factory(obj)
+    ):
         try:
             obj = obj()
         except Exception as exc:
-            raise SubmissionError(f"{spec}: calling the factory {obj!r} failed: "
-                                  f"{type(exc).__name__}: {exc}") from exc
+            raise SubmissionError(
+                f"{spec}: calling the factory {obj!r} failed: {type(exc).__name__}: {exc}"
+            ) from exc
     try:
         return as_policy(obj, side)
     except (TypeError, ValueError) as exc:
@@ -421,8 +483,9 @@ def _is_factory(fn: Any) -> bool:
         params = inspect.signature(fn).parameters.values()
     except (TypeError, ValueError):
         return False
-    required = [p for p in params if p.default is p.empty
-                and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    required = [
+        p for p in params if p.default is p.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+    ]
     return not required
 
 
