@@ -7,6 +7,7 @@ three cases.
 """
 
 import socket
+import sys
 import textwrap
 import threading
 import time
@@ -223,6 +224,7 @@ def test_shell_command_does_not_run(world):
     assert not world["marker"].exists()
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds descendants through /proc")
 @pytest.mark.parametrize("mode", ["auto", "off"])
 def test_forked_process_is_killed_and_named(world, mode):
     r = score(world, "fork", mode)
@@ -379,7 +381,6 @@ def test_submit_names_bare_files_and_never_records_outside_paths(tmp_path, monke
 
 def test_evaluate_json_into_a_closed_pipe_ends_quietly(tmp_path):
     import subprocess
-    import sys
 
     done = subprocess.run(
         f"{sys.executable} -m gs_marl.cli evaluate baselines/pure_pursuit --json --no-sandbox | head -c 20",
