@@ -22,7 +22,8 @@ def make_submission(root: Path, name: str, body: str) -> Path:
     d.mkdir()
     (d / "policy.py").write_text(textwrap.dedent(body))
     (d / "submission.toml").write_text(
-        f'name = "{name}"\nside = "blue"\nentry_point = "policy.py:make_policy"\n')
+        f'name = "{name}"\nside = "blue"\nentry_point = "policy.py:make_policy"\n'
+    )
     return d
 
 
@@ -47,8 +48,11 @@ BAD = """
 
 
 def snapshot(board_dir: Path) -> dict:
-    return {p.name: p.read_bytes() for p in sorted(board_dir.iterdir()) if p.is_file()
-            and not p.name.startswith(".")}
+    return {
+        p.name: p.read_bytes()
+        for p in sorted(board_dir.iterdir())
+        if p.is_file() and not p.name.startswith(".")
+    }
 
 
 def test_failed_submission_changes_nothing_and_resubmit_is_idempotent(tmp_path, capsys):
@@ -88,8 +92,18 @@ def test_glob_litter_is_skipped_and_missing_manifest_is_an_error(tmp_path, capsy
     (tmp_path / "__pycache__").mkdir()
     (tmp_path / "wip").mkdir()
     good = make_submission(tmp_path, "good", GOOD)
-    code = main(["submit", str(tmp_path / "README.md"), str(tmp_path / "__pycache__"),
-                 str(tmp_path / "wip"), str(good), "--board-dir", str(board_dir), *FAST])
+    code = main(
+        [
+            "submit",
+            str(tmp_path / "README.md"),
+            str(tmp_path / "__pycache__"),
+            str(tmp_path / "wip"),
+            str(good),
+            "--board-dir",
+            str(board_dir),
+            *FAST,
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 1
     assert "skip" in err and "README.md" in err and "__pycache__" in err
@@ -111,10 +125,13 @@ def test_two_concurrent_submissions_both_land(tmp_path):
     subs = [make_submission(tmp_path, "fast", GOOD), make_submission(tmp_path, "slow", SLOW)]
     ctx = multiprocessing.get_context("fork")
     barrier = ctx.Barrier(2)
-    procs = [ctx.Process(target=_submit_after,
-                         args=(barrier, ["submit", str(s), "--board-dir", str(board_dir), *FAST,
-                                        "--no-sandbox"]))
-             for s in subs]
+    procs = [
+        ctx.Process(
+            target=_submit_after,
+            args=(barrier, ["submit", str(s), "--board-dir", str(board_dir), *FAST, "--no-sandbox"]),
+        )
+        for s in subs
+    ]
     for p in procs:
         p.start()
     for p in procs:
@@ -137,14 +154,16 @@ def test_optimality_gap_columns(tmp_path, canonical_rows):
     won = canonical_rows[canonical_rows["outcome"] == "blue_win"].sort_values("case")
     assert len(won) >= 3
     cases, steps = won["case"].tolist()[:3], won["steps"].tolist()[:3]
-    optimal = pd.DataFrame({
-        "preset": ["reference"] * 4 + ["paper"],
-        "case": cases + [1, cases[0]],
-        "found_steps": [steps[0] - 2, steps[1], steps[2], 30, 1],
-        "lower_bound": [steps[0] - 2, steps[1] - 1, steps[2], 30, 1],
-        "certified": ["true", "false", "true", "true", "true"],
-        "actions": ["7 7", "2", "2", "2", "2"],
-    })
+    optimal = pd.DataFrame(
+        {
+            "preset": ["reference"] * 4 + ["paper"],
+            "case": cases + [1, cases[0]],
+            "found_steps": [steps[0] - 2, steps[1], steps[2], 30, 1],
+            "lower_bound": [steps[0] - 2, steps[1] - 1, steps[2], 30, 1],
+            "certified": ["true", "false", "true", "true", "true"],
+            "actions": ["7 7", "2", "2", "2", "2"],
+        }
+    )
     optimal.to_csv(tmp_path / board.OPTIMAL, index=False)
     table = board.board_table(canonical_rows, board.read_optimal(tmp_path))
     row = table[table["track"] == "canonical"].iloc[0]
@@ -199,20 +218,37 @@ def test_held_out_tracks_on_the_board(tmp_path, capsys):
     with (sub / "submission.toml").open("a") as f:
         f.write('variant = "fast-red"\n')
     tracks = ["canonical", "held-out@reference", "held-out@fast-red", "held-out@noisy"]
-    assert main(["submit", str(sub), "--board-dir", str(board_dir), "--tracks", *tracks,
-                 "--no-figures", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "submit",
+                str(sub),
+                "--board-dir",
+                str(board_dir),
+                "--tracks",
+                *tracks,
+                "--no-figures",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     results = board.read_results(board_dir)
     assert sorted(results["track"].unique()) == sorted(tracks)
     by_track = results.groupby("track")["variant"].unique()
-    assert by_track["held-out@noisy"].tolist() == ["gs_marl/GreedyShooter-NoisePosition0.02-NoiseHeading1deg-v0"]
+    assert by_track["held-out@noisy"].tolist() == [
+        "gs_marl/GreedyShooter-NoisePosition0.02-NoiseHeading1deg-v0"
+    ]
     assert by_track["canonical"].tolist() == ["gs_marl/GreedyShooter-v0"]
     assert set(results["trained_variant"]) == {"gs_marl/GreedyShooter-RedSpeed0.12-v0"}
     assert len(results[results["track"] == "held-out@reference"]) == 200
     readme = (board_dir / "README.md").read_text()
     assert "### held-out variants" in readme and "### `held-out@" not in readme
     table = board.held_out_table(results).iloc[0]
-    win = {t: results.loc[results["track"] == f"held-out@{t}", "outcome"].eq("blue_win").mean()
-           for t in ("reference", "fast-red", "noisy")}
+    win = {
+        t: results.loc[results["track"] == f"held-out@{t}", "outcome"].eq("blue_win").mean()
+        for t in ("reference", "fast-red", "noisy")
+    }
     assert table["trained_win_rate"] == win["fast-red"]
     assert table["held_out_mean"] == pytest.approx((win["reference"] + win["noisy"]) / 2)
     capsys.readouterr()

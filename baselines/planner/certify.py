@@ -78,9 +78,15 @@ class Certificate:
     cpu_seconds: float = 0.0  #: process CPU time of the call
 
 
-def certify(start, target: int, config: EngagementConfig | str = "reference",
-            budget: int = 10**8, bound: str = "fire", proven: int = 0,
-            table: planner.LeafTable | None = None) -> Certificate:
+def certify(
+    start,
+    target: int,
+    config: EngagementConfig | str = "reference",
+    budget: int = 10**8,
+    bound: str = "fire",
+    proven: int = 0,
+    table: planner.LeafTable | None = None,
+) -> Certificate:
     """Prove that no win exists in fewer than ``target`` steps, by iterative deepening.
 
     Pass ``limit`` (from the root bound up to ``target - 1``) searches every sequence of at
@@ -125,26 +131,71 @@ def certify(start, target: int, config: EngagementConfig | str = "reference",
     win = None
     for limit in range(lb, target):
         cp = time.process_time()
-        code, used, depth = _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing,
-                                 turn_max, mode, max(1, budget - nodes), tab, geom, tab_k,
-                                 tab2, geom2, tab2_k)
+        code, used, depth = _dfs(
+            S,
+            BO,
+            RO,
+            T,
+            OC,
+            BF,
+            RF,
+            nxt,
+            limit,
+            params,
+            closing,
+            turn_max,
+            mode,
+            max(1, budget - nodes),
+            tab,
+            geom,
+            tab_k,
+            tab2,
+            geom2,
+            tab2_k,
+        )
         nodes += int(used)
         limits.append((limit, int(code), int(used), time.process_time() - cp))
         if code == 0:
             lb = limit + 1
             continue
         if code == 1:
-            win = planner.Plan(int(depth), [int(x) - 1 for x in nxt[1:depth + 1]], int(used),
-                               0.0)
+            win = planner.Plan(int(depth), [int(x) - 1 for x in nxt[1 : depth + 1]], int(used), 0.0)
             lb = int(depth)
         break
-    return Certificate(lb, win, lb >= target or win is not None, nodes,
-                       time.perf_counter() - t0, limits, time.process_time() - c0)
+    return Certificate(
+        lb,
+        win,
+        lb >= target or win is not None,
+        nodes,
+        time.perf_counter() - t0,
+        limits,
+        time.process_time() - c0,
+    )
 
 
 @_njit
-def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, mode,
-         budget, tab, geom, tab_k, tab2, geom2, tab2_k):
+def _dfs(
+    S,
+    BO,
+    RO,
+    T,
+    OC,
+    BF,
+    RF,
+    nxt,
+    limit,
+    params,
+    closing,
+    turn_max,
+    mode,
+    budget,
+    tab,
+    geom,
+    tab_k,
+    tab2,
+    geom2,
+    tab2_k,
+):
     """Every action sequence of at most ``limit`` steps from row 0, admissible pruning only.
 
     Returns (code, nodes, win depth): code 0 = no win within ``limit`` (proof), 1 = a win
@@ -170,8 +221,9 @@ def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, mode,
             RO[d, k] = RO[d - 1, k]
         T[d] = d - 1
         OC[d] = planner.RUNNING
-        planner.step_greedy(S, BO, RO, T, OC, BF, RF, d, a, turn_step, slow, fast, red_speed,
-                            red_limit, rng, half, max_steps)
+        planner.step_greedy(
+            S, BO, RO, T, OC, BF, RF, d, a, turn_step, slow, fast, red_speed, red_limit, rng, half, max_steps
+        )
         nodes += 1
         if OC[d] == planner.BLUE_WIN:
             return 1, nodes, d
@@ -180,19 +232,47 @@ def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, mode,
         left = limit - d
         if planner.distance_steps(BO[d, 0], BO[d, 1], closing, rng) > left:
             continue
-        if left <= tab_k and planner.table_value(tab, geom, BO[d, 0], BO[d, 1],
-                                                 BO[d, 2]) > left:
+        if left <= tab_k and planner.table_value(tab, geom, BO[d, 0], BO[d, 1], BO[d, 2]) > left:
             continue
-        if left <= tab2_k and planner.table_value(tab2, geom2, BO[d, 0], BO[d, 1],
-                                                  BO[d, 2]) > left:
+        if left <= tab2_k and planner.table_value(tab2, geom2, BO[d, 0], BO[d, 1], BO[d, 2]) > left:
             continue
-        if mode == 1 and planner.joint_steps(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max,
-                                             rng, half, red_speed, slow, fast, red_limit,
-                                             left) > left:
+        if (
+            mode == 1
+            and planner.joint_steps(
+                BO[d, 0],
+                BO[d, 1],
+                BO[d, 2],
+                closing,
+                turn_max,
+                rng,
+                half,
+                red_speed,
+                slow,
+                fast,
+                red_limit,
+                left,
+            )
+            > left
+        ):
             continue
-        if mode == 2 and planner.fire_steps(BO[d, 0], BO[d, 1], BO[d, 2], closing, turn_max,
-                                            rng, half, red_speed, slow, fast, red_limit,
-                                            left) > left:
+        if (
+            mode == 2
+            and planner.fire_steps(
+                BO[d, 0],
+                BO[d, 1],
+                BO[d, 2],
+                closing,
+                turn_max,
+                rng,
+                half,
+                red_speed,
+                slow,
+                fast,
+                red_limit,
+                left,
+            )
+            > left
+        ):
             continue
         if nodes >= budget:
             return 2, nodes, d
@@ -202,9 +282,17 @@ def _dfs(S, BO, RO, T, OC, BF, RF, nxt, limit, params, closing, turn_max, mode,
 
 
 # --------------------------------------------------------------------------- split at the root
-def certify_split(start, target: int, config: EngagementConfig | str = "reference",
-                  budget: int = 10**8, bound: str = "fire", proven: int = 0,
-                  workers: int = 2, log=None, table=None) -> Certificate:
+def certify_split(
+    start,
+    target: int,
+    config: EngagementConfig | str = "reference",
+    budget: int = 10**8,
+    bound: str = "fire",
+    proven: int = 0,
+    workers: int = 2,
+    log=None,
+    table=None,
+) -> Certificate:
     """:func:`certify`, split at the root over blue's 10 first actions (``workers`` processes).
 
     Every sequence from ``start`` begins with one of the 10 actions, so if no win exists in
@@ -221,8 +309,7 @@ def certify_split(start, target: int, config: EngagementConfig | str = "referenc
     cfg = make_config(config) if isinstance(config, str) else config
     t0 = time.perf_counter()
     S0 = planner.as_start(start)
-    tasks = [(S0[0], a, target - 1, cfg, budget, bound, max(0, int(proven) - 1), table)
-             for a in range(10)]
+    tasks = [(S0[0], a, target - 1, cfg, budget, bound, max(0, int(proven) - 1), table) for a in range(10)]
     child_lb, wins, nodes, cpu, limits = [], [], 0, 0.0, []
     pool = mp.get_context("spawn").Pool(workers) if workers > 1 else None
     results = pool.imap_unordered(_certify_child, tasks) if pool else map(_certify_child, tasks)
@@ -237,11 +324,12 @@ def certify_split(start, target: int, config: EngagementConfig | str = "referenc
             cpu += c.cpu_seconds
             limits += [(a,) + tuple(x) for x in c.limits]
             if c.win is not None:
-                wins.append(planner.Plan(c.win.steps + 1, [a] + list(c.win.actions),
-                                         c.win.nodes, 0.0))
+                wins.append(planner.Plan(c.win.steps + 1, [a] + list(c.win.actions), c.win.nodes, 0.0))
             if log:
-                log(f"  first action {a}: lower bound {c.lower_bound} from there, "
-                    f"{c.nodes} nodes, {c.cpu_seconds:.1f} s CPU, passes {c.limits}")
+                log(
+                    f"  first action {a}: lower bound {c.lower_bound} from there, "
+                    f"{c.nodes} nodes, {c.cpu_seconds:.1f} s CPU, passes {c.limits}"
+                )
     finally:
         if pool is not None:
             pool.close()
@@ -252,8 +340,7 @@ def certify_split(start, target: int, config: EngagementConfig | str = "referenc
         win = None  # a child's win that is not known to be a shortest one from the root
     if win is not None:
         lb = win.steps
-    return Certificate(lb, win, lb >= target or win is not None, nodes,
-                       time.perf_counter() - t0, limits, cpu)
+    return Certificate(lb, win, lb >= target or win is not None, nodes, time.perf_counter() - t0, limits, cpu)
 
 
 def _certify_child(task):
@@ -266,8 +353,9 @@ def _certify_child(task):
         return action, Certificate(1, planner.Plan(0, [], 0, 0.0), True)
     if oc[0] != planner.RUNNING:
         return action, None  # red wins or the game is drawn: no win through this child
-    return action, certify(S[0], target, cfg, budget=budget, bound=bound, proven=proven,
-                           table=_load_table(table))
+    return action, certify(
+        S[0], target, cfg, budget=budget, bound=bound, proven=proven, table=_load_table(table)
+    )
 
 
 # --------------------------------------------------------------------------- leaf tables
@@ -275,9 +363,16 @@ def _certify_child(task):
 TABLE_SLACK = 1e-9
 
 
-def leaf_table(config: EngagementConfig | str = "reference", K: int = 4, cell: float = 0.01,
-               cell_angle: float = math.radians(1.0), log=None, rho0: float = 0.0,
-               terminal: bool = True, base: planner.LeafTable | None = None) -> planner.LeafTable:
+def leaf_table(
+    config: EngagementConfig | str = "reference",
+    K: int = 4,
+    cell: float = 0.01,
+    cell_angle: float = math.radians(1.0),
+    log=None,
+    rho0: float = 0.0,
+    terminal: bool = True,
+    base: planner.LeafTable | None = None,
+) -> planner.LeafTable:
     """Build the leaf table up to ``K`` steps (docs/planner.md, "Leaf table"): P_1 = cells
     whose one-step image may hold a win, P_k = P_{k-1} + cells whose image meets a cell of
     P_{k-1} that is not terminal (``terminal`` = False: terminal cells count too, the first
@@ -300,21 +395,28 @@ def leaf_table(config: EngagementConfig | str = "reference", K: int = 4, cell: f
     B = np.full((nr, na, na), K + 1, np.uint8)
     first = 1
     if base is not None:
-        for name, got, want in (("cell", base.cell, cell), ("rho0", base.rho0, rho0),
-                                ("angle cells", base.values.shape[1:], (na, na))):
+        for name, got, want in (
+            ("cell", base.cell, cell),
+            ("rho0", base.rho0, rho0),
+            ("angle cells", base.values.shape[1:], (na, na)),
+        ):
             if got != want:
                 raise ValueError(f"base: its {name} is {got!r}, this table's {want!r}")
         if base.K >= K or base.values.shape[0] > nr:
-            raise ValueError(f"base: K={base.K} with {base.values.shape[0]} separation cells, "
-                             f"not fewer steps than K={K} ({nr} cells)")
+            raise ValueError(
+                f"base: K={base.K} with {base.values.shape[0]} separation cells, "
+                f"not fewer steps than K={K} ({nr} cells)"
+            )
         v = base.values
-        B[:v.shape[0]] = np.where(v <= base.K, v, K + 1)
+        B[: v.shape[0]] = np.where(v <= base.K, v, K + 1)
         first = base.K + 1
     Q = np.zeros((1, 1, 1), np.int32)
     params = planner.engagement_params(cfg)
-    live = (~terminal_cells(nr, na, cell, wa, rho0, cfg.targeting_range,
-                            cfg.targeting_half_angle) if terminal
-            else np.ones((nr, na, na), np.bool_))
+    live = (
+        ~terminal_cells(nr, na, cell, wa, rho0, cfg.targeting_range, cfg.targeting_half_angle)
+        if terminal
+        else np.ones((nr, na, na), np.bool_)
+    )
     for k in range(first, K + 1):
         if k > 1:
             Q = np.zeros((nr + 1, na + 1, na + 1), np.int32)
@@ -379,8 +481,7 @@ def _table_sweep(B, Q, k, wr, wphi, wpsi, params, closing, rho0):
                         if k == 1:
                             hit = _polar_may_win(out[q], rng, half)
                         else:
-                            hit = _polar_hits(Q, out[q], nr, nphi, npsi, wr, wphi, wpsi, rs,
-                                              rho0)
+                            hit = _polar_hits(Q, out[q], nr, nphi, npsi, wr, wphi, wpsi, rs, rho0)
                         if hit:
                             break
                     if hit:
@@ -516,8 +617,16 @@ def _polar_hits(Q, img, nr, nphi, npsi, wr, wphi, wpsi, rs, rho0):
         for c in range(n2):
             z0 = rs[c, 0]
             z1 = rs[c, 1] + 1
-            cnt = (Q[x1, y1, z1] - Q[x0, y1, z1] - Q[x1, y0, z1] + Q[x0, y0, z1]
-                   - Q[x1, y1, z0] + Q[x0, y1, z0] + Q[x1, y0, z0] - Q[x0, y0, z0])
+            cnt = (
+                Q[x1, y1, z1]
+                - Q[x0, y1, z1]
+                - Q[x1, y0, z1]
+                + Q[x0, y0, z1]
+                - Q[x1, y1, z0]
+                + Q[x0, y1, z0]
+                + Q[x1, y0, z0]
+                - Q[x0, y0, z0]
+            )
             if cnt > 0:
                 return True
     return False
@@ -607,8 +716,7 @@ def _ring_ranges(a0, a1, w, nc, out):
 
 
 # --------------------------------------------------------------------------- the published table
-def plan_case(start, config: EngagementConfig, grids=DEFAULT_GRIDS, budget: int = 10**7,
-              log=None) -> dict:
+def plan_case(start, config: EngagementConfig, grids=DEFAULT_GRIDS, budget: int = 10**7, log=None) -> dict:
     """Best :func:`planner.solve_deepening` sequence over ``grids``, then :func:`certify` with
     ``budget`` nodes.
 
@@ -624,20 +732,25 @@ def plan_case(start, config: EngagementConfig, grids=DEFAULT_GRIDS, budget: int 
         if best is None or p.steps < best.steps:
             best = p
     if best is None:
-        return {"found_steps": None, "lower_bound": planner.root_bound(start, config),
-                "actions": []}
+        return {"found_steps": None, "lower_bound": planner.root_bound(start, config), "actions": []}
     cert = certify(start, best.steps, config, budget=budget)
     steps, actions = best.steps, best.actions
     if cert.win is not None:
         if planner.replay(start, cert.win.actions, config) != (planner.BLUE_WIN, cert.win.steps):
             raise AssertionError("a certification win did not replay as a win")
         steps, actions = cert.win.steps, cert.win.actions
-    return {"found_steps": steps, "lower_bound": min(cert.lower_bound, steps),
-            "actions": actions, "cert_nodes": cert.nodes, "cert_seconds": cert.seconds}
+    return {
+        "found_steps": steps,
+        "lower_bound": min(cert.lower_bound, steps),
+        "actions": actions,
+        "cert_nodes": cert.nodes,
+        "cert_seconds": cert.seconds,
+    }
 
 
-def build_table(presets=("reference", "paper"), cases=None, grids=DEFAULT_GRIDS,
-                budget: int = 10**7, log=print):
+def build_table(
+    presets=("reference", "paper"), cases=None, grids=DEFAULT_GRIDS, budget: int = 10**7, log=print
+):
     """The rows of ``leaderboard/optimal_capture.csv`` for the canonical cases."""
     import pandas as pd
 
@@ -650,12 +763,20 @@ def build_table(presets=("reference", "paper"), cases=None, grids=DEFAULT_GRIDS,
             t0 = time.perf_counter()
             r = plan_case(starts[case - 1], cfg, grids, budget)
             found, lb = r["found_steps"], r["lower_bound"]
-            rows.append({"preset": preset, "case": case, "found_steps": found,
-                         "lower_bound": lb, "certified": found is not None and lb == found,
-                         "actions": " ".join(str(a) for a in r["actions"])})
+            rows.append(
+                {
+                    "preset": preset,
+                    "case": case,
+                    "found_steps": found,
+                    "lower_bound": lb,
+                    "certified": found is not None and lb == found,
+                    "actions": " ".join(str(a) for a in r["actions"]),
+                }
+            )
             if log:
-                log(f"{preset} case {case}: found {found} lower bound {lb} "
-                    f"({time.perf_counter() - t0:.1f} s)")
+                log(
+                    f"{preset} case {case}: found {found} lower bound {lb} ({time.perf_counter() - t0:.1f} s)"
+                )
     return pd.DataFrame(rows, columns=list(CSV_COLUMNS))
 
 
@@ -680,8 +801,16 @@ def merge_tables(old, new):
     return pd.DataFrame(rows, columns=list(CSV_COLUMNS))
 
 
-def certify_table(table, budget: int, workers: int = 2, cases=None, log=print,
-                  bound: str = "fire", split_root: bool = False, leaf=None):
+def certify_table(
+    table,
+    budget: int,
+    workers: int = 2,
+    cases=None,
+    log=print,
+    bound: str = "fire",
+    split_root: bool = False,
+    leaf=None,
+):
     """Run :func:`certify` on the uncertified rows of ``table`` (in ``workers`` processes,
     easiest first: smallest gap, then fewest steps); returns the updated table. With
     ``split_root``, the cases run one after another, each split at the root over ``workers``
@@ -695,8 +824,7 @@ def certify_table(table, budget: int, workers: int = 2, cases=None, log=print,
         if cases is not None and int(r.case) not in cases:
             continue
         if int(r.lower_bound) < int(r.found_steps):
-            todo.append((r.preset, int(r.case), int(r.found_steps), int(r.lower_bound), budget,
-                         bound, leaf))
+            todo.append((r.preset, int(r.case), int(r.found_steps), int(r.lower_bound), budget, bound, leaf))
     todo.sort(key=lambda x: (x[2] - x[3], x[2], x[0], x[1]))
     ctx = mp.get_context("spawn")
     if split_root:
@@ -715,9 +843,11 @@ def certify_table(table, budget: int, workers: int = 2, cases=None, log=print,
             t.loc[i, "certified"] = bool(t.loc[i, "lower_bound"] == t.loc[i, "found_steps"])
             if log:
                 shorter = f" (shorter win: {' '.join(map(str, win))})" if win else ""
-                log(f"{preset} case {case}: lower bound {t.loc[i, 'lower_bound']} / found "
+                log(
+                    f"{preset} case {case}: lower bound {t.loc[i, 'lower_bound']} / found "
                     f"{t.loc[i, 'found_steps']}{shorter} "
-                    f"({nodes} nodes, {secs:.1f} s CPU; bound {bound}; {passes})")
+                    f"({nodes} nodes, {secs:.1f} s CPU; bound {bound}; {passes})"
+                )
     finally:
         if not split_root:
             pool.close()
@@ -730,22 +860,32 @@ def _certify_task(task, split_workers: int = 0):
     starts = planner.canonical_starts()
     cfg = make_config(preset)
     if split_workers:
-        c = certify_split(starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven,
-                          workers=split_workers, table=table,
-                          log=lambda m: print(f"{preset} case {case}:{m}", flush=True))
+        c = certify_split(
+            starts[case - 1],
+            found,
+            cfg,
+            budget=budget,
+            bound=bound,
+            proven=proven,
+            workers=split_workers,
+            table=table,
+            log=lambda m: print(f"{preset} case {case}:{m}", flush=True),
+        )
     else:
-        c = certify(starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven,
-                    table=_load_table(table))
+        c = certify(
+            starts[case - 1], found, cfg, budget=budget, bound=bound, proven=proven, table=_load_table(table)
+        )
     win = None
     if c.win is not None:
-        if (planner.replay(starts[case - 1], c.win.actions, cfg)
-                != (planner.BLUE_WIN, c.win.steps)):
+        if planner.replay(starts[case - 1], c.win.actions, cfg) != (planner.BLUE_WIN, c.win.steps):
             raise AssertionError("a certification win did not replay as a win")
         win = c.win.actions
     verdict = {0: "no win", 1: "win", 2: "budget out"}
-    passes = ", ".join(("" if len(x) == 4 else f"first action {x[0]} ")
-                       + f"L={x[-4]}: {verdict[x[-3]]} {x[-2]} nodes {x[-1]:.1f} s CPU"
-                       for x in c.limits)
+    passes = ", ".join(
+        ("" if len(x) == 4 else f"first action {x[0]} ")
+        + f"L={x[-4]}: {verdict[x[-3]]} {x[-2]} nodes {x[-1]:.1f} s CPU"
+        for x in c.limits
+    )
     return preset, case, c.lower_bound, win, c.nodes, c.cpu_seconds, passes
 
 
@@ -780,44 +920,76 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(
         description="optimal capture times of the canonical cases: the BFS (planner.py) and "
-                    "the certification search; writes leaderboard/optimal_capture.csv")
+        "the certification search; writes leaderboard/optimal_capture.csv"
+    )
     ap.add_argument("--preset", action="append", choices=["reference", "paper"])
     ap.add_argument("--cases", type=str, default=None, help="e.g. 1-10,45")
     ap.add_argument("--budget", type=int, default=10**7, help="certification nodes per case")
-    ap.add_argument("--out", type=Path,
-                    default=HERE.parents[1] / "leaderboard" / "optimal_capture.csv")
+    ap.add_argument("--out", type=Path, default=HERE.parents[1] / "leaderboard" / "optimal_capture.csv")
     ap.add_argument("--merge", action="store_true", help="merge into an existing --out")
-    ap.add_argument("--certify-only", action="store_true",
-                    help="no BFS: certify the uncertified rows of --out (in place)")
+    ap.add_argument(
+        "--certify-only", action="store_true", help="no BFS: certify the uncertified rows of --out (in place)"
+    )
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--split-root", action="store_true",
-                    help="with --certify-only: one case at a time, its search split over "
-                         "--workers processes by blue's first action")
-    ap.add_argument("--bound", choices=list(planner.BOUNDS), default="fire",
-                    help="admissible bounds of the certification search (default fire)")
-    ap.add_argument("--leaf-table", type=str, default=None, metavar="NPZ",
-                    help="with --certify-only: also prune by this saved leaf table, or two "
-                         "(comma-separated paths) (its preset's rows only: give --preset)")
-    ap.add_argument("--build-leaf-table", type=str, default=None,
-                    metavar="K,CELL,CELL_DEG,NPZ[,RHO0]",
-                    help="build a leaf table for --preset (one) and save it, e.g. "
-                         "8,0.01,1.5,runs/leaf.npz (separation cells of 0.01 m) or "
-                         "8,0.01,1.5,runs/leaf.npz,0.05 (log cells: 1 %% of 0.05 m + rho)")
-    ap.add_argument("--base-leaf-table", type=str, default=None, metavar="NPZ",
-                    help="with --build-leaf-table: keep this saved table's levels (same "
-                         "geometry, fewer steps) and sweep only the rest")
-    ap.add_argument("--no-terminal-cells", action="store_true",
-                    help="with --build-leaf-table: terminal cells count as continuations too "
-                         "(leaf_table(terminal=False), as reference_leaf11.npz was built)")
+    ap.add_argument(
+        "--split-root",
+        action="store_true",
+        help="with --certify-only: one case at a time, its search split over "
+        "--workers processes by blue's first action",
+    )
+    ap.add_argument(
+        "--bound",
+        choices=list(planner.BOUNDS),
+        default="fire",
+        help="admissible bounds of the certification search (default fire)",
+    )
+    ap.add_argument(
+        "--leaf-table",
+        type=str,
+        default=None,
+        metavar="NPZ",
+        help="with --certify-only: also prune by this saved leaf table, or two "
+        "(comma-separated paths) (its preset's rows only: give --preset)",
+    )
+    ap.add_argument(
+        "--build-leaf-table",
+        type=str,
+        default=None,
+        metavar="K,CELL,CELL_DEG,NPZ[,RHO0]",
+        help="build a leaf table for --preset (one) and save it, e.g. "
+        "8,0.01,1.5,runs/leaf.npz (separation cells of 0.01 m) or "
+        "8,0.01,1.5,runs/leaf.npz,0.05 (log cells: 1 %% of 0.05 m + rho)",
+    )
+    ap.add_argument(
+        "--base-leaf-table",
+        type=str,
+        default=None,
+        metavar="NPZ",
+        help="with --build-leaf-table: keep this saved table's levels (same "
+        "geometry, fewer steps) and sweep only the rest",
+    )
+    ap.add_argument(
+        "--no-terminal-cells",
+        action="store_true",
+        help="with --build-leaf-table: terminal cells count as continuations too "
+        "(leaf_table(terminal=False), as reference_leaf11.npz was built)",
+    )
     args = ap.parse_args(argv)
     cases = parse_cases(args.cases) if args.cases else None
     if args.build_leaf_table:
         k, cell, deg, path, *rest = args.build_leaf_table.split(",")
         preset = (args.preset or ["reference"])[0]
         base = planner.LeafTable.load(args.base_leaf_table) if args.base_leaf_table else None
-        t = leaf_table(preset, int(k), float(cell), math.radians(float(deg)), log=print,
-                       rho0=float(rest[0]) if rest else 0.0, base=base,
-                       terminal=not args.no_terminal_cells)
+        t = leaf_table(
+            preset,
+            int(k),
+            float(cell),
+            math.radians(float(deg)),
+            log=print,
+            rho0=float(rest[0]) if rest else 0.0,
+            base=base,
+            terminal=not args.no_terminal_cells,
+        )
         t.save(path)
         print(f"{preset} leaf table {t.values.shape} K={t.K} saved to {path} ({t.seconds:.1f} s)")
         return 0
@@ -833,8 +1005,16 @@ def main(argv=None) -> int:
         def save(msg):
             print(msg, flush=True)
 
-        done = certify_table(keep, args.budget, args.workers, set(cases) if cases else None, save,
-                             args.bound, args.split_root, args.leaf_table)
+        done = certify_table(
+            keep,
+            args.budget,
+            args.workers,
+            set(cases) if cases else None,
+            save,
+            args.bound,
+            args.split_root,
+            args.leaf_table,
+        )
         table = merge_tables(table, done)
     else:
         table = build_table(tuple(args.preset or ("reference", "paper")), cases, budget=args.budget)
@@ -843,8 +1023,10 @@ def main(argv=None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.out, index=False)
     for preset, g in table.groupby("preset"):
-        print(f"{preset}: mean {g.found_steps.mean():.4f} max {g.found_steps.max()} "
-              f"certified {int(g.certified.sum())}/{len(g)}")
+        print(
+            f"{preset}: mean {g.found_steps.mean():.4f} max {g.found_steps.max()} "
+            f"certified {int(g.certified.sum())}/{len(g)}"
+        )
     return 0
 
 

@@ -107,15 +107,17 @@ def merge(existing: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
 def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
     order = {name: i for i, name in enumerate(board_tracks())}
     key = frame["track"].map(lambda t: order.get(t, len(order)))
-    return (frame.assign(_track_order=key)
-            .sort_values(["_track_order", "track", "submission", "case"], kind="mergesort")
-            .drop(columns="_track_order").reset_index(drop=True))
+    return (
+        frame.assign(_track_order=key)
+        .sort_values(["_track_order", "track", "submission", "case"], kind="mergesort")
+        .drop(columns="_track_order")
+        .reset_index(drop=True)
+    )
 
 
 def results_text(frame: pd.DataFrame) -> str:
     buf = io.StringIO()
-    frame.loc[:, list(ROW_COLUMNS)].to_csv(buf, index=False, float_format=FLOAT_FORMAT,
-                                           lineterminator="\n")
+    frame.loc[:, list(ROW_COLUMNS)].to_csv(buf, index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     return buf.getvalue()
 
 
@@ -142,8 +144,9 @@ def lock(board_dir: str | Path, timeout: float = 600) -> FileLock:
     return FileLock(str(Path(board_dir) / LOCK), timeout=timeout)
 
 
-def update(board_dir: str | Path, new_rows: pd.DataFrame | Iterable[pd.DataFrame],
-           figures: bool = True) -> pd.DataFrame:
+def update(
+    board_dir: str | Path, new_rows: pd.DataFrame | Iterable[pd.DataFrame], figures: bool = True
+) -> pd.DataFrame:
     """Merge rows into the board under its lock, write atomically, regenerate the README."""
     if not isinstance(new_rows, pd.DataFrame):
         parts = [f for f in new_rows if f is not None and len(f)]
@@ -166,14 +169,19 @@ def read_optimal(board_dir: str | Path) -> pd.DataFrame | None:
     path = Path(board_dir) / OPTIMAL
     if not path.is_file():
         return None
-    frame = pd.read_csv(path, dtype={"preset": str, "actions": str}, keep_default_na=False,
-                        na_values={"found_steps": [""], "lower_bound": [""]})
+    frame = pd.read_csv(
+        path,
+        dtype={"preset": str, "actions": str},
+        keep_default_na=False,
+        na_values={"found_steps": [""], "lower_bound": [""]},
+    )
     need = ("preset", "case", "found_steps")
     missing = [c for c in need if c not in frame.columns]
     if missing:
         raise ValueError(f"{path}: missing column {missing[0]!r}")
-    frame = frame.loc[:, [c for c in frame.columns if c in
-                          ("preset", "case", "found_steps", "lower_bound", "certified")]]
+    frame = frame.loc[
+        :, [c for c in frame.columns if c in ("preset", "case", "found_steps", "lower_bound", "certified")]
+    ]
     frame["case"] = frame["case"].astype(np.int64)
     frame["found_steps"] = pd.to_numeric(frame["found_steps"], errors="coerce")
     return frame
@@ -185,8 +193,16 @@ def board_table(results: pd.DataFrame, optimal: pd.DataFrame | None = None) -> p
         return pd.DataFrame()
     table = evaluate.summarize(results)
     first = results.groupby(["track", "submission"], sort=False).first()
-    for col in ("spec", "link", "submission_hash", "suite_hash", "config_hash", "red", "preset",
-                "package_version"):
+    for col in (
+        "spec",
+        "link",
+        "submission_hash",
+        "suite_hash",
+        "config_hash",
+        "red",
+        "preset",
+        "package_version",
+    ):
         table[col] = [first.loc[(t, s), col] for t, s in zip(table["track"], table["submission"])]
     if optimal is not None:
         table = _with_gaps(table, results, optimal)
@@ -194,15 +210,15 @@ def board_table(results: pd.DataFrame, optimal: pd.DataFrame | None = None) -> p
 
 
 def _with_gaps(table: pd.DataFrame, results: pd.DataFrame, optimal: pd.DataFrame) -> pd.DataFrame:
-    gap_tracks = [name for name in table["track"].unique()
-                  if name in TRACKS and TRACKS[name].is_canonical_suite and TRACKS[name].red == "greedy"]
+    gap_tracks = [
+        name
+        for name in table["track"].unique()
+        if name in TRACKS and TRACKS[name].is_canonical_suite and TRACKS[name].red == "greedy"
+    ]
     won = results[results["track"].isin(gap_tracks) & results["outcome"].eq("blue_win")]
-    won = won.merge(optimal[["preset", "case", "found_steps"]].dropna(), on=["preset", "case"],
-                    how="inner")
-    won = won.assign(gap=won["steps"] - won["found_steps"],
-                     optimal=won["steps"] <= won["found_steps"])
-    g = won.groupby(["track", "submission"]).agg(gap_mean=("gap", "mean"),
-                                                  optimal_wins=("optimal", "sum"))
+    won = won.merge(optimal[["preset", "case", "found_steps"]].dropna(), on=["preset", "case"], how="inner")
+    won = won.assign(gap=won["steps"] - won["found_steps"], optimal=won["steps"] <= won["found_steps"])
+    g = won.groupby(["track", "submission"]).agg(gap_mean=("gap", "mean"), optimal_wins=("optimal", "sum"))
     table = table.merge(g.reset_index(), on=["track", "submission"], how="left")
     applies = table["track"].isin(gap_tracks)
     table.loc[applies, "optimal_wins"] = table.loc[applies, "optimal_wins"].fillna(0)
@@ -219,9 +235,13 @@ def stale_rows(table: pd.DataFrame) -> pd.Series:
         track = TRACKS.get(name) or (track_for(name) if is_held_out(name) else None)
         if track is not None:
             current[name] = (suites.suite_hash(track.load_suite()), track.config().config_hash())
-    return pd.Series([t in current and (sh, ch) != current[t] for t, sh, ch in
-                      zip(table["track"], table["suite_hash"], table["config_hash"])],
-                     index=table.index)
+    return pd.Series(
+        [
+            t in current and (sh, ch) != current[t]
+            for t, sh, ch in zip(table["track"], table["suite_hash"], table["config_hash"])
+        ],
+        index=table.index,
+    )
 
 
 def changed_rows(table: pd.DataFrame, board_dir: Path) -> pd.Series:
@@ -235,8 +255,13 @@ def changed_rows(table: pd.DataFrame, board_dir: Path) -> pd.Series:
         directory = board_dir.parent / spec
         ok = spec and not spec.startswith("/") and (directory / MANIFEST).is_file()
         current[spec] = hash_directory(directory) if ok else None
-    return pd.Series([current[str(sp)] is not None and current[str(sp)] != h
-                      for sp, h in zip(table["spec"], table["submission_hash"])], index=table.index)
+    return pd.Series(
+        [
+            current[str(sp)] is not None and current[str(sp)] != h
+            for sp, h in zip(table["spec"], table["submission_hash"])
+        ],
+        index=table.index,
+    )
 
 
 # --------------------------------------------------------------------------- README
@@ -257,10 +282,21 @@ def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) ->
             parts.append(f"\n{track.description}.\n")
         else:
             parts.append("")
-        gap = has_gap and rows["gap_mean"].notna().any() or (
-            has_gap and track is not None and track.is_canonical_suite and track.red == "greedy")
-        head = ["rank", "submission", "wins", "losses", "draws", "win rate [95% CI]",
-                "mean steps to win", "max steps to win"]
+        gap = (
+            has_gap
+            and rows["gap_mean"].notna().any()
+            or (has_gap and track is not None and track.is_canonical_suite and track.red == "greedy")
+        )
+        head = [
+            "rank",
+            "submission",
+            "wins",
+            "losses",
+            "draws",
+            "win rate [95% CI]",
+            "mean steps to win",
+            "max steps to win",
+        ]
         if gap:
             head += ["mean gap to optimal", "optimal-time wins"]
         head += ["content hash"]
@@ -273,10 +309,16 @@ def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) ->
                 name_cell += " (stale: re-submit)"
             elif changed[idx]:
                 name_cell += " (changed since scored: re-submit)"
-            cells = [str(int(r["rank"])), name_cell, f"{int(r['wins'])}/{n}",
-                     str(int(r["losses"])), str(int(r["draws"])),
-                     f"{r['win_rate']:.1%} [{r['win_rate_low']:.1%}, {r['win_rate_high']:.1%}]",
-                     _num(r["mean_steps_to_win"], 1), _num(r["max_steps_to_win"], 0)]
+            cells = [
+                str(int(r["rank"])),
+                name_cell,
+                f"{int(r['wins'])}/{n}",
+                str(int(r["losses"])),
+                str(int(r["draws"])),
+                f"{r['win_rate']:.1%} [{r['win_rate_low']:.1%}, {r['win_rate_high']:.1%}]",
+                _num(r["mean_steps_to_win"], 1),
+                _num(r["max_steps_to_win"], 0),
+            ]
             if gap:
                 cells += [_num(r.get("gap_mean"), 2), _num(r.get("optimal_wins"), 0)]
             cells.append(f"`{r['submission_hash']}`")
@@ -307,8 +349,7 @@ def _num(value, digits: int) -> str:
     return f"{float(value):.{digits}f}"
 
 
-def generate(board_dir: str | Path, results: pd.DataFrame | None = None,
-             figures: bool = True) -> Path:
+def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures: bool = True) -> Path:
     """Write ``README.md`` (and the figures) from the results; returns the README's path."""
     board_dir = Path(board_dir)
     results = read_results(board_dir) if results is None else results
@@ -334,9 +375,12 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None,
         "",
     ]
     if optimal is not None:
-        lines += ["Optimality gap: steps to win minus the planner's `found_steps` from "
-                  f"`{OPTIMAL}`, averaged over the won cases it solved; optimal-time wins "
-                  "count the cases won in at most the planner's time.", ""]
+        lines += [
+            "Optimality gap: steps to win minus the planner's `found_steps` from "
+            f"`{OPTIMAL}`, averaged over the won cases it solved; optimal-time wins "
+            "count the cases won in at most the planner's time.",
+            "",
+        ]
     lines.append(markdown_tables(table, board_dir))
     held = held_out_markdown(results, table, board_dir, read_variant_capture(board_dir))
     if held:
@@ -360,14 +404,15 @@ def read_submission_notes(board_dir: str | Path) -> dict[str, dict]:
     return json.loads(path.read_text())
 
 
-def write_submission_notes(board_dir: str | Path, notes: dict[str, dict],
-                           remove: Iterable[str] = ()) -> None:
+def write_submission_notes(board_dir: str | Path, notes: dict[str, dict], remove: Iterable[str] = ()) -> None:
     """Merge ``notes`` (name -> submission metadata) into ``submissions.json``, dropping the
     names in ``remove``; the caller holds the board's lock."""
     merged = read_submission_notes(board_dir)
     for name, meta in notes.items():
-        merged[name] = {"description": str(meta.get("description") or ""),
-                        "authors": [str(a) for a in meta.get("authors") or []]}
+        merged[name] = {
+            "description": str(meta.get("description") or ""),
+            "authors": [str(a) for a in meta.get("authors") or []],
+        }
     for name in remove:
         merged.pop(name, None)
     path = Path(board_dir) / SUBMISSIONS
@@ -407,8 +452,9 @@ def submissions_section(table: pd.DataFrame, board_dir: Path) -> str:
     return "\n".join(out) + "\n"
 
 
-def terminal_tables(table: pd.DataFrame, results: pd.DataFrame | None = None,
-                    capture: pd.DataFrame | None = None) -> str:
+def terminal_tables(
+    table: pd.DataFrame, results: pd.DataFrame | None = None, capture: pd.DataFrame | None = None
+) -> str:
     """The board as plain text, one block per track (and the held-out table, given the
     rows and, for its planner columns, :func:`read_variant_capture`)."""
     if table.empty:
@@ -418,16 +464,21 @@ def terminal_tables(table: pd.DataFrame, results: pd.DataFrame | None = None,
         if is_held_out(name):
             continue
         rows = table[table["track"] == name]
-        view = pd.DataFrame({
-            "rank": rows["rank"].astype(int),
-            "submission": rows["submission"],
-            "wins": [f"{int(w)}/{int(n)}" for w, n in zip(rows["wins"], rows["n"])],
-            "losses": rows["losses"].astype(int), "draws": rows["draws"].astype(int),
-            "win rate [95% CI]": [f"{p:.1%} [{lo:.1%}, {hi:.1%}]" for p, lo, hi in
-                                  zip(rows["win_rate"], rows["win_rate_low"], rows["win_rate_high"])],
-            "mean steps": [_num(v, 1) for v in rows["mean_steps_to_win"]],
-            "max steps": [_num(v, 0) for v in rows["max_steps_to_win"]],
-        })
+        view = pd.DataFrame(
+            {
+                "rank": rows["rank"].astype(int),
+                "submission": rows["submission"],
+                "wins": [f"{int(w)}/{int(n)}" for w, n in zip(rows["wins"], rows["n"])],
+                "losses": rows["losses"].astype(int),
+                "draws": rows["draws"].astype(int),
+                "win rate [95% CI]": [
+                    f"{p:.1%} [{lo:.1%}, {hi:.1%}]"
+                    for p, lo, hi in zip(rows["win_rate"], rows["win_rate_low"], rows["win_rate_high"])
+                ],
+                "mean steps": [_num(v, 1) for v in rows["mean_steps_to_win"]],
+                "max steps": [_num(v, 0) for v in rows["max_steps_to_win"]],
+            }
+        )
         if "gap_mean" in rows.columns and rows["gap_mean"].notna().any():
             view["gap"] = [_num(v, 2) for v in rows["gap_mean"]]
             view["optimal"] = [_num(v, 0) for v in rows["optimal_wins"]]
@@ -437,8 +488,9 @@ def terminal_tables(table: pd.DataFrame, results: pd.DataFrame | None = None,
         out.append(f"== {HELD_OUT_TITLE} ==\n" + held_out_view(held, markdown=False).to_string(index=False))
         planner_rows = planner_summary(capture)
         if not planner_rows.empty:
-            out.append("== the planner on each variant's held-out sample ==\n"
-                       + planner_rows.to_string(index=False))
+            out.append(
+                "== the planner on each variant's held-out sample ==\n" + planner_rows.to_string(index=False)
+            )
     return "\n\n".join(out)
 
 
@@ -479,7 +531,7 @@ def held_out_table(results: pd.DataFrame, capture: pd.DataFrame | None = None) -
         return pd.DataFrame()
     names = _variant_names(held)
     won = held["outcome"].eq("blue_win")
-    rates = (held.assign(win=won).groupby(["submission", "variant"])["win"].mean().unstack())
+    rates = held.assign(win=won).groupby(["submission", "variant"])["win"].mean().unstack()
     trained = held.groupby("submission")["trained_variant"].first()
     out = []
     for sub in sorted(rates.index):
@@ -527,18 +579,23 @@ def held_out_view(table: pd.DataFrame, markdown: bool = True) -> pd.DataFrame:
     ids = {}
     for vid in table["trained_variant"].unique():
         ids[vid] = _name_of(vid)
-    view = {"rank": list(range(1, len(table) + 1)), "submission": list(table["submission"]),
-            "trained for": [ids[v] or "?" for v in table["trained_variant"]]}
+    view = {
+        "rank": list(range(1, len(table) + 1)),
+        "submission": list(table["submission"]),
+        "trained for": [ids[v] or "?" for v in table["trained_variant"]],
+    }
     for name, col in names.items():
-        view[name] = [_pct(r) + ("*" if ids[t] == name else "")
-                      for r, t in zip(table[col], table["trained_variant"])]
+        view[name] = [
+            _pct(r) + ("*" if ids[t] == name else "") for r, t in zip(table[col], table["trained_variant"])
+        ]
     view["held-out mean"] = [_pct(v) for v in table["held_out_mean"]]
     view["trained"] = [_pct(v) for v in table["trained_win_rate"]]
     view["gap"] = [_signed(v) for v in table["gap"]]
     if "planner_gap" in table.columns:
         label = "steps over planner (upper bound)" if markdown else "over planner"
-        view[label] = [f"{_num(g, 2)} ({n})" if n else "-"
-                       for g, n in zip(table["planner_gap"], table["planner_cases"])]
+        view[label] = [
+            f"{_num(g, 2)} ({n})" if n else "-" for g, n in zip(table["planner_gap"], table["planner_cases"])
+        ]
     return pd.DataFrame(view)
 
 
@@ -572,23 +629,40 @@ def planner_summary(capture: pd.DataFrame | None) -> pd.DataFrame:
         name = g["name"].iloc[0] or _name_of(vid)
         kinds = g["kind"].value_counts()
         if kinds.get("n/a", 0) == len(g):
-            out.append({"variant": name, "sample": len(g), "planner wins": "n/a",
-                        "mean found steps": "n/a", "max": "n/a",
-                        "kind": "n/a: " + g["note"].iloc[0]})
+            out.append(
+                {
+                    "variant": name,
+                    "sample": len(g),
+                    "planner wins": "n/a",
+                    "mean found steps": "n/a",
+                    "max": "n/a",
+                    "kind": "n/a: " + g["note"].iloc[0],
+                }
+            )
             continue
         found = g["found_steps"].dropna()
         certified = int(kinds.get("certified", 0))
-        kind = ("certified" if certified == len(found) else
-                "upper bound" + (f" ({certified} of {len(found)} certified)" if certified else ""))
-        out.append({"variant": name, "sample": len(g),
-                    "planner wins": f"{len(found)}/{len(g)} ({100 * len(found) / len(g):.1f}%)",
-                    "mean found steps": _num(found.mean(), 2), "max": _num(found.max(), 0),
-                    "kind": kind})
+        kind = (
+            "certified"
+            if certified == len(found)
+            else "upper bound" + (f" ({certified} of {len(found)} certified)" if certified else "")
+        )
+        out.append(
+            {
+                "variant": name,
+                "sample": len(g),
+                "planner wins": f"{len(found)}/{len(g)} ({100 * len(found) / len(g):.1f}%)",
+                "mean found steps": _num(found.mean(), 2),
+                "max": _num(found.max(), 0),
+                "kind": kind,
+            }
+        )
     return pd.DataFrame(out)
 
 
-def held_out_markdown(results: pd.DataFrame, table: pd.DataFrame, board_dir: Path,
-                      capture: pd.DataFrame | None = None) -> str:
+def held_out_markdown(
+    results: pd.DataFrame, table: pd.DataFrame, board_dir: Path, capture: pd.DataFrame | None = None
+) -> str:
     """The held-out section of the README ("" without held-out rows)."""
     held = held_out_table(results, capture)
     if held.empty:
@@ -598,35 +672,47 @@ def held_out_markdown(results: pd.DataFrame, table: pd.DataFrame, board_dir: Pat
     stale = table[table["track"].map(is_held_out)]
     stale_subs = set(stale.loc[stale_rows(stale), "submission"]) if len(stale) else set()
     view = held_out_view(held)
-    view["submission"] = [s + (" (stale: re-submit)" if s in stale_subs else "")
-                          for s in view["submission"]]
-    parts = [f"### {HELD_OUT_TITLE} (`held-out@VARIANT`)", "",
-             f"Each submission on every registered variant: `suites.fair({HELD_OUT_SIZE}, "
-             f"seed={HELD_OUT_SEED})` drawn and played under the variant's rules, "
-             f"greedy-shooter red, observation noise seeded with {HELD_OUT_SEED}. Win rates "
-             "in %; `*` marks the variant the submission was trained for (its manifest's "
-             "`variant`), whose win rate is `trained`; `held-out mean` is the mean over the "
-             "other variants and `gap` is trained minus held-out mean (percentage points)."]
+    view["submission"] = [s + (" (stale: re-submit)" if s in stale_subs else "") for s in view["submission"]]
+    parts = [
+        f"### {HELD_OUT_TITLE} (`held-out@VARIANT`)",
+        "",
+        f"Each submission on every registered variant: `suites.fair({HELD_OUT_SIZE}, "
+        f"seed={HELD_OUT_SEED})` drawn and played under the variant's rules, "
+        f"greedy-shooter red, observation noise seeded with {HELD_OUT_SEED}. Win rates "
+        "in %; `*` marks the variant the submission was trained for (its manifest's "
+        "`variant`), whose win rate is `trained`; `held-out mean` is the mean over the "
+        "other variants and `gap` is trained minus held-out mean (percentage points).",
+    ]
     if "planner_gap" in held.columns:
-        parts[-1] += (" `steps over planner`: mean steps to win minus the planner's steps "
-                      f"(`{VARIANT_CAPTURE}`, upper bounds unless certified) over the won "
-                      "cases of the planner's sample on the held-out variants where its model "
-                      "applies (how many in brackets).")
+        parts[-1] += (
+            " `steps over planner`: mean steps to win minus the planner's steps "
+            f"(`{VARIANT_CAPTURE}`, upper bounds unless certified) over the won "
+            "cases of the planner's sample on the held-out variants where its model "
+            "applies (how many in brackets)."
+        )
     parts.append("")
     parts.append(_markdown(view))
     summary = planner_summary(capture)
     if not summary.empty:
-        parts += ["", f"The planner on each variant's sample (`{VARIANT_CAPTURE}`; "
-                      "`python baselines/planner/variant_capture.py`): its wins there are the "
-                      "best known win rate.", "", _markdown(summary)]
+        parts += [
+            "",
+            f"The planner on each variant's sample (`{VARIANT_CAPTURE}`; "
+            "`python baselines/planner/variant_capture.py`): its wins there are the "
+            "best known win rate.",
+            "",
+            _markdown(summary),
+        ]
     return "\n".join(parts) + "\n"
 
 
 def _markdown(frame: pd.DataFrame) -> str:
     cols = list(frame.columns)
-    lines = ["| " + " | ".join(cols) + " |",
-             "|" + "|".join("---" if c in ("submission", "trained for", "variant", "kind")
-                            else "---:" for c in cols) + "|"]
+    lines = [
+        "| " + " | ".join(cols) + " |",
+        "|"
+        + "|".join("---" if c in ("submission", "trained for", "variant", "kind") else "---:" for c in cols)
+        + "|",
+    ]
     for _, r in frame.iterrows():
         lines.append("| " + " | ".join(str(r[c]) for c in cols) + " |")
     return "\n".join(lines)

@@ -24,13 +24,33 @@ from gs_marl.kernel import Outcome
 from gs_marl.rollout import Rollout, play
 from gs_marl.scoring.tracks import Track, variant_id
 
-OUTCOME_NAMES = {int(Outcome.BLUE_WIN): "blue_win", int(Outcome.RED_WIN): "red_win",
-                 int(Outcome.DRAW): "draw", int(Outcome.TIE): "tie"}
+OUTCOME_NAMES = {
+    int(Outcome.BLUE_WIN): "blue_win",
+    int(Outcome.RED_WIN): "red_win",
+    int(Outcome.DRAW): "draw",
+    int(Outcome.TIE): "tie",
+}
 FINAL_COLUMNS = tuple(f"final_{f}" for f in kernel.STATE_FIELDS)
 ROW_COLUMNS = (
-    "submission", "track", "case", "outcome", "steps", *FINAL_COLUMNS, "blue_actions",
-    "trajectory_hash", "side", "red", "preset", "variant", "trained_variant", "spec", "link",
-    "package_version", "suite_hash", "config_hash", "submission_hash",
+    "submission",
+    "track",
+    "case",
+    "outcome",
+    "steps",
+    *FINAL_COLUMNS,
+    "blue_actions",
+    "trajectory_hash",
+    "side",
+    "red",
+    "preset",
+    "variant",
+    "trained_variant",
+    "spec",
+    "link",
+    "package_version",
+    "suite_hash",
+    "config_hash",
+    "submission_hash",
 )
 #: Two-sided 95% normal quantile for the Wilson interval.
 Z95 = 1.959963984540054
@@ -40,8 +60,14 @@ def play_track(policy: Any, track: Track, suite: pd.DataFrame | None = None) -> 
     """Play every case of the track's suite in one batch (recorded); observation noise, if
     the configuration has any, is seeded with the track's ``noise_seed``."""
     suite = track.load_suite() if suite is None else suite
-    rollout = play(suites.to_states(suite), policy, track.config(), red=track.red_policy(),
-                   record=True, rng=track.noise_seed)
+    rollout = play(
+        suites.to_states(suite),
+        policy,
+        track.config(),
+        red=track.red_policy(),
+        record=True,
+        rng=track.noise_seed,
+    )
     return suite, rollout
 
 
@@ -58,22 +84,30 @@ def trajectory_hashes(rollout: Rollout) -> list[str]:
     return out
 
 
-def rows(suite: pd.DataFrame, rollout: Rollout, track: Track, submission: dict[str, Any],
-         hashes: list[str] | None = None) -> pd.DataFrame:
+def rows(
+    suite: pd.DataFrame,
+    rollout: Rollout,
+    track: Track,
+    submission: dict[str, Any],
+    hashes: list[str] | None = None,
+) -> pd.DataFrame:
     """Tidy per-case rows. ``submission`` is :meth:`Submission.metadata`."""
     hashes = trajectory_hashes(rollout) if hashes is None else hashes
     n = len(suite)
-    frame = pd.DataFrame({
-        "submission": submission["name"],
-        "track": track.name,
-        "case": suite["case"].to_numpy(np.int64),
-        "outcome": [OUTCOME_NAMES[int(o)] for o in rollout.outcome],
-        "steps": rollout.steps.astype(np.int64),
-    })
+    frame = pd.DataFrame(
+        {
+            "submission": submission["name"],
+            "track": track.name,
+            "case": suite["case"].to_numpy(np.int64),
+            "outcome": [OUTCOME_NAMES[int(o)] for o in rollout.outcome],
+            "steps": rollout.steps.astype(np.int64),
+        }
+    )
     for j, col in enumerate(FINAL_COLUMNS):
         frame[col] = rollout.final_state[:, j]
-    frame["blue_actions"] = [encode_actions(rollout.blue_actions[: int(rollout.steps[i]), i])
-                             for i in range(n)]
+    frame["blue_actions"] = [
+        encode_actions(rollout.blue_actions[: int(rollout.steps[i]), i]) for i in range(n)
+    ]
     frame["trajectory_hash"] = hashes
     frame["side"] = submission.get("side", "blue")
     frame["red"] = track.red
@@ -129,13 +163,20 @@ def wilson_interval(wins, n, z: float = Z95) -> tuple[np.ndarray, np.ndarray]:
 def summarize(results: pd.DataFrame) -> pd.DataFrame:
     """One row per (submission, track): wins/losses/draws of n, steps to win, win rate + CI."""
     r = results.assign(
-        win=results["outcome"].eq("blue_win"), loss=results["outcome"].eq("red_win"),
+        win=results["outcome"].eq("blue_win"),
+        loss=results["outcome"].eq("red_win"),
         draw=results["outcome"].eq("draw"),
-        win_steps=results["steps"].where(results["outcome"].eq("blue_win")))
+        win_steps=results["steps"].where(results["outcome"].eq("blue_win")),
+    )
     g = r.groupby(["track", "submission"], sort=False)
-    out = g.agg(n=("case", "size"), wins=("win", "sum"), losses=("loss", "sum"),
-                draws=("draw", "sum"), mean_steps_to_win=("win_steps", "mean"),
-                max_steps_to_win=("win_steps", "max")).reset_index()
+    out = g.agg(
+        n=("case", "size"),
+        wins=("win", "sum"),
+        losses=("loss", "sum"),
+        draws=("draw", "sum"),
+        mean_steps_to_win=("win_steps", "mean"),
+        max_steps_to_win=("win_steps", "max"),
+    ).reset_index()
     for col in ("n", "wins", "losses", "draws"):
         out[col] = out[col].astype(np.int64)
     out["win_rate"] = out["wins"] / out["n"]
@@ -148,8 +189,9 @@ def summarize(results: pd.DataFrame) -> pd.DataFrame:
 def rank(summary: pd.DataFrame) -> pd.DataFrame:
     """Within each track: most wins first, then fewest mean steps to win, then name."""
     key = summary.assign(_steps=summary["mean_steps_to_win"].fillna(math.inf))
-    key = key.sort_values(["track", "wins", "_steps", "submission"],
-                          ascending=[True, False, True, True], kind="mergesort")
+    key = key.sort_values(
+        ["track", "wins", "_steps", "submission"], ascending=[True, False, True, True], kind="mergesort"
+    )
     key["rank"] = key.groupby("track").cumcount() + 1
     return key.drop(columns="_steps").reset_index(drop=True)
 
@@ -166,8 +208,9 @@ def replay_row(row: pd.Series | dict, track: Track, suite: pd.DataFrame | None =
     if start.shape[0] != 1:
         raise ValueError(f"track {track.name!r} has no case {row['case']}")
     actions = decode_actions(row["blue_actions"])
-    return play(start, _Replay(actions), track.config(), red=track.red_policy(), record=True,
-                rng=track.noise_seed)
+    return play(
+        start, _Replay(actions), track.config(), red=track.red_policy(), record=True, rng=track.noise_seed
+    )
 
 
 class _Replay:

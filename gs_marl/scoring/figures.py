@@ -59,8 +59,14 @@ def outcome_heatmap(results: pd.DataFrame, track: str, order: list[str], path: P
         for case, outcome in zip(sub["case"], sub["outcome"]):
             grid[i, index[case]] = OUTCOME_CODES[outcome]
     fig, ax = plt.subplots(figsize=(max(6.0, 0.12 * len(cases) + 2.5), 0.38 * len(order) + 1.3))
-    ax.imshow(np.ma.masked_invalid(grid), cmap=ListedColormap([BLUE, RED, DRAW]), vmin=0, vmax=2,
-              aspect="auto", interpolation="nearest")
+    ax.imshow(
+        np.ma.masked_invalid(grid),
+        cmap=ListedColormap([BLUE, RED, DRAW]),
+        vmin=0,
+        vmax=2,
+        aspect="auto",
+        interpolation="nearest",
+    )
     ax.set_yticks(range(len(order)), order)
     ticks = [j for j, c in enumerate(cases) if c == cases[0] or c % 10 == 0 or c == cases[-1]]
     ax.set_xticks(ticks, [str(cases[j]) for j in ticks])
@@ -70,9 +76,18 @@ def outcome_heatmap(results: pd.DataFrame, track: str, order: list[str], path: P
     ax.tick_params(which="minor", length=0)
     ax.set_xlabel("case")
     ax.set_title(f"Outcome per case, track {track}", loc="left")
-    ax.legend(handles=[Patch(color=BLUE, label="blue wins"), Patch(color=RED, label="red wins"),
-                       Patch(color=DRAW, label="draw")], loc="lower right",
-              bbox_to_anchor=(1.0, 1.0), ncol=3, frameon=False, fontsize=8)
+    ax.legend(
+        handles=[
+            Patch(color=BLUE, label="blue wins"),
+            Patch(color=RED, label="red wins"),
+            Patch(color=DRAW, label="draw"),
+        ],
+        loc="lower right",
+        bbox_to_anchor=(1.0, 1.0),
+        ncol=3,
+        frameon=False,
+        fontsize=8,
+    )
     fig.tight_layout()
     return _save(fig, path, key)
 
@@ -80,35 +95,67 @@ def outcome_heatmap(results: pd.DataFrame, track: str, order: list[str], path: P
 RED_LABELS = {"greedy": "red (greedy shooter)", "lead-pursuit": "red (lead pursuit)"}
 
 
-def draw_engagement(ax, states: np.ndarray, outcome: int, steps: int, config: EngagementConfig,
-                    title: str = "", red: str = "greedy") -> None:
+def draw_engagement(
+    ax,
+    states: np.ndarray,
+    outcome: int,
+    steps: int,
+    config: EngagementConfig,
+    title: str = "",
+    red: str = "greedy",
+) -> None:
     """One game on ``ax``: ``states`` is (T + 1, 6), start first."""
     states = np.asarray(states)[: steps + 1]
     xb, yb, hb, xr, yr, hr = (states[:, k] for k in range(6))
     scale = 0.045
-    for x, y, h, colour, label in ((xb, yb, hb, BLUE, "blue (learner)"),
-                                   (xr, yr, hr, RED, RED_LABELS.get(red, f"red ({red})"))):
+    for x, y, h, colour, label in (
+        (xb, yb, hb, BLUE, "blue (learner)"),
+        (xr, yr, hr, RED, RED_LABELS.get(red, f"red ({red})")),
+    ):
         ax.plot(x, y, "-", color=colour, linewidth=0.6, alpha=0.5)
         ax.plot(x, y, "o", color=colour, markersize=2.6, label=label)
-        ax.quiver(x, y, np.cos(h), np.sin(h), color=colour, angles="xy", scale_units="xy",
-                  scale=1 / scale, width=0.004, headwidth=3, headlength=3, alpha=0.8)
+        ax.quiver(
+            x,
+            y,
+            np.cos(h),
+            np.sin(h),
+            color=colour,
+            angles="xy",
+            scale_units="xy",
+            scale=1 / scale,
+            width=0.004,
+            headwidth=3,
+            headlength=3,
+            alpha=0.8,
+        )
         ax.plot(x[0], y[0], "o", markersize=8, markerfacecolor="none", markeredgecolor=colour)
     winner = {int(Outcome.BLUE_WIN): (xb, yb, hb, BLUE), int(Outcome.RED_WIN): (xr, yr, hr, RED)}
     if int(outcome) in winner:
         x, y, h, colour = winner[int(outcome)]
         half = math.degrees(config.targeting_half_angle)
-        ax.add_patch(Wedge((x[-1], y[-1]), config.targeting_range, math.degrees(h[-1]) - half,
-                           math.degrees(h[-1]) + half, color=colour, alpha=0.18, linewidth=0))
+        ax.add_patch(
+            Wedge(
+                (x[-1], y[-1]),
+                config.targeting_range,
+                math.degrees(h[-1]) - half,
+                math.degrees(h[-1]) + half,
+                color=colour,
+                alpha=0.18,
+                linewidth=0,
+            )
+        )
     name = {1: "blue wins", 2: "red wins", 3: "draw"}.get(int(outcome), "in play")
-    ax.set_title(f"{title}{' — ' if title else ''}{name} in {steps}" if title
-                 else f"{name} in {steps}", fontsize=9)
+    ax.set_title(
+        f"{title}{' — ' if title else ''}{name} in {steps}" if title else f"{name} in {steps}", fontsize=9
+    )
     ax.set_aspect("equal", adjustable="datalim")
     ax.tick_params(labelsize=7)
     ax.grid(True, linewidth=0.3, alpha=0.5)
 
 
-def trajectory_grid(results: pd.DataFrame, submission: str, track_name: str, path: Path,
-                    cases=PAPER_CASES) -> Path | None:
+def trajectory_grid(
+    results: pd.DataFrame, submission: str, track_name: str, path: Path, cases=PAPER_CASES
+) -> Path | None:
     """The chosen cases of one submission on one track, re-played from the recorded actions."""
     track = TRACKS[track_name]
     rows = results[(results["submission"] == submission) & (results["track"] == track_name)]
@@ -125,9 +172,16 @@ def trajectory_grid(results: pd.DataFrame, submission: str, track_name: str, pat
     fig, axes = plt.subplots(nrows, cols, figsize=(3.1 * cols, 3.0 * nrows), squeeze=False)
     for ax, (_, row) in zip(axes.flat, rows.iterrows()):
         rollout = evaluate.replay_row(row, track, suite)
-        draw_engagement(ax, rollout.states[:, 0], int(rollout.outcome[0]), int(rollout.steps[0]),
-                        config, title=f"case {int(row['case'])}", red=track.red)
-    for ax in list(axes.flat)[len(rows):]:
+        draw_engagement(
+            ax,
+            rollout.states[:, 0],
+            int(rollout.outcome[0]),
+            int(rollout.steps[0]),
+            config,
+            title=f"case {int(row['case'])}",
+            red=track.red,
+        )
+    for ax in list(axes.flat)[len(rows) :]:
         ax.axis("off")
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=2, frameon=False, fontsize=8)
@@ -136,8 +190,15 @@ def trajectory_grid(results: pd.DataFrame, submission: str, track_name: str, pat
     return _save(fig, path, key)
 
 
-def single_engagement(states: np.ndarray, outcome: int, steps: int, config: EngagementConfig,
-                      title: str, path: Path, red: str = "greedy") -> Path:
+def single_engagement(
+    states: np.ndarray,
+    outcome: int,
+    steps: int,
+    config: EngagementConfig,
+    title: str,
+    path: Path,
+    red: str = "greedy",
+) -> Path:
     fig, ax = plt.subplots(figsize=(5.5, 5.2))
     draw_engagement(ax, states, outcome, steps, config, title=title, red=red)
     ax.legend(loc="best", fontsize=8)
@@ -158,18 +219,28 @@ def board_figures(results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame):
             continue
         order = list(table.loc[table["track"] == track, "submission"])
         name = f"heatmap_{slug(track)}.png"
-        jobs.append((name, f"Outcome per case on {track} (rows in board order)",
-                     lambda t=track, o=order, n=name: outcome_heatmap(results, t, o, figure_dir / n)))
+        jobs.append(
+            (
+                name,
+                f"Outcome per case on {track} (rows in board order)",
+                lambda t=track, o=order, n=name: outcome_heatmap(results, t, o, figure_dir / n),
+            )
+        )
     if "canonical" in set(results["track"]):
         order = list(table.loc[table["track"] == "canonical", "submission"])
         for submission in order[:TRAJECTORY_SUBMISSIONS]:
             name = f"trajectories_{slug(submission)}_canonical.png"
-            jobs.append((name, f"{submission}: canonical cases {', '.join(map(str, PAPER_CASES))}",
-                         lambda s=submission, n=name: trajectory_grid(results, s, "canonical",
-                                                                      figure_dir / n)))
+            jobs.append(
+                (
+                    name,
+                    f"{submission}: canonical cases {', '.join(map(str, PAPER_CASES))}",
+                    lambda s=submission, n=name: trajectory_grid(results, s, "canonical", figure_dir / n),
+                )
+            )
     out = []
-    for name, caption, draw in tqdm(jobs, desc="figures", unit="fig", leave=False,
-                                    file=sys.stderr, disable=None):
+    for name, caption, draw in tqdm(
+        jobs, desc="figures", unit="fig", leave=False, file=sys.stderr, disable=None
+    ):
         if draw() is not None:
             out.append((name, caption))
     # Figures this board no longer shows (a submission fell out of the top) are removed.

@@ -86,8 +86,9 @@ class Track:
             from gs_marl.policies.pursuit import LeadPursuitRed
 
             return LeadPursuitRed(config=self.config())
-        raise ValueError(f"track {self.name!r}: unknown red opponent {self.red!r} "
-                         f"(known: {', '.join(OPPONENTS)})")
+        raise ValueError(
+            f"track {self.name!r}: unknown red opponent {self.red!r} (known: {', '.join(OPPONENTS)})"
+        )
 
     @property
     def is_canonical_suite(self) -> bool:
@@ -95,16 +96,36 @@ class Track:
         return self.suite == "canonical"
 
 
-TRACKS: dict[str, Track] = {t.name: t for t in (
-    Track("canonical", "reference", "canonical", description=(
-        "reference preset, the 80 canonical cases, greedy-shooter red (the headline)")),
-    Track("paper", "paper", "canonical", description=(
-        "paper preset (Table 1), the 80 canonical cases, greedy-shooter red")),
-    Track("fair-1000", "reference", f"fair:{FAIR_SIZE}:{FAIR_SEED}", description=(
-        f"reference preset, suites.fair({FAIR_SIZE}, seed={FAIR_SEED}), greedy-shooter red")),
-    Track("lead-pursuit", "reference", "canonical", red="lead-pursuit", description=(
-        "reference preset, the 80 canonical cases, lead-pursuit red (LeadPursuitRed)")),
-)}
+TRACKS: dict[str, Track] = {
+    t.name: t
+    for t in (
+        Track(
+            "canonical",
+            "reference",
+            "canonical",
+            description=("reference preset, the 80 canonical cases, greedy-shooter red (the headline)"),
+        ),
+        Track(
+            "paper",
+            "paper",
+            "canonical",
+            description=("paper preset (Table 1), the 80 canonical cases, greedy-shooter red"),
+        ),
+        Track(
+            "fair-1000",
+            "reference",
+            f"fair:{FAIR_SIZE}:{FAIR_SEED}",
+            description=(f"reference preset, suites.fair({FAIR_SIZE}, seed={FAIR_SEED}), greedy-shooter red"),
+        ),
+        Track(
+            "lead-pursuit",
+            "reference",
+            "canonical",
+            red="lead-pursuit",
+            description=("reference preset, the 80 canonical cases, lead-pursuit red (LeadPursuitRed)"),
+        ),
+    )
+}
 HEADLINE = "canonical"
 
 
@@ -116,8 +137,7 @@ def get_track(name: str) -> Track:
     family, sep, variant = name.partition("@")
     if family == HELD_OUT and sep:
         return held_out_track(variant)
-    raise ValueError(f"unknown track {name!r} (tracks: {', '.join(TRACKS)}, "
-                     f"{HELD_OUT}@VARIANT)")
+    raise ValueError(f"unknown track {name!r} (tracks: {', '.join(TRACKS)}, {HELD_OUT}@VARIANT)")
 
 
 def held_out_track(variant) -> Track:
@@ -126,11 +146,18 @@ def held_out_track(variant) -> Track:
     from gs_marl.variants import Variant, get_variant
 
     v = variant if isinstance(variant, Variant) else get_variant(variant)
-    return Track(f"{HELD_OUT}@{v.name}", v.preset, f"fair:{HELD_OUT_SIZE}:{HELD_OUT_SEED}",
-                 overrides=tuple(v.overrides.items()), config_name=v.name,
-                 noise_seed=HELD_OUT_SEED, description=(
-                     f"variant {v.name} ({v.id}), suites.fair({HELD_OUT_SIZE}, "
-                     f"seed={HELD_OUT_SEED}) under its rules, greedy-shooter red"))
+    return Track(
+        f"{HELD_OUT}@{v.name}",
+        v.preset,
+        f"fair:{HELD_OUT_SIZE}:{HELD_OUT_SEED}",
+        overrides=tuple(v.overrides.items()),
+        config_name=v.name,
+        noise_seed=HELD_OUT_SEED,
+        description=(
+            f"variant {v.name} ({v.id}), suites.fair({HELD_OUT_SIZE}, "
+            f"seed={HELD_OUT_SEED}) under its rules, greedy-shooter red"
+        ),
+    )
 
 
 def held_out_tracks() -> dict[str, Track]:
@@ -183,12 +210,22 @@ def csv_track(path: str | Path, preset: str = "reference", red: str = "greedy") 
     if not path.is_file():
         raise FileNotFoundError(f"suite file not found: {path}")
     make_config(preset)  # validates the preset name early
-    return Track(f"csv:{path.stem}", preset, f"csv:{path.resolve()}", red=red,
-                 description=f"{preset} preset, suite {path}, {red} red")
+    return Track(
+        f"csv:{path.stem}",
+        preset,
+        f"csv:{path.resolve()}",
+        red=red,
+        description=f"{preset} preset, suite {path}, {red} red",
+    )
 
 
-def with_config(track: Track, variant: str | None = None, preset: str | None = None,
-                overrides: dict[str, Any] | None = None, red: str | None = None) -> Track:
+def with_config(
+    track: Track,
+    variant: str | None = None,
+    preset: str | None = None,
+    overrides: dict[str, Any] | None = None,
+    red: str | None = None,
+) -> Track:
     """``track`` played under a variant or a preset, with field overrides and another red.
 
     The result is named ``TRACK@CONFIG`` (``canonical@fast-red``,
@@ -216,14 +253,20 @@ def with_config(track: Track, variant: str | None = None, preset: str | None = N
     config_name = label + ("+" + ",".join(extra) if extra else "")
     if extra:
         label += "+" + ",".join(f"{k}={x!r}" for k, x in extra.items())
-    changes = {"preset": base_preset, "overrides": tuple({**base, **extra}.items()),
-               "config_name": config_name if (variant or extra or track.config_name) else ""}
+    changes = {
+        "preset": base_preset,
+        "overrides": tuple({**base, **extra}.items()),
+        "config_name": config_name if (variant or extra or track.config_name) else "",
+    }
     new_red = red or track.red
     name = f"{track.name}@{label}" if (variant or preset or extra) else track.name
     if new_red != track.red:
         name += f"/red={new_red}"
     derived = dataclasses.replace(track, name=name, red=new_red, **changes)
     config = derived.config()  # validates the overrides
-    return dataclasses.replace(derived, description=(
-        f"the suite of track {track.name} under {label} (config {config.config_hash()}), "
-        f"{new_red} red"))
+    return dataclasses.replace(
+        derived,
+        description=(
+            f"the suite of track {track.name} under {label} (config {config.config_hash()}), {new_red} red"
+        ),
+    )
