@@ -91,6 +91,8 @@ def with_variant_columns(frame: pd.DataFrame) -> pd.DataFrame:
         frame = frame.assign(variant=[ids.get(h, CUSTOM) for h in frame["config_hash"]])
     if "trained_variant" not in frame.columns:
         frame = frame.assign(trained_variant="")
+    if "protection" not in frame.columns:  # rows scored before the sandbox stamped it
+        frame = frame.assign(protection="")
     return frame
 
 

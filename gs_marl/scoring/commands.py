@@ -550,6 +550,7 @@ def run_submit(args) -> int:
             continue
         rows = result.rows.copy()
         rows["spec"] = _relative_spec(spec, board_dir)
+        rows["protection"] = result.verdict.protection
         meta = dict(result.submission or {})
         if meta.get("kind") != "directory":
             meta.update(identity)

@@ -51,6 +51,7 @@ ROW_COLUMNS = (
     "suite_hash",
     "config_hash",
     "submission_hash",
+    "protection",
 )
 #: Two-sided 95% normal quantile for the Wilson interval.
 Z95 = 1.959963984540054
@@ -120,6 +121,9 @@ def rows(
     frame["suite_hash"] = suites.suite_hash(suite)
     frame["config_hash"] = track.config().config_hash()
     frame["submission_hash"] = submission.get("content_hash", "")
+    # what contained the run that produced the row: the sandbox fills it in (``isolated
+    # (Landlock ABI N)`` or ``detected only``); empty for a play in the caller's process
+    frame["protection"] = submission.get("protection", "")
     return frame.loc[:, list(ROW_COLUMNS)]
 
 
@@ -161,11 +165,12 @@ def wilson_interval(wins, n, z: float = Z95) -> tuple[np.ndarray, np.ndarray]:
 
 
 def summarize(results: pd.DataFrame) -> pd.DataFrame:
-    """One row per (submission, track): wins/losses/draws of n, steps to win, win rate + CI."""
+    """One row per (submission, track): wins/losses/draws/ties of n, steps to win, win rate + CI."""
     r = results.assign(
         win=results["outcome"].eq("blue_win"),
         loss=results["outcome"].eq("red_win"),
         draw=results["outcome"].eq("draw"),
+        tie=results["outcome"].eq("tie"),
         win_steps=results["steps"].where(results["outcome"].eq("blue_win")),
     )
     g = r.groupby(["track", "submission"], sort=False)
@@ -174,10 +179,11 @@ def summarize(results: pd.DataFrame) -> pd.DataFrame:
         wins=("win", "sum"),
         losses=("loss", "sum"),
         draws=("draw", "sum"),
+        ties=("tie", "sum"),
         mean_steps_to_win=("win_steps", "mean"),
         max_steps_to_win=("win_steps", "max"),
     ).reset_index()
-    for col in ("n", "wins", "losses", "draws"):
+    for col in ("n", "wins", "losses", "draws", "ties"):
         out[col] = out[col].astype(np.int64)
     out["win_rate"] = out["wins"] / out["n"]
     low, high = wilson_interval(out["wins"], out["n"])
