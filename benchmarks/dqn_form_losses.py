@@ -18,18 +18,17 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines" / "dqn"))
-import dqn  # noqa: E402
+from gs_marl import import_file, kernel, rollout, suites
+from gs_marl.config import make_config
 
-from gs_marl import kernel, rollout, suites  # noqa: E402
-from gs_marl.config import make_config  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+#: the DQN's network at inference (what a checkpoint needs), not its trainer
+model = import_file(ROOT / "baselines" / "dqn" / "model.py")
 
 
 def form_starts(d_min: float, d_max: float, step: float, config) -> tuple[pd.DataFrame, np.ndarray]:
@@ -60,7 +59,9 @@ def losing_spans(frame: pd.DataFrame, lost: np.ndarray) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoints", nargs="+", help="dqn checkpoints (.pt, as dqn.save_checkpoint writes)")
+    parser.add_argument(
+        "checkpoints", nargs="+", help="dqn checkpoints (.pt, as model.save_checkpoint writes)"
+    )
     parser.add_argument("--preset", default="reference")
     parser.add_argument("--d-min", type=float, default=0.45)
     parser.add_argument("--d-max", type=float, default=0.95)
@@ -75,7 +76,7 @@ def main(argv=None) -> int:
     frame, states = form_starts(args.d_min, args.d_max, args.step, config)
     rows = []
     for path in args.checkpoints:
-        policy = dqn.GreedyPolicy(dqn.load_q_network(path))
+        policy = model.GreedyPolicy(model.load_q_network(path))
         out = rollout.play(states, policy, config)
         win = out.outcome == kernel.Outcome.BLUE_WIN
         rows.append(
