@@ -44,6 +44,21 @@ def load_submission(name):
     return manifest, obj() if callable(obj) and not hasattr(obj, "act") else obj
 
 
+#: A training run of a few seconds: what the tests of the loop train.
+TINY_RUN = dict(
+    total_steps=2048,
+    num_games=16,
+    hidden=(16,),
+    learning_starts=256,
+    batch_size=32,
+    exploration_steps=1024,
+    eval_every=1024,
+    validation_size=20,
+)
+#: The same with failure replay on, probing few starts.
+TINY_FAILURE_REPLAY = dict(TINY_RUN, hard_starts=0.5, hard_probe=64, hard_pool=30)
+
+
 # ------------------------------------------------------------------ schedule, target, loss
 def test_epsilon_schedule_is_linear_then_flat():
     assert dqn.linear_schedule(1.0, 0.02, 100, 0) == 1.0
@@ -360,16 +375,7 @@ def test_shipped_model_scores_its_documented_canonical_wins(name, expected_wins)
 
 
 def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
-    small = dict(
-        total_steps=2048,
-        num_games=16,
-        hidden=(16,),
-        learning_starts=256,
-        batch_size=32,
-        exploration_steps=1024,
-        eval_every=1024,
-        validation_size=20,
-    )
+    small = TINY_RUN
 
     def weights(**extra):
         res = dqn.train(dqn.Args(seed=3, **small, **extra))
@@ -442,16 +448,7 @@ def test_form_losses_benchmark_plays_the_canonical_form_and_names_the_losing_spa
 
 
 def test_snapshots_keep_the_evaluated_network_of_every_evaluation(tmp_path):
-    small = dict(
-        total_steps=2048,
-        num_games=16,
-        hidden=(16,),
-        learning_starts=256,
-        batch_size=32,
-        exploration_steps=1024,
-        eval_every=1024,
-        validation_size=20,
-    )
+    small = TINY_RUN
     res = dqn.train(dqn.Args(seed=3, **small), snapshot_dir=tmp_path / "snaps")
     files = sorted((tmp_path / "snaps").glob("step_*.pt"))
     assert [f.name for f in files] == [f"step_{r['steps']:07d}.pt" for r in res["log"]]
@@ -564,19 +561,7 @@ def test_failure_replay_keeps_the_lost_starts_and_replays_them_on_their_line_of_
 
 
 def test_failure_replay_is_logged_checked_by_name_and_deterministic():
-    small = dict(
-        total_steps=2048,
-        num_games=16,
-        hidden=(16,),
-        learning_starts=256,
-        batch_size=32,
-        exploration_steps=1024,
-        eval_every=1024,
-        validation_size=20,
-        hard_starts=0.5,
-        hard_probe=64,
-        hard_pool=30,
-    )
+    small = TINY_FAILURE_REPLAY
     a = dqn.train(dqn.Args(seed=2, **small))
     b = dqn.train(dqn.Args(seed=2, **small))
     assert [r["hard_pool"] for r in a["log"]] == [r["hard_pool"] for r in b["log"]]
@@ -614,19 +599,7 @@ def test_marked_transitions_keep_the_latest_and_skip_overwritten_slots():
 
 
 def test_hard_batch_draws_from_replayed_games_and_is_checked_by_name():
-    small = dict(
-        total_steps=2048,
-        num_games=16,
-        hidden=(16,),
-        learning_starts=256,
-        batch_size=32,
-        exploration_steps=1024,
-        eval_every=512,
-        validation_size=20,
-        hard_starts=0.5,
-        hard_probe=64,
-        hard_pool=30,
-    )
+    small = dict(TINY_FAILURE_REPLAY, eval_every=512)
     drawn, held = [], [set()]  # each batch's slots, beside the marked slots held as it is drawn
     real_batch, real_slots = dqn.ReplayBuffer.batch, dqn.MarkedTransitions.slots
 
