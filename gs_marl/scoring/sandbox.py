@@ -23,7 +23,7 @@ it caps its memory (``RLIMIT_DATA``), becomes the reaper of every process the su
 starts (killed after the task; any left is a verdict) and, on Linux with Landlock, applies
 the ruleset of :mod:`gs_marl.scoring.isolation` (reads limited to the submission, the
 Python environment and gs_marl; writes to a scratch folder that is deleted afterwards; no
-``execve``, no TCP). Everywhere, the board's files are hashed before and compared after
+``execve``, no TCP). Everywhere, the board's files are copied before and compared after
 (:class:`BoardGuard`, under the board's lock): a change is INVALID, the files are restored
 and nothing of the run is kept. Each verdict says which protection applied
 (``isolated (Landlock ABI N)`` or ``detected only``).
@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
 import importlib
 import json
 import os
@@ -666,7 +665,7 @@ def result_from_json(data: dict) -> SandboxResult:
 
 # --------------------------------------------------------------------------- the board guard
 class BoardGuard:
-    """The board's files hashed before a submission runs and checked after, under the
+    """The board's files copied before a submission runs and checked after, under the
     board's lock. :meth:`judge` turns a change into an INVALID verdict (rows dropped) and
     restores every file from the copy kept here. ``None`` guards nothing."""
 
@@ -703,13 +702,8 @@ class BoardGuard:
     def changed(self) -> list[str]:
         if self.board_dir is None:
             return []
-        now = self._files()
-        digest = lambda b: hashlib.sha256(b).digest()  # noqa: E731
-        return sorted(
-            k
-            for k in set(now) | set(self.copy)
-            if k not in now or k not in self.copy or digest(now[k]) != digest(self.copy[k])
-        )
+        now = self._files()  # the copy holds the bytes themselves: compare them, no digest needed
+        return sorted(k for k in set(now) | set(self.copy) if now.get(k) != self.copy.get(k))
 
     def restore(self, names: Sequence[str]) -> None:
         from gs_marl.scoring import board
