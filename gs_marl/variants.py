@@ -314,6 +314,16 @@ def _register_envs(env_id: str, config: EngagementConfig) -> None:
             vector_entry_point="gs_marl.envs.vector:GreedyShooterVectorEnv",
             kwargs={"preset": config},
         )
+    from gs_marl.envs.red import red_env_id
+
+    red_id = red_env_id(env_id)  # the same variant flown from red's side
+    if red_id not in gymnasium.registry:
+        gymnasium.register(
+            id=red_id,
+            entry_point="gs_marl.envs.red:GreedyShooterRedEnv",
+            vector_entry_point="gs_marl.envs.red:GreedyShooterRedVectorEnv",
+            kwargs={"preset": config},
+        )
     registries = _pettingzoo_registries()
     if registries is None:
         return
@@ -333,6 +343,13 @@ def _register_retired(env_id: str, replacement: str) -> None:
     kwargs = {"retired_id": env_id, "replacement": replacement}
     gymnasium.registry.pop(env_id, None)
     gymnasium.register(id=env_id, entry_point="gs_marl.variants:retired_env", kwargs=kwargs)
+    from gs_marl.envs.red import red_env_id
+
+    red_kwargs = {"retired_id": red_env_id(env_id), "replacement": red_env_id(replacement)}
+    gymnasium.registry.pop(red_kwargs["retired_id"], None)
+    gymnasium.register(
+        id=red_kwargs["retired_id"], entry_point="gs_marl.variants:retired_env", kwargs=red_kwargs
+    )
     registries = _pettingzoo_registries()
     if registries is None:
         return

@@ -1,0 +1,398 @@
+"""The engagement from red's side: the agent flies red against a blue policy.
+
+Registered as ``gs_marl/GreedyShooterRed-v0`` (and ``gs_marl/GreedyShooterRed-<tokens>-v0``
+for every variant of :mod:`gs_marl.variants`, the variant's id with ``GreedyShooter``
+read as ``GreedyShooterRed``) when :mod:`gs_marl` is imported::
+
+    import gymnasium as gym
+    import gs_marl  # noqa: F401  (registers the ids)
+    env = gym.make("gs_marl/GreedyShooterRed-v0", blue_policy="baselines/dqn")
+    envs = gym.make_vec("gs_marl/GreedyShooterRed-RedActionsDiscrete-v0", num_envs=1024,
+                        vectorization_mode="vector_entry_point")
+
+The vector form asks the blue policy once per step for all N games (``blue.act(obs[N,
+3])``) and steps them in one kernel call, so a batched blue (a network, a scripted law)
+costs one call per step, not one per game.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector.utils import batch_space
+
+from gs_marl import kernel, suites
+from gs_marl.config import EngagementConfig
+from gs_marl.envs.parallel import (
+    Game,
+    observation_space,
+    red_action,
+    red_action_space,
+    resolve_config,
+    reward_table,
+    start_states,
+    state_space,
+)
+from gs_marl.envs.vector import GreedyShooterVectorEnv
+from gs_marl.kernel import Outcome
+from gs_marl.policies.base import as_policy, reset_policy
+from gs_marl.rollout import check_blue_actions
+
+_BLUE_WIN, _RED_WIN, _DRAW = int(Outcome.BLUE_WIN), int(Outcome.RED_WIN), int(Outcome.DRAW)
+_TIE = int(Outcome.TIE)
+
+
+def make_blue(blue_policy: Any, config: EngagementConfig) -> Any:
+    """The blue opponent: a policy object (or per-observation callable), a submission spec
+    string (``baselines/dqn``, ``FILE.py[:attr]``, ``package.module:attr``, loaded with
+    :func:`gs_marl.scoring.loading.load_policy` in this process: only specs you trust), or
+    None for ``BrakeAndTurn`` under ``config`` (the strongest scripted blue on the
+    canonical suite; gs_marl's package holds no trained network)."""
+    if blue_policy is None:
+        from gs_marl.policies.pursuit import BrakeAndTurn
+
+        return BrakeAndTurn(config=config)
+    if isinstance(blue_policy, str):
+        from gs_marl.scoring.loading import load_policy
+
+        return load_policy(blue_policy, side="blue")
+    return as_policy(blue_policy, "blue")
+
+
+class GreedyShooterRedEnv(gym.Env):
+    """Red (the learner) against a blue policy in the 2-D greedy-shooter engagement.
+
+    ## Description
+
+    The mirror of :class:`gs_marl.envs.gymnasium_env.GreedyShooterEnv`: the agent flies red,
+    ``blue_policy`` flies blue. Both move at once from the same pre-step poses; whoever then
+    has the other closer than ``targeting_range`` and within ``targeting_half_angle`` of its
+    heading can fire, red winning when both can (docs/rules.md, "One time step"). A view of
+    :class:`gs_marl.envs.parallel.GreedyShooterParallelEnv` with blue played for you: same
+    starts, outcomes and arguments.
+
+    ## Action Space
+
+    Red's action form (docs/rules.md, "Red's action"): ``Box(-R, R, (1,), float64)`` with
+    ``R = red_turn_limit`` for the continuous turn (the default); ``Discrete(K)`` under
+    ``red_actions="discrete"`` (index k turns by ``linspace(-R, R, K)[k]``; the
+    ``red-discrete`` variant has K = 9); ``Discrete(10)`` under ``red_actions="blue"`` (the
+    ``symmetric`` variant). An action outside the space (NaN included) raises before the
+    state changes.
+
+    ## Observation Space
+
+    Red's pose in blue's frame (the paper form of docs/rules.md, "Observations"), float64
+    ``(3,)``:
+
+    | Num | Observation                              | Min             | Max            |
+    |-----|------------------------------------------|-----------------|----------------|
+    | 0   | red's x in blue's frame (m)              | -position_bound | position_bound |
+    | 1   | red's y in blue's frame (m)              | -position_bound | position_bound |
+    | 2   | red's heading minus blue's, mod 2*pi     | 0               | 2*pi           |
+
+    Under observation noise both observations get Gaussian noise from ``np_random``; the
+    blue policy acts on blue's noisy one, the rules step the true state
+    (``env.unwrapped.state()``).
+
+    ## Rewards
+
+    Terminal only, from red's side: 1 when red wins, else 0 (``reward_scheme="paper"``);
+    with ``reward_scheme="zero_sum"``, +1 / -1 / 0 for a red win / a blue win / a draw or
+    tie (docs/rules.md, "Rewards": the red entries of the same table).
+
+    ## Starting State
+
+    As the blue env: the training distribution from the env's seeded generator
+    (docs/rules.md, "Training starts"), or exactly ``options={"blue": (x, y, h), "red": (x,
+    y, h)}`` (a firing or malformed start raises ``ValueError``).
+
+    ## Episode End
+
+    1. Termination: red can fire (red wins; under ``ties="draw"`` both able to fire is a
+       tie, reward 0).
+    2. Termination: blue can fire (blue wins).
+    3. Truncation: ``max_steps`` steps without a win (a draw).
+
+    ``info`` is ``{"outcome": int(gs_marl.Outcome), "step": steps played}``.
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym, gs_marl
+    >>> env = gym.make("gs_marl/GreedyShooterRed-v0", blue_policy=gs_marl.policies.LeadPursuit())
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+
+    ```
+
+    | Parameter     | Type                         | Default       | Description                                        |
+    |---------------|------------------------------|---------------|----------------------------------------------------|
+    | `preset`      | str or `EngagementConfig`    | `"reference"` | `"reference"` or `"paper"`; docs/rules.md, "Presets" |
+    | `render_mode` | str or None                  | None          | `"rgb_array"` or `"human"`                         |
+    | `blue_policy` | blue policy, spec str, None  | None          | a batched blue policy of `gs_marl.policies`' protocol, a per-observation callable, or a submission spec (loaded in this process); None is `BrakeAndTurn` |
+    | `max_cycles`  | int or None                  | None          | alias of `max_steps`                               |
+    | `**overrides` | any `EngagementConfig` field | -             | e.g. `red_actions="discrete"`, `reward_scheme="zero_sum"` |
+
+    ## Vectorized environment
+
+    ``gym.make_vec("gs_marl/GreedyShooterRed-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+    gives :class:`GreedyShooterRedVectorEnv`: N games per kernel call, blue asked once a
+    step for all N.
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        preset: str | EngagementConfig = "reference",
+        render_mode: str | None = None,
+        blue_policy: Any = None,
+        max_cycles: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        self.config = resolve_config(preset, max_cycles, overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.action_space = red_action_space(self.config)
+        self.observation_space = observation_space(self.config)
+        self.state_space = state_space(self.config)
+        self.blue_policy = make_blue(blue_policy, self.config)
+        self._noisy = self.config.observation_noise
+        self._game = Game(self.config)
+        self._red_rewards = {o: r[1] for o, r in reward_table(self.config).items()}
+        self._blue_seen = self._game.blue_obs
+        self._trail: list[np.ndarray] = []
+        self._viewer = None
+        self._frames = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        start = start_states(options, self.config)  # raises before anything changes
+        super().reset(seed=seed)
+        if start is None:
+            start = suites.training_starts(self.np_random, 1, self.config)
+        self._game.start(start)
+        reset_policy(self.blue_policy)
+        if self.render_mode is not None:
+            self._trail = [self._game.state[0].copy()]
+            if self.render_mode == "human":
+                self.render()
+        return self._observe(), {"outcome": 0, "step": 0}
+
+    def _observe(self) -> np.ndarray:
+        """Red's observation to return; keeps blue's (noisy, under noise) for blue."""
+        game = self._game
+        if not self._noisy:
+            self._blue_seen = game.blue_obs.copy()
+            return game.red_row.copy()
+        self._blue_seen, red_seen = kernel.noisy_observations(
+            game.blue_obs, game.red_obs, self.config, self.np_random
+        )
+        return red_seen[0]
+
+    def step(self, action):
+        game = self._game
+        if not game.started:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        if game.done:
+            raise RuntimeError("step() called after the episode ended: call reset() first")
+        r = red_action(action, self.config, "action")
+        a = check_blue_actions(self.blue_policy.act(self._blue_seen), 1)
+        outcome = game.advance(int(a[0]), r)
+        if self.render_mode is not None:
+            self._trail.append(game.state[0].copy())
+            if self.render_mode == "human":
+                self.render()
+        return (
+            self._observe(),
+            self._red_rewards[outcome],
+            outcome == _BLUE_WIN or outcome == _RED_WIN or outcome == _TIE,
+            outcome == _DRAW,
+            {"outcome": outcome, "step": game.t.item()},
+        )
+
+    def state(self) -> np.ndarray:
+        """The world 6-vector ``(xb, yb, hb, xr, yr, hr)``."""
+        return self._game.state[0].copy()
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render_mode: pass render_mode='rgb_array' or 'human' to gym.make"
+            )
+            return None
+        from gs_marl import render
+
+        trail = np.array(self._trail) if self._trail else self._game.state.copy()
+        kwargs = dict(step=int(self._game.t[0]), outcome=int(self._game.outcome[0]))
+        if self.render_mode == "rgb_array":
+            if self._frames is None:
+                self._frames = render.FrameRenderer()
+            return self._frames.frame(trail, self.config, **kwargs)
+        if self._viewer is None:
+            self._viewer = render.Viewer(fps=self.metadata["render_fps"])
+        self._viewer.show(trail, self.config, **kwargs)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+
+class GreedyShooterRedVectorEnv(GreedyShooterVectorEnv):
+    """``num_envs`` games of :class:`GreedyShooterRedEnv`, stepped together.
+
+    ## Description
+
+    N independent engagements of red (the agent) against ``blue_policy``. Every step asks
+    the blue policy once for all N games (``blue.act(obs[N, 3])``, blue's observations) and
+    advances them in one call of :func:`gs_marl.kernel.step_actions_inplace`. Per game it
+    is exactly the single env (the tests compare them step for step).
+
+    ## Action Space
+
+    The batch of red's action form: ``Box(-R, R, (N, 1), float64)`` for the continuous
+    turn (an ``(N,)`` array is taken too), ``MultiDiscrete([K] * N)`` under a discrete form.
+
+    ## Observation Space
+
+    ``(N, 3)`` float64, row i red's pose in blue's frame in game i (docs/rules.md,
+    "Observations"); under noise blue's policy acts on blue's noisy observations.
+
+    ## Rewards
+
+    Per game, terminal only, from red's side: 1 for a red win (``paper``), or +1 / -1 / 0
+    for a red win / a blue win / otherwise (``zero_sum``).
+
+    ## Starting State, Episode End, Autoreset, Info
+
+    As :class:`gs_marl.envs.vector.GreedyShooterVectorEnv`: the training distribution or
+    ``reset(options={"blue": poses, "red": poses})``; termination on a win or a tie,
+    truncation at ``max_steps``; ``AutoresetMode.NEXT_STEP`` (the action given for a game
+    that ended last step is ignored, and it restarts from the training distribution);
+    ``info`` holds ``"outcome"`` and ``"step"`` per game. The blue policy is reset on
+    ``reset()`` only: games that restart on their own do not reset it, so a blue that keeps
+    per-game state sees a restarted game continue its row (the scripted blues keep none).
+
+    ## Arguments
+
+    | Parameter     | Type                         | Default       | Description                                      |
+    |---------------|------------------------------|---------------|--------------------------------------------------|
+    | `num_envs`    | int                          | 1             | games stepped together                           |
+    | `preset`      | str or `EngagementConfig`    | `"reference"` | as for the single env                            |
+    | `blue_policy` | blue policy, spec str, None  | None          | as for the single env; asked once per step for all N games |
+    | `**overrides` | any `EngagementConfig` field | -             | e.g. `red_actions="discrete"`                    |
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        preset: str | EngagementConfig = "reference",
+        blue_policy: Any = None,
+        render_mode: str | None = None,
+        max_cycles: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        super().__init__(num_envs, preset, None, render_mode, max_cycles, **overrides)
+        n = self.num_envs
+        self.single_action_space = red_action_space(self.config)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.blue_policy = make_blue(blue_policy, self.config)
+        self._red_player = None  # red is the agent here
+        self._discrete = self.config.red_action_count is not None
+        self._blue_seen = self.blue_obs
+        self._reward_by_outcome = np.array([reward_table(self.config)[o][1] for o in range(5)])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        _, info = super().reset(seed=seed, options=options)
+        reset_policy(self.blue_policy)
+        return self._seen_red_obs(), info
+
+    def _seen_red_obs(self) -> np.ndarray:
+        """Red's observations to return; keeps blue's (noisy, under noise) for blue."""
+        if not self._noisy:
+            self._blue_seen = self.blue_obs.copy()
+            return self.red_obs.copy()
+        self._blue_seen, red_seen = kernel.noisy_observations(
+            self.blue_obs, self.red_obs, self.config, self.np_random
+        )
+        return red_seen
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        n = self.num_envs
+        red = self._check_red(actions)
+        blue = check_blue_actions(self.blue_policy.act(self._blue_seen), n)
+        kernel.step_actions_inplace(
+            self.state, self.t, self.outcome, blue, self.config, red, self.blue_obs, self.red_obs
+        )
+        done_before = self._prev_done
+        if done_before.any():
+            idx = np.flatnonzero(done_before)
+            starts, blue_obs, red_obs = self._draw_starts(idx.size)
+            self.state[idx] = starts
+            self.t[idx] = 0
+            self.outcome[idx] = Outcome.NONE
+            self.blue_obs[idx] = blue_obs
+            self.red_obs[idx] = red_obs
+        outcome = self.outcome
+        rewards = self._reward_by_outcome[outcome]
+        truncated = outcome == Outcome.DRAW
+        terminated = (outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN) | (outcome == Outcome.TIE)
+        self._prev_done = outcome != Outcome.NONE
+        return self._seen_red_obs(), rewards, terminated, truncated, self._info()
+
+    def _check_red(self, actions) -> np.ndarray:
+        """Red's N actions in the kernel's form (float64 turns or int64 indices), or a
+        TypeError / ValueError naming the first offending game. The games that ended last
+        step restart whatever their action, so theirs is not checked."""
+        n = self.num_envs
+        a = np.asarray(actions)
+        if a.size == n and a.shape != (n,):
+            a = a.reshape(n)
+        if a.shape != (n,):
+            want = f"({n},)" if self._discrete else f"({n}, 1) or ({n},)"
+            raise ValueError(f"actions must have shape {want}, got shape {np.shape(actions)}")
+        live = ~self._prev_done
+        if self._discrete:
+            count = self.config.red_action_count
+            if a.dtype.kind not in "iu":
+                raise TypeError(f"actions must be integers in 0..{count - 1}, got dtype {a.dtype}")
+            bad = np.flatnonzero(live & ((a < 0) | (a >= count)))
+            if bad.size:
+                i = int(bad[0])
+                raise ValueError(f"action out of range 0..{count - 1} in game {i}: {a[i]!r}")
+            return np.ascontiguousarray(np.where(live, a, 0), dtype=np.int64)
+        if a.dtype.kind not in "fiu":
+            raise TypeError(f"actions must be real turns, got dtype {a.dtype}")
+        r = a.astype(np.float64)
+        limit = self.config.red_turn_limit
+        bad = np.flatnonzero(live & ~(np.abs(r) <= limit))  # NaN fails the comparison
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"turn must be in [-{limit!r}, {limit!r}] in game {i}, got {r[i]!r}")
+        return np.ascontiguousarray(np.where(live, r, 0.0))
+
+
+def red_env_id(env_id: str) -> str:
+    """The red env's id beside a blue env id: ``gs_marl/GreedyShooter-Paper-v0`` ->
+    ``gs_marl/GreedyShooterRed-Paper-v0``."""
+    namespace, sep, name = env_id.rpartition("/")
+    if not name.startswith("GreedyShooter-"):
+        raise ValueError(f"not a GreedyShooter id: {env_id!r}")
+    return f"{namespace}{sep}GreedyShooterRed-{name[len('GreedyShooter-') :]}"
