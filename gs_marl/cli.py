@@ -20,7 +20,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "board": ("gs_marl.scoring.commands", "regenerate the leaderboard README and figures"),
     "show": ("gs_marl.scoring.commands", "draw one engagement to a PNG"),
     "withdraw": ("gs_marl.scoring.commands", "remove a submission's entry from the board"),
+    "sweep": ("gs_marl.sweep.command", "run a grid of cells (entries x seeds x variants x tracks), resumable"),
     "variants": ("gs_marl.variants", "list the registered variants (ids, what differs, purpose)"),
+    "selfplay": ("gs_marl.selfplay", "PSRO self-play: blue and red pools grown by DQN best responses"),
 }
 
 
