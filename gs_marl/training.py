@@ -12,7 +12,9 @@ else the environment variable ``GS_MARL_BASELINES``, else ``./baselines``.
 
 Every trainer is expected to take the common options (:func:`add_common_arguments`) and to
 leave in ``--out``: ``log.csv`` (one row per evaluation, written by :func:`save_log`), a
-checkpoint, and ``win_rate.png`` (:func:`plot_win_rates`, like the paper's Figure 1).
+checkpoint, ``win_rate.png`` (:func:`plot_win_rates`, like the paper's Figure 1) and
+``submission/``, a ready submission directory of the selected checkpoint
+(:func:`write_trained_submission`) that ``gs-marl submit OUT/submission`` takes as it is.
 """
 
 from __future__ import annotations
@@ -123,6 +125,11 @@ def add_common_arguments(parser: argparse.ArgumentParser, default_out: str = "ru
     )
     parser.add_argument("--steps", type=int, default=None, help="stop after this many env transitions")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--name",
+        default=None,
+        help="board name of the submission written to OUT/submission (default: TRAINER-PRESET-seedN)",
+    )
 
 
 def progress_bar(total: int, disable: bool = False, desc: str = "train"):
@@ -204,6 +211,44 @@ def print_selection(best: dict, out: Path) -> None:
         f"{best.get('test_wins')}/80, mean steps to win {best.get('test_mean_steps', float('nan')):.2f}"
     )
     print(f"wrote {out / 'log.csv'}, {out / 'best.pt'}, {out / 'final.pt'}, {out / 'win_rate.png'}")
+    if (out / SUBMISSION_DIR).is_dir():
+        print(f"submission: {out / SUBMISSION_DIR} (score it: gs-marl submit {out / SUBMISSION_DIR})")
+
+
+#: The folder of ``--out`` that holds the run's ready submission directory.
+SUBMISSION_DIR = "submission"
+
+
+def write_trained_submission(
+    ns: argparse.Namespace,
+    *,
+    trainer: str,
+    baseline: str | os.PathLike,
+    description: str,
+    preset: str,
+    variant: str | None = None,
+    code: tuple[str, ...] = ("model.py",),
+) -> Path:
+    """``OUT/submission``: the run's ``best.pt`` with the baseline's ``policy.py`` and ``code``
+    (the files of ``baseline``, its folder, that the policy imports), as a submission
+    directory (:func:`gs_marl.submission.write_submission`, checked by loading and playing the
+    canonical suite). Its name is ``--name``, else ``TRAINER-PRESET-seedN``."""
+    from gs_marl.submission import write_submission
+
+    baseline = Path(baseline)
+    out = Path(ns.out)
+    return write_submission(
+        out / SUBMISSION_DIR,
+        name=ns.name or f"{trainer}-{variant or preset}-seed{ns.seed}",
+        policy_file=baseline / "policy.py",
+        files=[baseline / f for f in code],
+        weights=out / "best.pt",
+        description=description,
+        authors=["gs-marl user"],
+        preset=preset,
+        variant=variant,
+        overwrite=True,
+    )
 
 
 def save_log(rows, path: str | os.PathLike):

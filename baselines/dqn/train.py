@@ -2,8 +2,9 @@
 
 Writes to ``--out``: ``log.csv`` (one row per evaluation: training, validation and test
 figures), ``best.pt`` (the checkpoint chosen on the validation suite), ``final.pt``,
-``win_rate.png`` (training and test win rate against steps, like the paper's Figure 1) and
-``args.json``. ``--recipe NAME`` starts from a named recipe (``dqn.RECIPES``: ``default``;
+``win_rate.png`` (training and test win rate against steps, like the paper's Figure 1),
+``args.json`` and ``submission/``, a ready submission directory of ``best.pt``
+(``gs-marl submit OUT/submission``). ``--recipe NAME`` starts from a named recipe (``dqn.RECIPES``: ``default``;
 ``paper``, the paper's DQN hyperparameters, also ``--paper``; ``dqn`` and ``dqn_paper``, the
 runs that made the shipped weights); ``--set FIELD=VALUE`` overrides any field of ``dqn.Args``.
 ``--preset`` is the engagement (``--preset paper``: the paper's Table 1), not the trainer.
@@ -80,6 +81,14 @@ def main(ns: argparse.Namespace) -> int:
         frame,
         out / "win_rate.png",
         title=f"DQN ({recipe_name(ns)} recipe), {args.preset} preset, seed {args.seed}",
+    )
+    training.write_trained_submission(
+        ns,
+        trainer="dqn",
+        baseline=Path(__file__).resolve().parent,
+        description=f"DQN ({recipe_name(ns)} recipe, seed {args.seed}, {args.total_steps} steps), "
+        f"trained on the {args.preset} preset, chosen on a validation suite",
+        preset=args.preset,
     )
     training.print_selection(result["best"], out)
     return 0

@@ -3,8 +3,9 @@ each game's variant drawn from the family (``baselines/dqn/dqn_family.py``).
 
 Writes to ``--out`` what ``gs-marl train dqn`` writes: ``log.csv`` (one row per evaluation, with
 each variant's validation win rate as ``val_<variant>``), ``best.pt`` (the checkpoint with the
-best mean validation win rate over the variants), ``final.pt``, ``win_rate.png`` and
-``args.json``. ``--set FIELD=VALUE`` overrides any field of ``dqn_family.FamilyArgs`` (e.g.
+best mean validation win rate over the variants), ``final.pt``, ``win_rate.png``,
+``args.json`` and ``submission/``, a ready submission directory of ``best.pt``
+(``gs-marl submit OUT/submission``). ``--set FIELD=VALUE`` overrides any field of ``dqn_family.FamilyArgs`` (e.g.
 ``--set variants=reference,fast-red``).
 """
 
@@ -62,6 +63,15 @@ def main(ns: argparse.Namespace) -> int:
         frame,
         out / "win_rate.png",
         title=f"DQN trained on the family ({args.variants}), seed {args.seed}",
+    )
+    training.write_trained_submission(
+        ns,
+        trainer="dqn_family",
+        baseline=Path(__file__).resolve().parent,
+        description=f"DQN trained with each game's variant drawn from {args.variants} "
+        f"(seed {args.seed}, {args.total_steps} steps), chosen on the variants' validation suites",
+        preset="reference",
+        variant="reference",
     )
     training.print_selection(result["best"], out)
     return 0

@@ -2,8 +2,9 @@
 
 Writes to ``--out``: ``log.csv`` (one row per evaluation: training, validation and test
 figures), ``best.pt`` (the checkpoint chosen on the validation suite), ``final.pt``,
-``win_rate.png`` (training and test win rate against steps, like the paper's Figure 1) and
-``args.json``. ``--set FIELD=VALUE`` overrides any field of ``ppo.Args``.
+``win_rate.png`` (training and test win rate against steps, like the paper's Figure 1),
+``args.json`` and ``submission/``, a ready submission directory of ``best.pt``
+(``gs-marl submit OUT/submission``). ``--set FIELD=VALUE`` overrides any field of ``ppo.Args``.
 """
 
 from __future__ import annotations
@@ -48,5 +49,13 @@ def main(ns: argparse.Namespace) -> int:
     ppo.save_checkpoint(out / "final.pt", result["final_model"], args=dataclasses.asdict(args))
     frame = training.save_log(result["log"], out / "log.csv")
     training.plot_win_rates(frame, out / "win_rate.png", title=f"PPO, {args.preset} preset, seed {args.seed}")
+    training.write_trained_submission(
+        ns,
+        trainer="ppo",
+        baseline=Path(__file__).resolve().parent,
+        description=f"PPO (seed {args.seed}, {args.total_steps} steps), trained on the {args.preset} "
+        "preset, argmax actions, chosen on a validation suite",
+        preset=args.preset,
+    )
     training.print_selection(result["best"], out)
     return 0
