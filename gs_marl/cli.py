@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "withdraw": ("gs_marl.scoring.commands", "remove a submission's entry from the board"),
     "sweep": ("gs_marl.sweep.command", "run a grid of cells (entries x seeds x variants x tracks), resumable"),
     "variants": ("gs_marl.variants", "list the registered variants (ids, what differs, purpose)"),
+    "crossplay": ("gs_marl.crossplay", "every blue against every red: tidy rows, win-rate heatmap, ratings"),
     "selfplay": ("gs_marl.selfplay", "PSRO self-play: blue and red pools grown by DQN best responses"),
 }
 

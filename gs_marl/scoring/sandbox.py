@@ -513,6 +513,10 @@ def _contained_task(request: dict, send: Callable[..., None]) -> SandboxResult:
 
         try:
             reads = submission_reads(request["spec"])
+            # A task that loads further specs in the child (an opponent) names what they read.
+            task_reads = getattr(task, "reads", None)
+            if task_reads is not None:
+                reads = [*reads, *task_reads(request["payload"])]
         except SubmissionError as exc:
             return SandboxResult(Verdict(ERROR, f"cannot load: {exc}", check="load", protection=protection))
         version = isolation.abi()
@@ -775,9 +779,10 @@ def run_contained(
     ``task`` is ``"module:function"``, a trusted function ``(submission, payload, limits,
     report) -> SandboxResult`` (its ``value`` JSON-compatible), with an optional
     ``function.prepare(payload)`` run before isolation (it reads what the submission may
-    not). ``isolation``: ``"auto"`` (Landlock where available, else detection only),
-    ``"require"`` (an ERROR verdict where unavailable) or ``"off"``. Never raises for the
-    policy's faults.
+    not) and an optional ``function.reads(payload)``, the paths the ruleset lets it read
+    besides the submission's (the opponents it loads after isolation). ``isolation``:
+    ``"auto"`` (Landlock where available, else detection only), ``"require"`` (an ERROR
+    verdict where unavailable) or ``"off"``. Never raises for the policy's faults.
     """
     start = time.monotonic()
     scratch = tempfile.mkdtemp(prefix="gs-marl-sandbox-")
