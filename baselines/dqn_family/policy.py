@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from gs_marl import import_file
+from gs_marl.integrations import require
 
 HERE = Path(__file__).resolve().parent
 WEIGHTS = HERE / "weights.pt"
@@ -20,8 +21,7 @@ WEIGHTS = HERE / "weights.pt"
 
 def make_policy(weights: str | Path = WEIGHTS):
     """The greedy policy (``model.GreedyPolicy``) of the Q-network stored in ``weights``."""
-    import torch
-
+    torch = require("torch", "a learned baseline")
     torch.set_num_threads(1)
     model = import_file(HERE / "model.py")
     return model.GreedyPolicy(model.load_q_network(weights))
