@@ -21,6 +21,12 @@ minus that mean). If ``variant_capture.csv`` (``baselines/planner/variant_captur
 planner on the first cases of each variant's held-out suite) sits beside ``results.csv``, the
 table gains the mean steps to win minus the planner's ``found_steps`` over the held-out
 variants' won sample cases, and a table of the planner's own results per variant.
+
+Red submissions (manifest ``side = "red"``) are scored against the field of blue
+submissions: every blue with rows on the ``canonical`` track, loaded from its recorded spec,
+plays the canonical cases against the red. Their rows (``side`` red, track
+:data:`~gs_marl.scoring.tracks.RED_FIELD`, ``blue`` naming the blue) stay out of the blue
+tables; :func:`red_table` summarises them for the README's red table.
 """
 
 from __future__ import annotations
@@ -93,6 +99,9 @@ def with_variant_columns(frame: pd.DataFrame) -> pd.DataFrame:
         frame = frame.assign(trained_variant="")
     if "protection" not in frame.columns:  # rows scored before the sandbox stamped it
         frame = frame.assign(protection="")
+    for col in ("red_hash", "blue", "blue_hash", "red_actions"):  # rows from before red submissions
+        if col not in frame.columns:
+            frame = frame.assign(**{col: ""})
     return frame
 
 
@@ -191,6 +200,7 @@ def read_optimal(board_dir: str | Path) -> pd.DataFrame | None:
 
 def board_table(results: pd.DataFrame, optimal: pd.DataFrame | None = None) -> pd.DataFrame:
     """Ranked summary rows (one per submission and track), with gap columns if possible."""
+    results = blue_rows(results)
     if results.empty:
         return pd.DataFrame()
     table = evaluate.summarize(results)
@@ -209,6 +219,94 @@ def board_table(results: pd.DataFrame, optimal: pd.DataFrame | None = None) -> p
     if optimal is not None:
         table = _with_gaps(table, results, optimal)
     return evaluate.rank(table)
+
+
+def blue_rows(results: pd.DataFrame) -> pd.DataFrame:
+    """The rows of blue submissions (every board track but the red field)."""
+    if "side" not in results.columns:
+        return results
+    return results[results["side"] != "red"]
+
+
+def red_rows(results: pd.DataFrame) -> pd.DataFrame:
+    """The rows of red submissions: their games against the blue field."""
+    if "side" not in results.columns:
+        return results.iloc[:0]
+    return results[results["side"] == "red"]
+
+
+def blue_field(results: pd.DataFrame) -> pd.DataFrame:
+    """The blue submissions a red is scored against: one row per blue with rows on the
+    ``canonical`` track (``submission``, ``spec``, ``submission_hash``), by name."""
+    blues = blue_rows(results)
+    blues = blues[blues["track"] == "canonical"]
+    first = blues.drop_duplicates("submission").sort_values("submission", kind="mergesort")
+    return first.loc[:, ["submission", "spec", "submission_hash"]].reset_index(drop=True)
+
+
+def red_table(results: pd.DataFrame) -> pd.DataFrame:
+    """One row per red submission: blues faced, cases won of all its games, wins per blue
+    (``{blue: (wins, n)}``), mean steps of its wins, its content hash, and ``field_changed``:
+    True when the blue field on the board (names and content hashes) is no longer the one
+    it was scored against (re-submit the red to refresh)."""
+    reds = red_rows(results)
+    if reds.empty:
+        return pd.DataFrame()
+    field = blue_field(results)
+    now = set(zip(field["submission"], field["submission_hash"]))
+    out = []
+    for name, g in reds.groupby("submission", sort=True):
+        won = g["outcome"].eq("red_win")
+        per_blue = {
+            str(b): (int(gb["outcome"].eq("red_win").sum()), len(gb))
+            for b, gb in g.groupby("blue", sort=True)
+        }
+        faced = set(zip(g["blue"], g["blue_hash"]))
+        out.append(
+            {
+                "submission": name,
+                "blues": len(per_blue),
+                "wins": int(won.sum()),
+                "n": len(g),
+                "per_blue": per_blue,
+                "mean_steps_of_wins": float(g.loc[won, "steps"].mean()) if won.any() else math.nan,
+                "submission_hash": str(g["submission_hash"].iloc[0]),
+                "spec": str(g["spec"].iloc[0]),
+                "link": str(g["link"].iloc[0]),
+                "field_changed": faced != now,
+            }
+        )
+    table = pd.DataFrame(out)
+    return table.sort_values(["wins", "submission"], ascending=[False, True], kind="mergesort").reset_index(
+        drop=True
+    )
+
+
+def red_markdown(results: pd.DataFrame, board_dir: Path) -> str:
+    """The README's red table ("" without red submissions)."""
+    table = red_table(results)
+    if table.empty:
+        return ""
+    lines = [
+        "## Red submissions",
+        "",
+        "Each red submission plays red on the canonical cases (reference preset) against every "
+        "blue submission with rows on the `canonical` track, loaded from its recorded spec. "
+        "Ranked by cases won.",
+        "",
+        "| rank | red | blues faced | cases won | wins per blue | mean steps of wins | content hash |",
+        "|---:|---|---:|---:|---|---:|---:|",
+    ]
+    for rank, r in enumerate(table.itertuples(index=False), start=1):
+        name = _link(pd.Series(r._asdict()), board_dir)
+        if r.field_changed:
+            name += " (blue field changed since scored: re-submit)"
+        per_blue = ", ".join(f"{b} {w}/{n}" for b, (w, n) in r.per_blue.items())
+        lines.append(
+            f"| {rank} | {name} | {r.blues} | {r.wins}/{r.n} | {per_blue} | "
+            f"{_num(r.mean_steps_of_wins, 1)} | `{r.submission_hash}` |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _with_gaps(table: pd.DataFrame, results: pd.DataFrame, optimal: pd.DataFrame) -> pd.DataFrame:
@@ -368,7 +466,8 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
         "",
         "<!-- generated by `gs-marl board` from results.csv: do not edit by hand -->",
         "",
-        "Every submission plays blue against a scripted red on each track; all cases of a "
+        "Every blue submission plays against a scripted red on each track (red submissions "
+        "play the blue field: the red table); all cases of a "
         "track are one batch in the kernel. Ranked by wins, then by mean steps to win. "
         "`results.csv` holds one row per episode (outcome, steps, final state, blue's "
         "actions, trajectory hash), each stamped with the package version and the hashes of "
@@ -387,7 +486,10 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     held = held_out_markdown(results, table, board_dir, read_variant_capture(board_dir))
     if held:
         lines.append(held)
-    lines.append(submissions_section(table, board_dir))
+    reds = red_markdown(results, board_dir)
+    if reds:
+        lines.append(reds)
+    lines.append(submissions_section(_with_red_entries(table, results), board_dir))
     if figure_lines:
         lines += ["## Figures", ""] + figure_lines
     path = board_dir / README
@@ -395,6 +497,16 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     if not path.is_file() or path.read_text() != text:
         atomic_write(path, text)
     return path
+
+
+def _with_red_entries(table: pd.DataFrame, results: pd.DataFrame) -> pd.DataFrame:
+    """The board table with a line per red submission (name, spec, link) for the
+    submissions section."""
+    reds = red_rows(results).drop_duplicates("submission")
+    if reds.empty:
+        return table
+    extra = reds.loc[:, ["submission", "spec", "link"]]
+    return extra if table.empty else pd.concat([table, extra], ignore_index=True)
 
 
 def read_submission_notes(board_dir: str | Path) -> dict[str, dict]:
@@ -459,7 +571,8 @@ def terminal_tables(
 ) -> str:
     """The board as plain text, one block per track (and the held-out table, given the
     rows and, for its planner columns, :func:`read_variant_capture`)."""
-    if table.empty:
+    reds = red_table(results) if results is not None else pd.DataFrame()
+    if table.empty and reds.empty:
         return "no results yet"
     out = []
     for name in _track_names(table):
@@ -493,6 +606,21 @@ def terminal_tables(
             out.append(
                 "== the planner on each variant's held-out sample ==\n" + planner_rows.to_string(index=False)
             )
+    if not reds.empty:
+        view = pd.DataFrame(
+            {
+                "red": reds["submission"],
+                "blues": reds["blues"],
+                "cases won": [f"{w}/{n}" for w, n in zip(reds["wins"], reds["n"])],
+                "mean steps": [_num(v, 1) for v in reds["mean_steps_of_wins"]],
+                "wins per blue": [
+                    ", ".join(f"{b} {w}/{n}" for b, (w, n) in p.items()) for p in reds["per_blue"]
+                ],
+            }
+        )
+        out.append(
+            "== red submissions (against the blue field, canonical cases) ==\n" + view.to_string(index=False)
+        )
     return "\n\n".join(out)
 
 

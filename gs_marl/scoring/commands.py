@@ -14,8 +14,14 @@ checkout or an editable install), else ``./leaderboard``.
 ``--variant ID`` (a variant's id or name, ``gs-marl variants`` lists them) or ``--preset
 NAME``, and ``--set FIELD=VALUE`` (repeatable; the value a Python literal, ``pi`` allowed:
 ``--set red_turn_limit=pi/8``); the track is then named ``TRACK@CONFIG``
-(:func:`gs_marl.scoring.tracks.with_config`). ``--red`` replaces the track's opponent. An
-option that would have no effect in combination with the others is an error naming it.
+(:func:`gs_marl.scoring.tracks.with_config`). ``--red`` replaces the track's opponent: a
+scripted one (``greedy``, ``lead-pursuit``) or any red submission spec, loaded and checked in
+the sandbox like blue, its content hash in the rows' ``red_hash``. An option that would have
+no effect in combination with the others is an error naming it.
+
+``submit`` takes red submissions too (a directory whose manifest says ``side = "red"``):
+a red plays the canonical suite against every blue submission on the board, and the board's
+README gets a red table (:func:`gs_marl.scoring.board.red_table`).
 
 Every policy runs in the sandbox (:mod:`gs_marl.scoring.sandbox`: contained children, the
 board guarded); ``--no-sandbox`` plays it in this process instead (same checks, the board
@@ -47,10 +53,12 @@ from gs_marl.scoring.tracks import (
     HEADLINE,
     HELD_OUT,
     OPPONENTS,
+    RED_FIELD,
     TRACKS,
     board_tracks,
     csv_track,
     get_track,
+    red_field_track,
     with_config,
 )
 
@@ -313,8 +321,10 @@ def configure_evaluate(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--red",
         default=None,
-        choices=list(OPPONENTS),
-        help="red opponent (default: the track's; greedy for --suite)",
+        metavar="RED",
+        help=f"red opponent: {', '.join(OPPONENTS)}, or a red submission spec (a directory "
+        'whose manifest says side = "red", FILE.py[:attr], package.module:attr), loaded '
+        "in the sandbox beside blue (default: the track's; greedy for --suite)",
     )
     p.add_argument(
         "--json",
@@ -375,6 +385,7 @@ def run_evaluate(args) -> int:
                 k: str(rows[k].iloc[0])
                 for k in ("package_version", "suite_hash", "config_hash", "submission_hash")
             },
+            "red": {"red": str(rows["red"].iloc[0]), "red_hash": str(rows["red_hash"].iloc[0])},
             "protection": result.verdict.protection,
             "cases": [
                 {"case": int(c), "outcome": o, "steps": int(s), "trajectory_hash": h}
@@ -395,8 +406,9 @@ def run_evaluate(args) -> int:
     )
     print(
         f"  stamps: version {rows['package_version'].iloc[0]}, suite {rows['suite_hash'].iloc[0]}, "
-        f"config {rows['config_hash'].iloc[0]}, submission {rows['submission_hash'].iloc[0]}; "
-        f"sandbox {result.verdict.protection}"
+        f"config {rows['config_hash'].iloc[0]}, submission {rows['submission_hash'].iloc[0]}"
+        + (f", red {rows['red_hash'].iloc[0]}" if rows["red_hash"].iloc[0] else "")
+        + f"; sandbox {result.verdict.protection}"
     )
     acts = result.act_seconds.get(track.name, ())
     print(
@@ -543,12 +555,27 @@ def run_submit(args) -> int:
             print(f"skip {spec}: {reason}", file=sys.stderr)
             continue
         start = time.perf_counter()
-        result = _score(spec, tracks, args, quiet=args.quiet)
+        red = manifest_side(spec) == "red"
+        if red:
+            spec_tracks, problem = red_field_tracks(board_dir)
+            if problem or configured or args.tracks:
+                failed.append(spec)
+                why = problem or (
+                    "a red submission plays the canonical cases against the blue field only: "
+                    "--tracks, --variant, --preset and --set do not apply"
+                )
+                print(f"FAIL {spec}: {why}", file=sys.stderr)
+                continue
+        else:
+            spec_tracks = tracks
+        result = _score(spec, spec_tracks, args, quiet=args.quiet)
         if not result.verdict.ok:
             failed.append(spec)
             print(f"FAIL {spec}: {result.verdict}", file=sys.stderr)
             continue
         rows = result.rows.copy()
+        if red:
+            rows["track"] = RED_FIELD
         rows["spec"] = _relative_spec(spec, board_dir)
         rows["protection"] = result.verdict.protection
         meta = dict(result.submission or {})
@@ -569,6 +596,43 @@ def run_submit(args) -> int:
     if failed:
         print(f"{len(failed)} submission(s) failed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def manifest_side(spec: str) -> str:
+    """The side a submission directory's manifest names ("blue" for anything else: a bare
+    file or module is a blue, and a bad manifest fails in the sandbox). Reads TOML only."""
+    from gs_marl.scoring.loading import SubmissionError, read_manifest
+
+    if not Path(spec).is_dir():
+        return "blue"
+    try:
+        return read_manifest(spec)["side"]
+    except SubmissionError:
+        return "blue"
+
+
+def red_field_tracks(board_dir: Path) -> tuple[list, str]:
+    """``(tracks, "")``: one :func:`~gs_marl.scoring.tracks.red_field_track` per blue on the
+    board's ``canonical`` track whose recorded spec still names a submission (a path
+    relative to the board's parent, or package.module:attr); or ``([], why not)``."""
+    from gs_marl.scoring import board
+    from gs_marl.scoring.loading import spec_problem
+
+    field = board.blue_field(board.read_results(board_dir))
+    tracks = []
+    for name, spec in zip(field["submission"], field["spec"]):
+        local = board_dir.parent / str(spec)
+        resolved = str(local) if spec and local.exists() else str(spec)
+        if not spec or spec_problem(resolved):
+            print(
+                f"note: blue {name} left out of the red field: its spec {spec!r} does not load here",
+                file=sys.stderr,
+            )
+            continue
+        tracks.append(red_field_track(name, resolved))
+    if not tracks:
+        return [], f"no blue submission on the canonical track of {board_dir} to play against"
+    return tracks, ""
 
 
 def _note_replacements(existing, accepted) -> None:
@@ -630,7 +694,10 @@ def _relative_spec(spec: str, board_dir: Path) -> str:
 
 def _line(spec: str, result, rows, seconds: float) -> str:
     parts = []
-    for name, g in rows.groupby("track", sort=False):
+    if rows["side"].iloc[0] == "red":
+        for name, g in rows.groupby("blue", sort=False):
+            parts.append(f"vs {name} {int(g['outcome'].eq('red_win').sum())}/{len(g)}")
+    for name, g in rows[rows["side"] != "red"].groupby("track", sort=False):
         parts.append(f"{name} {int(g['outcome'].eq('blue_win').sum())}/{len(g)}")
     return f"ok   {rows['submission'].iloc[0]} ({spec}): {', '.join(parts)}  [{seconds:.1f} s]"
 
@@ -675,8 +742,10 @@ def configure_show(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--red",
         default=None,
-        choices=list(OPPONENTS),
-        help="red opponent (default: the track's; greedy for --suite)",
+        metavar="RED",
+        help=f"red opponent: {', '.join(OPPONENTS)}, or a red submission spec (a directory "
+        'whose manifest says side = "red", FILE.py[:attr], package.module:attr), loaded '
+        "in the sandbox beside blue (default: the track's; greedy for --suite)",
     )
     p.add_argument("--out", required=True, metavar="FILE.png")
     _add_board(p)

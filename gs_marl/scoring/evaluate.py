@@ -8,6 +8,14 @@ carries blue's actions, so the episode can be replayed from the row alone
 the registered variant whose configuration the track played (``"custom"`` for none;
 :func:`gs_marl.scoring.tracks.variant_id`), ``trained_variant`` the id of the variant the
 submission says it was trained for (its manifest's ``variant``; ``reference`` by default).
+
+Who flew what: ``side`` is the side the submission flew. ``red`` names red: the track's
+scripted opponent (``greedy``, ``lead-pursuit``), a red submission's spec (``--red SPEC``),
+or, on a red submission's rows, the red's own name; ``red_hash`` is the content hash of a red
+that is a submission ("" for a scripted red). On a red submission's rows ``blue`` and
+``blue_hash`` name the blue submission it played ("" on a blue submission's rows).
+``red_actions`` holds red's actions when red is not scripted (a scripted red's follow from
+blue's actions), so every row replays without running a submission's code.
 """
 
 from __future__ import annotations
@@ -52,20 +60,27 @@ ROW_COLUMNS = (
     "config_hash",
     "submission_hash",
     "protection",
+    "red_hash",
+    "blue",
+    "blue_hash",
+    "red_actions",
 )
 #: Two-sided 95% normal quantile for the Wilson interval.
 Z95 = 1.959963984540054
 
 
-def play_track(policy: Any, track: Track, suite: pd.DataFrame | None = None) -> tuple[pd.DataFrame, Rollout]:
-    """Play every case of the track's suite in one batch (recorded); observation noise, if
+def play_track(
+    policy: Any, track: Track, suite: pd.DataFrame | None = None, red: Any = None
+) -> tuple[pd.DataFrame, Rollout]:
+    """Play every case of the track's suite in one batch (recorded), ``policy`` flying blue
+    against ``red`` (None: the track's red, :meth:`Track.red_policy`); observation noise, if
     the configuration has any, is seeded with the track's ``noise_seed``."""
     suite = track.load_suite() if suite is None else suite
     rollout = play(
         suites.to_states(suite),
         policy,
         track.config(),
-        red=track.red_policy(),
+        red=track.red_policy() if red is None else red,
         record=True,
         rng=track.noise_seed,
     )
@@ -91,8 +106,12 @@ def rows(
     track: Track,
     submission: dict[str, Any],
     hashes: list[str] | None = None,
+    red: dict[str, Any] | None = None,
+    blue: dict[str, Any] | None = None,
 ) -> pd.DataFrame:
-    """Tidy per-case rows. ``submission`` is :meth:`Submission.metadata`."""
+    """Tidy per-case rows. ``submission`` is :meth:`Submission.metadata`; ``red`` the
+    metadata of a red submission the track's red spec loaded, ``blue`` that of the blue
+    opponent when the submission flies red."""
     hashes = trajectory_hashes(rollout) if hashes is None else hashes
     n = len(suite)
     frame = pd.DataFrame(
@@ -111,7 +130,7 @@ def rows(
     ]
     frame["trajectory_hash"] = hashes
     frame["side"] = submission.get("side", "blue")
-    frame["red"] = track.red
+    frame["red"] = track.red or submission["name"]
     frame["preset"] = track.preset
     frame["variant"] = variant_id(track.config())
     frame["trained_variant"] = submission.get("variant") or reference_variant_id()
@@ -124,6 +143,17 @@ def rows(
     # what contained the run that produced the row: the sandbox fills it in (``isolated
     # (Landlock ABI N)`` or ``detected only``); empty for a play in the caller's process
     frame["protection"] = submission.get("protection", "")
+    red_hash = (red or {}).get("content_hash", "")
+    if not track.red:
+        red_hash = submission.get("content_hash", "")
+    frame["red_hash"] = red_hash
+    frame["blue"] = (blue or {}).get("name", "")
+    frame["blue_hash"] = (blue or {}).get("content_hash", "")
+    frame["red_actions"] = (
+        ""
+        if track.red_is_scripted
+        else [encode_red_actions(rollout.red_actions[: int(rollout.steps[i]), i]) for i in range(n)]
+    )
     return frame.loc[:, list(ROW_COLUMNS)]
 
 
@@ -137,6 +167,23 @@ def reference_variant_id() -> str:
 def encode_actions(actions) -> str:
     """Blue's actions (each 0..9) as a string of digits, one per step: ``"7772..."``."""
     return "".join(map(str, np.asarray(actions, dtype=np.int64).tolist()))
+
+
+def encode_red_actions(actions) -> str:
+    """Red's actions, space-separated: integers for a discrete form, else each turn's
+    shortest exact decimal (``repr``), so decoding gives the same float64 bits."""
+    a = np.asarray(actions)
+    if a.dtype.kind in "iu":
+        return " ".join(map(str, a.astype(np.int64).tolist()))
+    return " ".join(map(repr, a.astype(np.float64).tolist()))
+
+
+def decode_red_actions(text, config) -> np.ndarray:
+    """:func:`encode_red_actions` read back in the form of ``config.red_actions``."""
+    words = ("" if _is_missing(text) else str(text)).split()
+    if config.red_action_count is not None:
+        return np.array([int(w) for w in words], dtype=np.int64)
+    return np.array([float(w) for w in words], dtype=np.float64)
 
 
 def decode_actions(text) -> np.ndarray:
@@ -205,18 +252,54 @@ def rank(summary: pd.DataFrame) -> pd.DataFrame:
 def replay_row(row: pd.Series | dict, track: Track, suite: pd.DataFrame | None = None) -> Rollout:
     """Re-play one result row from its recorded actions against the track's red (recorded).
 
-    Red is scripted on every track, so blue's actions determine the whole episode, except
-    under observation noise: the noise is drawn for the whole batch each step, so red's play
-    in a one-game replay differs from the scored game's.
+    A scripted red's play follows from blue's actions; a red submission's (a ``--red SPEC``
+    or a red submission's own rows) is replayed from the row's ``red_actions``, so no
+    submission code runs. Under observation noise a scripted red's one-game replay differs
+    from the scored game's: the noise is drawn for the whole batch each step.
     """
     suite = track.load_suite() if suite is None else suite
     start = suites.to_states(suite[suite["case"] == int(row["case"])])
     if start.shape[0] != 1:
         raise ValueError(f"track {track.name!r} has no case {row['case']}")
     actions = decode_actions(row["blue_actions"])
-    return play(
-        start, _Replay(actions), track.config(), red=track.red_policy(), record=True, rng=track.noise_seed
-    )
+    config = track.config()
+    recorded = row.get("red_actions", "")
+    if track.red_is_scripted and (_is_missing(recorded) or not str(recorded).strip()):
+        red = track.red_policy()
+    else:  # a submission's red: its recorded actions (its code does not run here)
+        red = RecordedRed.from_rows([recorded], config)
+    return play(start, _Replay(actions), config, red=red, record=True, rng=track.noise_seed)
+
+
+class RecordedRed:
+    """Red replaying recorded actions: ``actions[t, i]`` for game i at step t (T, N), the
+    last row again past the end (those games are over; their actions are ignored)."""
+
+    side = "red"
+
+    def __init__(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions)
+        pad = np.zeros((1, a.shape[1]), a.dtype)
+        self.actions = np.concatenate([a, pad]) if a.size else pad
+        self.t = 0
+
+    @classmethod
+    def from_rows(cls, encoded, config) -> RecordedRed:
+        """From one :func:`encode_red_actions` string per game."""
+        decoded = [decode_red_actions(e, config) for e in encoded]
+        dtype = np.int64 if config.red_action_count is not None else np.float64
+        table = np.zeros((max((len(d) for d in decoded), default=0), len(decoded)), dtype)
+        for i, d in enumerate(decoded):
+            table[: len(d), i] = d
+        return cls(table)
+
+    def reset(self) -> None:
+        self.t = 0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        row = self.actions[min(self.t, self.actions.shape[0] - 1)]
+        self.t += 1
+        return row.copy()
 
 
 class _Replay:

@@ -135,6 +135,24 @@ def load_submission(spec: str | Path, side: str | None = None) -> Submission:
     return sub
 
 
+def spec_problem(spec: str | Path) -> str:
+    """Why ``spec`` cannot be a submission spec, or "" when it has a spec's form: an existing
+    directory with a manifest, an existing ``.py`` file (``FILE.py[:attr]``) or a
+    ``package.module[:attr]`` name. Reads the file system only; imports nothing."""
+    text = str(spec)
+    path = Path(text)
+    if path.is_dir():
+        return "" if find_manifest(path) is not None else f"{text} has no {MANIFEST}"
+    file_part, _ = split_spec(text)
+    if file_part.endswith(".py"):
+        return "" if Path(file_part).is_file() else f"no such file {file_part}"
+    if path.exists():
+        return f"{text} is neither a submission directory nor a .py file"
+    if _looks_like_module(file_part):
+        return ""
+    return f"no such file or directory {text}, and not package.module:attr"
+
+
 def find_manifest(path: str | Path) -> Path | None:
     """The directory's ``submission.toml``, or None."""
     candidate = Path(path) / MANIFEST

@@ -8,7 +8,7 @@ all three plays must give the same trajectories. The verdicts:
 
 - ``VALID``: every check passed (the rows are returned);
 - ``INVALID``: the policy ran but broke the contract: actions of the wrong shape, dtype or
-  range, NaN, a side other than blue, plays that differ (nondeterminism, within one process
+  range, NaN, a side the tracks do not score, plays that differ (nondeterminism, within one process
   or across the two, compared by trajectory hash), a change to the board's files,
   processes left running after the play, or reported rows that do not replay;
 - ``ERROR``: the policy could not be loaded, raised, ran out of memory, or its process died;
@@ -27,6 +27,13 @@ Python environment and gs_marl; writes to a scratch folder that is deleted after
 (:class:`BoardGuard`, under the board's lock): a change is INVALID, the files are restored
 and nothing of the run is kept. Each verdict says which protection applied
 (``isolated (Landlock ABI N)`` or ``detected only``).
+
+A red opponent that is a submission (a track whose ``red`` is a spec: ``--red SPEC``) and the
+blue opponents of a red submission (:func:`gs_marl.scoring.tracks.red_field_track`) are
+loaded in the same child after isolation, their files readable under it, and guarded the
+same way (:class:`GuardedRed` for a red): a fault of theirs is a verdict whose message starts
+with ``red opponent NAME:`` or ``blue opponent NAME:``. Rows carry red's actions where red is
+not scripted, so the parent's replay runs no submission code.
 
 Each verdict names the track, the first offending case (where one case is to blame) and the
 step, with the message. The parent enforces the time limits from outside as well, killing a
@@ -140,15 +147,17 @@ class _CallTimeout(BaseException):
 
 # --------------------------------------------------------------------------- the guard
 class GuardedPolicy:
-    """Blue's policy seen through the checks: time per call and per play, actions' contract."""
+    """Blue's policy seen through the checks: time per call and per play, actions' contract.
+    ``who`` starts every message (an opponent's name: ``"blue opponent dqn: "``)."""
 
     side = "blue"
 
-    def __init__(self, policy: Any, cases: np.ndarray, limits: Limits, track: str) -> None:
+    def __init__(self, policy: Any, cases: np.ndarray, limits: Limits, track: str, who: str = "") -> None:
         self.policy = policy
         self.cases = np.asarray(cases)
         self.limits = limits
         self.track = track
+        self.who = who
         self.step = 0
         self.act_seconds = 0.0
 
@@ -236,7 +245,68 @@ class GuardedPolicy:
     def _fault(self, status: str, message: str, game: int | None = None, check: str = ""):
         case = int(self.cases[game]) if game is not None and game < len(self.cases) else None
         check = check or {TIMEOUT: "time", ERROR: "error"}.get(status, "actions")
-        raise PolicyFault(Verdict(status, message, self.track, case, self.step, check=check))
+        raise PolicyFault(Verdict(status, self.who + message, self.track, case, self.step, check=check))
+
+
+class GuardedRed(GuardedPolicy):
+    """A red policy seen through the same checks, against red's contract under ``config``
+    (docs/rules.md, "Red's action"): shape (N,), a turn finite and within
+    ``[-red_turn_limit, red_turn_limit]``, or an integer index of a discrete form."""
+
+    side = "red"
+
+    def __init__(self, policy: Any, cases, limits: Limits, track: str, config, who: str = "") -> None:
+        super().__init__(policy, cases, limits, track, who)
+        self.config = config
+
+    def _check(self, out: Any, n: int) -> np.ndarray:
+        try:
+            a = np.asarray(out)
+        except Exception as exc:
+            self._fault(INVALID, f"act() returned {type(out).__name__}, not an array: {exc}", check="actions")
+        if a.shape != (n,):
+            self._fault(
+                INVALID,
+                f"act() returned shape {a.shape}, expected ({n},) for {n} observations",
+                check="actions",
+            )
+        count = self.config.red_action_count
+        if count is not None:
+            if a.dtype.kind not in "iu":
+                value = a[0].item() if a.size else None
+                self._fault(
+                    INVALID,
+                    f"act() returned dtype {a.dtype} (first value {value!r}); red's actions "
+                    f"must be integers in 0..{count - 1} (red_actions={self.config.red_actions!r})",
+                    0 if a.size else None,
+                    check="actions",
+                )
+            bad = np.flatnonzero((a < 0) | (a >= count))
+            if bad.size:
+                i = int(bad[0])
+                self._fault(
+                    INVALID,
+                    f"act() returned action {a[i].item()!r}, outside 0..{count - 1}",
+                    i,
+                    check="actions",
+                )
+            return np.ascontiguousarray(a, dtype=np.int64)
+        if a.dtype.kind not in "fiu":
+            value = a[0].item() if a.size else None
+            self._fault(
+                INVALID,
+                f"act() returned dtype {a.dtype} (first value {value!r}); red's turns must be real numbers",
+                0 if a.size else None,
+                check="actions",
+            )
+        r = a.astype(np.float64)
+        limit = self.config.red_turn_limit
+        bad = np.flatnonzero(~(np.abs(r) <= limit))  # NaN and infinity included
+        if bad.size:
+            i = int(bad[0])
+            what = "not a finite turn" if not np.isfinite(r[i]) else f"outside [-{limit:.6g}, {limit:.6g}]"
+            self._fault(INVALID, f"act() returned turn {r[i].item()!r}, {what}", i, check="actions")
+        return np.ascontiguousarray(r)
 
 
 def _on_alarm(signum, frame):
@@ -262,13 +332,14 @@ def _disarm_alarm(previous) -> None:
 
 
 # --------------------------------------------------------------------------- the plays
-def load_guarded(spec: str, limits: Limits):
-    """``(submission, None)`` or ``(None, verdict)``: the spec loaded under the load limit."""
+def load_guarded(spec: str, limits: Limits, side: str | None = None):
+    """``(submission, None)`` or ``(None, verdict)``: the spec loaded under the load limit
+    (``side``: the side it must play, as :func:`~gs_marl.scoring.loading.load_submission`)."""
     from gs_marl.scoring.loading import SubmissionError, load_submission
 
     previous = _arm_alarm(limits.load_s)
     try:
-        return load_submission(spec), None
+        return load_submission(spec, side=side), None
     except _CallTimeout:
         return None, Verdict(TIMEOUT, f"loading took longer than {limits.load_s:g} s", check="time")
     except MemoryError as exc:
@@ -293,30 +364,68 @@ def play_tracks(
     suites_by_track: dict | None = None,
 ) -> SandboxResult:
     """Play each track ``plays`` times with the loaded submission ``sub`` (guarded); the
-    plays must agree. The first play's hashes and actions are returned per track."""
+    plays must agree. The first play's hashes and actions are returned per track.
+
+    A blue submission plays tracks whose red is scripted or a red spec (loaded here, once);
+    a red submission plays tracks with a blue opponent's spec and ``red = ""``
+    (:func:`gs_marl.scoring.tracks.red_field_track`)."""
     from gs_marl.scoring import evaluate
 
     meta = sub.metadata()
-    if sub.side != "blue":
+    wrong = [t.name for t in tracks if (sub.side == "red") != (not t.red and bool(t.blue))]
+    if wrong:
+        scored = "a blue submission's" if sub.side == "red" else "a red submission's"
         return SandboxResult(
             Verdict(
                 INVALID,
-                f"side {sub.side!r}: every track scores a blue policy against a scripted red",
+                f"side {sub.side!r}: track {wrong[0]} scores {scored} play; a red submission "
+                "is scored against the blue submissions on the board (gs-marl submit DIR, "
+                'its manifest saying side = "red")',
                 check="actions",
             ),
             submission=meta,
         )
+    opponents: dict[str, Any] = {}
+
+    def opponent(spec: str, side: str, track_name: str):
+        if spec not in opponents:
+            report("phase", f"load {side} opponent", limits.load_s)
+            loaded, verdict = load_guarded(spec, limits, side=side)
+            if loaded is None:
+                verdict.message = f"{side} opponent {spec}: {verdict.message}"
+                verdict.track = track_name
+                raise PolicyFault(verdict)
+            opponents[spec] = loaded
+        return opponents[spec]
+
     frames, timings, hashes, actions = [], {}, {}, {}
     for track in tracks:
         try:
             suite = (suites_by_track or {}).get(track.name)
             suite = track.load_suite() if suite is None else suite
             cases = suite["case"].to_numpy()
+            config = track.config()
+            red_meta = blue_meta = None
+            if sub.side == "red":
+                blue_sub = opponent(track.blue, "blue", track.name)
+                blue_meta = blue_sub.metadata()
+            elif not track.red_is_scripted:
+                red_sub = opponent(track.red, "red", track.name)
+                red_meta = red_sub.metadata()
             results, act_times = [], []
             for attempt in range(1, plays + 1):
                 report("phase", f"{track.name} play {attempt}", limits.episode_s)
-                guard = GuardedPolicy(sub.policy, cases, limits, track.name)
-                _, rollout = evaluate.play_track(guard, track, suite)
+                if sub.side == "red":
+                    who = f"blue opponent {blue_sub.name}: "
+                    blue = GuardedPolicy(blue_sub.policy, cases, limits, track.name, who)
+                    guard = red = GuardedRed(sub.policy, cases, limits, track.name, config)
+                else:
+                    guard = blue = GuardedPolicy(sub.policy, cases, limits, track.name)
+                    red = None
+                    if red_meta is not None:
+                        who = f"red opponent {red_meta['name']}: "
+                        red = GuardedRed(red_sub.policy, cases, limits, track.name, config, who)
+                _, rollout = evaluate.play_track(blue, track, suite, red=red)
                 results.append((rollout, evaluate.trajectory_hashes(rollout)))
                 act_times.append(guard.act_seconds)
             first, h1 = results[0]
@@ -338,7 +447,7 @@ def play_tracks(
                         submission=meta,
                     )
             if want_rows:
-                frames.append(evaluate.rows(suite, first, track, meta, h1))
+                frames.append(evaluate.rows(suite, first, track, meta, h1, red=red_meta, blue=blue_meta))
             hashes[track.name] = h1
             actions[track.name] = [
                 evaluate.encode_actions(first.blue_actions[: int(first.steps[i]), i])
@@ -440,11 +549,29 @@ def _prepare_score(payload: dict) -> dict:
         suite = track.load_suite()
         loaded[track.name] = suite
         starts = suites_module.to_states(suite)
-        play(starts, _Straight(), track.config(), red=track.red_policy(), rng=track.noise_seed)
+        # a red that is a submission must not run before isolation: the greedy shooter warms up
+        red = track.red_policy() if track.red_is_scripted else None
+        play(starts, _Straight(), track.config(), red=red, rng=track.noise_seed)
     return {"tracks": tracks, "suites": loaded, "want_rows": payload["want_rows"], "plays": payload["plays"]}
 
 
+def _score_reads(payload: dict) -> list[Path]:
+    """What the opponents the tracks load in the child may read (red specs, blue opponents)."""
+    from gs_marl.scoring.loading import submission_reads
+    from gs_marl.scoring.tracks import Track
+
+    specs = set()
+    for fields in payload["tracks"]:
+        track = Track(**fields)
+        if track.red and not track.red_is_scripted:
+            specs.add(track.red)
+        if track.blue:
+            specs.add(track.blue)
+    return [path for spec in sorted(specs) for path in submission_reads(spec)]
+
+
 score_task.prepare = _prepare_score  # type: ignore[attr-defined]
+score_task.reads = _score_reads  # type: ignore[attr-defined]
 
 
 class _Straight:
@@ -915,7 +1042,16 @@ def run(
     limit)`` and ``("done", track, n)`` messages. ``board_dir``: the board guarded during
     the run (:class:`BoardGuard`)."""
     start = time.monotonic()
-    track_dicts = [dataclasses.asdict(t) for t in tracks]
+    # the child runs in a scratch folder: opponents' path specs made absolute
+    sent = [
+        dataclasses.replace(
+            t,
+            red=t.red if t.red_is_scripted or not t.red else _absolute(t.red),
+            blue=_absolute(t.blue) if t.blue else "",
+        )
+        for t in tracks
+    ]
+    track_dicts = [dataclasses.asdict(t) for t in sent]
     cancel = threading.Event()
     outcomes: dict[int, SandboxResult] = {}
 
@@ -954,6 +1090,15 @@ def run(
             _compare_processes(result, replay, tracks)
         if result.verdict.ok and result.rows is not None:
             verify_by_replay(result, tracks)
+            # the red specs as given, not as sent
+            red_by_track = {t.name: t.red for t in tracks if t.red}
+            result.rows["red"] = [
+                red_by_track.get(t, r) for t, r in zip(result.rows["track"], result.rows["red"])
+            ]
+        for given, absolute in zip(tracks, sent):
+            for spec, abs_spec in ((given.red, absolute.red), (given.blue, absolute.blue)):
+                if abs_spec and abs_spec != spec:
+                    result.verdict.message = result.verdict.message.replace(abs_spec, spec)
         protection = result.verdict.protection
         board.judge(result)
         result.verdict.protection = protection
@@ -995,7 +1140,11 @@ def verify_by_replay(result: SandboxResult, tracks: Sequence) -> None:
         if list(mine["case"]) != list(suite["case"]):
             problem = "its rows do not list the track's cases"
         else:
-            _, rollout = evaluate.play_track(_RecordedActions(list(mine["blue_actions"])), track, suite)
+            red = None
+            if not track.red_is_scripted:
+                red = evaluate.RecordedRed.from_rows(list(mine["red_actions"]), track.config())
+            blue = _RecordedActions(list(mine["blue_actions"]))
+            _, rollout = evaluate.play_track(blue, track, suite, red=red)
             hashes = evaluate.trajectory_hashes(rollout)
             outcomes = [evaluate.OUTCOME_NAMES[int(o)] for o in rollout.outcome]
             bad = [

@@ -8,7 +8,15 @@
 | ``lead-pursuit`` | reference | the 80 canonical cases | lead-pursuit red |
 
 ``lead-pursuit`` changes only the opponent: a policy that learned the game rather than the
-greedy shooter's habits should keep most of its canonical wins. A custom suite (CSV, see
+greedy shooter's habits should keep most of its canonical wins. A track's red is a scripted
+opponent of :data:`OPPONENTS` or any red submission spec (a directory whose manifest says
+``side = "red"``, ``FILE.py[:attr]``, ``package.module:attr``): the sandbox loads it in the
+child beside blue, with blue's checks, and its content hash stamps the rows.
+
+A red submission is scored on the board against the field of blue submissions:
+:func:`red_field_track` is the canonical suite with a blue submission (its spec) flying
+blue and the submission flying red (``red = ""``); the board records those rows under
+:data:`RED_FIELD`. A custom suite (CSV, see
 :func:`gs_marl.suites.load_csv`) becomes a track with :func:`csv_track`, and any track is
 played under another configuration (a variant of :mod:`gs_marl.variants`, a preset, field
 overrides) with :func:`with_config`: ``canonical@fast-red`` is the canonical track under the
@@ -46,6 +54,8 @@ HELD_OUT_SIZE = 200
 HELD_OUT_SEED = 2020
 #: Red opponents by name: "greedy" is the spec's greedy shooter (``rollout.play``'s default).
 OPPONENTS = ("greedy", "lead-pursuit")
+#: The board's track name for a red submission's games against the blue submissions.
+RED_FIELD = "red-field"
 
 
 @dataclass(frozen=True)
@@ -62,6 +72,9 @@ class Track:
     #: the seed of the observation noise (``rollout.play``'s ``rng``); None is
     #: ``rollout.DEFAULT_NOISE_SEED``. Only a noisy configuration draws from it.
     noise_seed: int | None = None
+    #: the blue opponent's spec when the submission flies red (``red`` is then ""); ""
+    #: when the submission flies blue
+    blue: str = ""
 
     def config(self) -> EngagementConfig:
         config = make_config(self.preset, **dict(self.overrides))
@@ -79,16 +92,25 @@ class Track:
         raise ValueError(f"track {self.name!r}: unknown suite {self.suite!r}")
 
     def red_policy(self) -> Any:
-        """Red for this track; None is the greedy shooter (``rollout.play``'s default)."""
+        """Red for this track; None is the greedy shooter (``rollout.play``'s default). A red
+        submission spec is loaded in this process: the sandbox loads it in its child instead
+        (:func:`gs_marl.scoring.sandbox.play_tracks`)."""
         if self.red == "greedy":
             return None
         if self.red == "lead-pursuit":
             from gs_marl.policies.pursuit import LeadPursuitRed
 
             return LeadPursuitRed(config=self.config())
-        raise ValueError(
-            f"track {self.name!r}: unknown red opponent {self.red!r} (known: {', '.join(OPPONENTS)})"
-        )
+        if not self.red:
+            raise ValueError(f"track {self.name!r}: the submission flies red here (no red of its own)")
+        from gs_marl.scoring.loading import load_policy
+
+        return load_policy(self.red, side="red")
+
+    @property
+    def red_is_scripted(self) -> bool:
+        """True when red is a scripted opponent (its play follows from blue's actions)."""
+        return self.red in OPPONENTS
 
     @property
     def is_canonical_suite(self) -> bool:
@@ -204,12 +226,43 @@ def variant_ids_by_hash() -> dict[str, str]:
     return out
 
 
+def check_red(red: str) -> str:
+    """``red`` if it names a red opponent: one of :data:`OPPONENTS` or a submission spec
+    (an existing directory or ``.py`` file, or ``package.module:attr``); else a ValueError.
+    Nothing is imported here: a spec that does not load fails in the sandbox."""
+    from gs_marl.scoring.loading import spec_problem
+
+    if red in OPPONENTS:
+        return red
+    problem = spec_problem(red)
+    if problem:
+        raise ValueError(
+            f"unknown red opponent {red!r}: not one of {', '.join(OPPONENTS)} and not a "
+            f"submission spec ({problem})"
+        )
+    return red
+
+
+def red_field_track(blue_name: str, blue_spec: str) -> Track:
+    """The canonical suite (reference preset) with the blue submission ``blue_spec`` flying
+    blue against the submission flying red: one of a red submission's board matchups."""
+    return Track(
+        f"{RED_FIELD}/blue={blue_name}",
+        "reference",
+        "canonical",
+        red="",
+        blue=blue_spec,
+        description=f"reference preset, the 80 canonical cases, blue submission {blue_name} against the red",
+    )
+
+
 def csv_track(path: str | Path, preset: str = "reference", red: str = "greedy") -> Track:
     """A track from a suite CSV: named ``csv:<file stem>``."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"suite file not found: {path}")
     make_config(preset)  # validates the preset name early
+    check_red(red)
     return Track(
         f"csv:{path.stem}",
         preset,
@@ -235,8 +288,8 @@ def with_config(
     """
     if variant and preset:
         raise ValueError("a variant and a preset both give the configuration: give one")
-    if red is not None and red not in OPPONENTS:
-        raise ValueError(f"unknown red opponent {red!r} (known: {', '.join(OPPONENTS)})")
+    if red is not None:
+        check_red(red)
     if not (variant or preset or overrides or (red and red != track.red)):
         return track
     extra = dict(sorted((overrides or {}).items()))
