@@ -1,0 +1,118 @@
+"""When does PSRO self-play meet its goals? One ``gs-marl selfplay`` run per seed, timed.
+
+For each seed it runs ``gs-marl selfplay --budget-minutes M`` (the run's own settings, plus
+``--set`` overrides) into ``OUT/seed_S`` and reads its ``log.csv``. Per seed it reports the
+wall-clock seconds (at the end of the iteration, including its exploitability search) at which
+each goal was first met:
+
+- ``blue``: the iteration's new blue wins 80/80 canonical cases against the greedy shooter
+  and loses fewer than ``--blue-losses`` (57: the shipped PPO, the fewest of the board's blues
+  under the reference search) to the run's best-response search (the capped setting in the
+  log: ``exploit_max_states``; the reference setting is 60,000 states);
+- ``red``: the iteration's new red beats the shipped DQN on at least 40 canonical cases;
+- ``nash_conv``: the NashConv estimate has fallen below its first iteration's value;
+
+and whether the estimate fell at every iteration. A seed whose ``OUT/seed_S/done`` exists is
+not rerun (the benchmark resumes). Seconds depend on the machine's load: note it beside them.
+
+    python benchmarks/selfplay.py --seeds 0 1 2 --budget-minutes 30 --out runs/bench_selfplay
+    python benchmarks/selfplay.py --quick      # one seed, two short iterations (a smoke run)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = [
+    "oracle_steps=8192",
+    "first_oracle_steps=8192",
+    "eval_every=4096",
+    "validation_size=50",
+    "payoff_size=40",
+    "exploit_max_states=200",
+]
+
+
+def first_seconds(frame: pd.DataFrame, met: pd.Series) -> float:
+    hits = frame.loc[met, "seconds_with_exploit"]
+    return float(hits.iloc[0]) if len(hits) else float("nan")
+
+
+def summarize(frame: pd.DataFrame, blue_losses: int) -> dict:
+    nash_conv = frame["nash_conv"].to_numpy()
+    blue = (frame["blue_canonical_vs_greedy"] == 80) & (frame["blue_exploit_losses"] < blue_losses)
+    return {
+        "iterations": len(frame),
+        "seconds": float(frame["seconds_with_exploit"].iloc[-1]),
+        "blue_goal_s": first_seconds(frame, blue),
+        "red_goal_s": first_seconds(frame, frame["red_canonical_vs_dqn"] >= 40),
+        "nash_conv_goal_s": first_seconds(frame, frame["nash_conv"] < nash_conv[0]),
+        "nash_conv_first": float(nash_conv[0]),
+        "nash_conv_last": float(nash_conv[-1]),
+        "nash_conv_falls_every_iteration": bool(np.all(np.diff(nash_conv) < 0)),
+        "best_blue_exploit_losses": float(
+            frame.loc[frame["blue_canonical_vs_greedy"] == 80, "blue_exploit_losses"].min()
+        ),
+        "best_red_vs_dqn": int(frame["red_canonical_vs_dqn"].max()),
+    }
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--budget-minutes", type=float, default=30.0)
+    p.add_argument("--iterations", type=int, default=12)
+    p.add_argument("--preset", default="reference")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="passed to gs-marl selfplay"
+    )
+    p.add_argument("--blue-losses", type=int, default=57, help="the blue goal: fewer search losses than this")
+    p.add_argument("--quick", action="store_true", help="one seed, two short iterations")
+    p.add_argument("--out", default="runs/bench_selfplay")
+    a = p.parse_args(argv)
+    settings = list(a.set)
+    seeds, iterations, budget = a.seeds, a.iterations, a.budget_minutes
+    if a.quick:
+        seeds, iterations, budget, settings = seeds[:1], 2, 0.0, QUICK + settings
+    out = Path(a.out)
+    rows = []
+    for seed in seeds:
+        run_dir = out / f"seed_{seed}"
+        if not (run_dir / "done").exists():
+            command = [
+                sys.executable,
+                "-m",
+                "gs_marl.cli",
+                "selfplay",
+                "--seed",
+                str(seed),
+                "--preset",
+                a.preset,
+            ]
+            command += ["--iterations", str(iterations), "--budget-minutes", str(budget)]
+            command += ["--out", str(run_dir), "--no-progress", "--baselines-dir", str(ROOT / "baselines")]
+            for item in settings:
+                command += ["--set", item]
+            env = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"))
+            print("running:", " ".join(command), flush=True)
+            subprocess.run(command, check=True, env=env)
+            (run_dir / "done").write_text("")
+        rows.append({"seed": seed, **summarize(pd.read_csv(run_dir / "log.csv"), a.blue_losses)})
+    table = pd.DataFrame(rows)
+    table.to_csv(out / "summary.csv", index=False)
+    with pd.option_context("display.width", 200, "display.max_columns", 20):
+        print(table.to_string(index=False))
+    print(f"wrote {out / 'summary.csv'} (load average now: {os.getloadavg()[0]:.1f})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
