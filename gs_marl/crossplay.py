@@ -180,12 +180,23 @@ def crossplay_task(sub, payload: dict, limits, report) -> Any:
     """The :func:`~gs_marl.scoring.sandbox.run_contained` task: the loaded blue ``sub``
     against each red of ``payload["reds"]`` on the payload's cases, one batch per red.
 
-    ``value`` is ``{red spec: {"red_hash", records...} or {"error": message}}``: a red that
-    cannot be loaded or plays out of contract fails its own pair only; a fault of the blue's
-    (caught by the guard) is the verdict.
+    Both sides are guarded (:class:`~gs_marl.scoring.sandbox.GuardedPolicy` for blue,
+    :class:`~gs_marl.scoring.sandbox.GuardedRed` for a red submission: time per call and
+    per play, the actions' contract). ``value`` is ``{red spec: {"red_hash", records...} or
+    {"error": message}}``: a red that cannot be loaded, raises, hangs or plays out of
+    contract fails its own pair only; a fault of the blue's is the verdict.
     """
     from gs_marl.policies.base import ActionError
-    from gs_marl.scoring.sandbox import INVALID, VALID, GuardedPolicy, PolicyFault, SandboxResult, Verdict
+    from gs_marl.scoring.sandbox import (
+        INVALID,
+        VALID,
+        GuardedPolicy,
+        GuardedRed,
+        PolicyFault,
+        SandboxResult,
+        Verdict,
+        load_guarded,
+    )
 
     config = make_config(payload["preset"])
     starts = np.asarray(payload["starts"], dtype=np.float64)
@@ -198,18 +209,35 @@ def crossplay_task(sub, payload: dict, limits, report) -> Any:
         )
     value = {}
     for spec in payload["reds"]:
-        report("phase", f"against {spec}", limits.episode_s)
+        track = f"crossplay/red={spec}"
+        red_who = f"red {spec}: "
+        if spec in SCRIPTED_REDS:
+            red, red_hash = scripted_red(spec, config), ""
+        else:
+            report("phase", f"load red {spec}", limits.load_s)
+            red_sub, verdict = load_guarded(spec, limits)
+            if red_sub is None:
+                value[spec] = {"error": red_who + str(verdict)}
+                continue
+            if red_sub.side != "red":
+                value[spec] = {"error": red_who + f"side {red_sub.side!r}, a red was asked for"}
+                continue
+            red = GuardedRed(red_sub.policy, cases, limits, track, config, who=red_who)
+            red_hash = red_sub.content_hash
+        # Both sides' act() calls count against the phase: each may take up to episode_s.
+        report("phase", f"against {spec}", 2 * limits.episode_s)
         try:
-            red, red_hash = _red_policy(spec, config)
-            guard = GuardedPolicy(sub.policy, cases, limits, f"crossplay/red={spec}")
+            guard = GuardedPolicy(sub.policy, cases, limits, track)
             value[spec] = {"red_hash": red_hash, **_play_pair(guard, red, starts, config)}
         except PolicyFault as fault:
-            return SandboxResult(fault.verdict, submission=meta)
-        except ActionError as exc:  # the guard checks blue's actions: this is red's
+            if not fault.verdict.message.startswith(red_who):
+                return SandboxResult(fault.verdict, submission=meta)
+            value[spec] = {"error": str(fault.verdict)}
+        except ActionError as exc:  # blue's actions come checked by its guard: this is red's
             case = int(cases[exc.game]) if exc.game is not None else None
-            value[spec] = {"error": f"red {spec}: {exc}" + (f" (case {case})" if case else "")}
+            value[spec] = {"error": red_who + str(exc) + (f" (case {case})" if case else "")}
         except Exception as exc:
-            value[spec] = {"error": f"red {spec}: {type(exc).__name__}: {exc}"}
+            value[spec] = {"error": red_who + f"{type(exc).__name__}: {exc}"}
     return SandboxResult(Verdict(VALID, f"{len(value)} red(s) played"), submission=meta, value=value)
 
 
@@ -301,16 +329,18 @@ def play_blue(
     cases: np.ndarray,
     preset: str,
     sandbox: bool = True,
+    limits=None,
 ) -> dict[str, Any]:
     """One blue against every red: ``{"blue_hash", "protection", "pairs": {red spec:
-    records or {"error"}}}``, or ``{"error": verdict}`` if the blue itself failed."""
+    records or {"error"}}}``, or ``{"error": verdict}`` if the blue itself failed.
+    ``limits``: the sandbox's :class:`~gs_marl.scoring.sandbox.Limits` (its defaults if None)."""
     config = make_config(preset)
     specs = [r.spec for r in reds]
     if sandbox:
-        from gs_marl.scoring.sandbox import run_contained
+        from gs_marl.scoring.sandbox import Limits, run_contained
 
         payload = {"reds": specs, "starts": starts.tolist(), "cases": cases.tolist(), "preset": preset}
-        result = run_contained(blue.spec, "gs_marl.crossplay:crossplay_task", payload)
+        result = run_contained(blue.spec, "gs_marl.crossplay:crossplay_task", payload, limits or Limits())
         if not result.verdict.ok:
             return {"error": str(result.verdict)}
         pairs, protection = result.value, result.verdict.protection
@@ -348,6 +378,7 @@ def crossplay_rows(
     sandbox: bool = True,
     workers: int = 1,
     progress=None,
+    limits=None,
 ) -> tuple[pd.DataFrame, list[str]]:
     """Every blue against every red on the canonical suite (its first ``cases`` cases if
     given): ``(rows, failures)``, the tidy rows of :data:`ROW_COLUMNS` and one message per
@@ -361,7 +392,7 @@ def crossplay_rows(
     suite_hash, config_hash = suites.suite_hash(suite), config.config_hash()
 
     def one(blue: Player) -> tuple[Player, dict]:
-        out = play_blue(blue, reds, starts, case_numbers, preset, sandbox)
+        out = play_blue(blue, reds, starts, case_numbers, preset, sandbox, limits)
         if progress is not None:
             progress(blue)
         return blue, out

@@ -22,7 +22,7 @@ from gs_marl.crossplay import (
 )
 from gs_marl.policies import GreedyShooter
 from gs_marl.rollout import play
-from gs_marl.scoring.sandbox import isolation_available
+from gs_marl.scoring.sandbox import Limits, isolation_available
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = 8
@@ -124,7 +124,20 @@ def test_a_bad_red_fails_its_own_pairs_only(tmp_path):
     reds = players("greedy", nan_red, side="red")
     rows, failures = crossplay_rows(blues, reds, cases=CASES, sandbox=True)
     assert set(rows["red"]) == {"greedy"}
-    assert len(failures) == 1 and "nan_red" in failures[0] and "out of range" in failures[0]
+    assert len(failures) == 1 and "nan_red" in failures[0] and "INVALID" in failures[0]
+    assert "not a finite turn" in failures[0]
+
+
+def test_a_raising_or_hanging_red_fails_its_own_pair(tmp_path):
+    raising = red_submission(tmp_path, "raising_red", "1 / 0")
+    hanging = red_submission(tmp_path, "hanging_red", "__import__('time').sleep(20)")
+    blues = players(PURE_PURSUIT, side="blue")
+    reds = players(raising, "greedy", hanging, side="red")
+    rows, failures = crossplay_rows(blues, reds, cases=CASES, limits=Limits(call_s=1.0))
+    assert set(rows["red"]) == {"greedy"}
+    assert len(failures) == 2
+    assert "raising_red" in failures[0] and "ERROR" in failures[0] and "ZeroDivisionError" in failures[0]
+    assert "hanging_red" in failures[1] and "TIMEOUT" in failures[1]
 
 
 def test_a_blue_that_is_a_red_is_refused(tmp_path):
