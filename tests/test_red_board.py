@@ -235,3 +235,33 @@ def test_a_board_from_before_red_submissions_reads_with_empty_red_columns(tmp_pa
     assert list(results.columns) == list(evaluate.ROW_COLUMNS)
     assert set(results["red_hash"]) == set(results["blue"]) == set(results["red_actions"]) == {""}
     np.testing.assert_array_equal(results["steps"], frame["steps"])
+
+
+def test_one_command_scores_its_blues_before_its_reds(tmp_path):
+    """``gs-marl submit baselines/*`` on a fresh board: the red faces the blues of the same
+    command, whatever their order on the command line."""
+    for name in ("lead_pursuit", "brake_and_turn"):
+        shutil.copytree(ROOT / "baselines" / name, tmp_path / name)
+    shutil.copytree(RED_DIR, tmp_path / "red")
+    board_dir = tmp_path / "board"
+    specs = [str(tmp_path / n) for n in ("red", "lead_pursuit", "brake_and_turn")]
+    args = [
+        "submit",
+        *specs,
+        "--tracks",
+        "canonical",
+        "--board-dir",
+        str(board_dir),
+        "--quiet",
+        "--no-figures",
+    ]
+    assert main(args) == 0
+    table = board.red_table(board.read_results(board_dir))
+    assert sorted(table.iloc[0]["per_blue"]) == ["brake_and_turn", "lead_pursuit"]
+
+
+def test_show_draws_a_game_against_a_red_spec(tmp_path, capsys):
+    out = tmp_path / "case.png"
+    args = ["show", "baselines/lead_pursuit", "--case", "7", "--red", str(RED_DIR), "--out", str(out)]
+    assert main(args) == 0
+    assert out.stat().st_size > 0 and "wrote" in capsys.readouterr().out

@@ -549,23 +549,43 @@ def run_submit(args) -> int:
             file=sys.stderr,
         )
         return 2
-    for spec in args.specs:
+
+    def land() -> None:
+        """Write the accepted rows to the board (and their notes)."""
+        if not accepted:
+            return
+        _note_replacements(board.read_results(board_dir), accepted)
+        if notes:
+            with board.lock(board_dir):
+                board.write_submission_notes(board_dir, notes)
+        board.update(board_dir, accepted, figures=not args.no_figures)
+        print(f"board updated: {board_dir / board.RESULTS} ({len(accepted)} submission(s))")
+        accepted.clear()
+        notes.clear()
+
+    # blues first, and on the board before any red is scored: a red plays the blue field
+    # with this command's blues in it (gs-marl submit baselines/*)
+    sides = {spec: manifest_side(spec) for spec in args.specs}
+    for spec in sorted(args.specs, key=lambda s: sides[s] == "red"):
         reason = classify_spec(spec)
         if reason:
             print(f"skip {spec}: {reason}", file=sys.stderr)
             continue
         start = time.perf_counter()
-        red = manifest_side(spec) == "red"
+        red = sides[spec] == "red"
         if red:
+            land()
             spec_tracks, problem = red_field_tracks(board_dir)
-            if problem or configured or args.tracks:
+            if problem:
                 failed.append(spec)
-                why = problem or (
-                    "a red submission plays the canonical cases against the blue field only: "
-                    "--tracks, --variant, --preset and --set do not apply"
-                )
-                print(f"FAIL {spec}: {why}", file=sys.stderr)
+                print(f"FAIL {spec}: {problem}", file=sys.stderr)
                 continue
+            if configured or args.tracks:
+                print(
+                    f"note: {spec} is a red: it plays the canonical cases (reference preset) against "
+                    "the blue field; --tracks, --variant, --preset and --set apply to blues only",
+                    file=sys.stderr,
+                )
         else:
             spec_tracks = tracks
         result = _score(spec, spec_tracks, args, quiet=args.quiet)
@@ -586,13 +606,7 @@ def run_submit(args) -> int:
         if meta.get("kind") != "directory" or not rows["spec"].iloc[0]:
             notes[meta["name"]] = meta  # no manifest beside the board to read them from
         print(_line(spec, result, rows, time.perf_counter() - start))
-    if accepted:
-        _note_replacements(board.read_results(board_dir), accepted)
-        if notes:
-            with board.lock(board_dir):
-                board.write_submission_notes(board_dir, notes)
-        board.update(board_dir, accepted, figures=not args.no_figures)
-        print(f"board updated: {board_dir / board.RESULTS} ({len(accepted)} submission(s))")
+    land()
     if failed:
         print(f"{len(failed)} submission(s) failed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0
