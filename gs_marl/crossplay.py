@@ -90,13 +90,14 @@ class Player:
 
 
 # --------------------------------------------------------------------------- discovery
-def baseline_players(baselines_dir: str | Path = "baselines") -> tuple[list[Player], list[Player]]:
-    """``(blues, reds)``: every submission directory under ``baselines_dir`` by its
-    manifest's side (sorted by name), reds after the scripted ones."""
+def directory_players(root: str | Path) -> tuple[list[Player], list[Player]]:
+    """``(blues, reds)``: every submission directory directly under ``root`` (the
+    baselines, a self-play run's pool of snapshots), by its manifest's side, sorted by
+    folder name. A folder without a valid manifest is skipped."""
     from gs_marl.scoring.loading import SubmissionError, find_manifest, read_manifest
 
-    blues, reds = [], [Player(name, name, "red") for name in SCRIPTED_REDS]
-    root = Path(baselines_dir)
+    blues, reds = [], []
+    root = Path(root)
     for directory in sorted(p for p in root.iterdir() if p.is_dir()) if root.is_dir() else []:
         if find_manifest(directory) is None:
             continue
@@ -107,6 +108,13 @@ def baseline_players(baselines_dir: str | Path = "baselines") -> tuple[list[Play
         player = Player(str(manifest.get("name") or directory.name), str(directory), manifest["side"])
         (blues if player.side == "blue" else reds).append(player)
     return blues, reds
+
+
+def baseline_players(baselines_dir: str | Path = "baselines") -> tuple[list[Player], list[Player]]:
+    """``(blues, reds)``: the submission directories under ``baselines_dir`` by side
+    (:func:`directory_players`), reds after the scripted ones."""
+    blues, reds = directory_players(baselines_dir)
+    return blues, [Player(name, name, "red") for name in SCRIPTED_REDS] + reds
 
 
 def player_from_spec(spec: str, side: str) -> Player:
@@ -552,6 +560,13 @@ def configure_crossplay(p: argparse.ArgumentParser) -> None:
         help=f"red specs or {', '.join(SCRIPTED_REDS)} (default: those two and every side = 'red' baseline)",
     )
     p.add_argument("--baselines-dir", default="baselines", help="where the default players are found")
+    p.add_argument(
+        "--snapshots",
+        nargs="+",
+        default=[],
+        metavar="DIR",
+        help="also every submission directory under DIR, by side (a self-play run's pool)",
+    )
     p.add_argument("--out", default="crossplay", metavar="DIR", help="output folder (default ./crossplay)")
     p.add_argument("--preset", default="reference", help="the rules' preset (default reference)")
     p.add_argument("--cases", type=int, default=None, help="play only the first N canonical cases")
@@ -570,6 +585,12 @@ def run_crossplay(args) -> int:
     default_blues, default_reds = baseline_players(args.baselines_dir)
     blues = [player_from_spec(s, "blue") for s in args.blues] if args.blues else default_blues
     reds = [player_from_spec(s, "red") for s in args.reds] if args.reds else default_reds
+    for folder in args.snapshots:
+        if not Path(folder).is_dir():
+            print(f"gs-marl crossplay: --snapshots {folder}: not a directory", file=sys.stderr)
+            return 2
+        more_blues, more_reds = directory_players(folder)
+        blues, reds = blues + more_blues, reds + more_reds
     for group, side in ((blues, "blue"), (reds, "red")):
         names = [p.name for p in group]
         if not group:

@@ -234,6 +234,19 @@ def test_command_writes_rows_heatmap_and_ratings(tmp_path, capsys):
     assert "2 blues x 2 reds on 8 cases" in capsys.readouterr().out
 
 
+def test_snapshots_join_the_players(tmp_path, capsys):
+    pool = tmp_path / "pool"
+    pool.mkdir()
+    red_submission(pool, "snapshot_red", "np.zeros(obs.shape[0])")
+    (pool / "notes").mkdir()  # no manifest: skipped
+    out = tmp_path / "report"
+    args = ["crossplay", "--blues", PURE_PURSUIT, "--reds", "greedy", "--snapshots", str(pool)]
+    assert main([*args, "--cases", "4", "--bootstrap", "5", "--no-sandbox", "--out", str(out)]) == 0
+    assert set(pd.read_csv(out / "ratings.csv").player) == {"pure_pursuit", "greedy", "snapshot_red"}
+    assert main([*args[:-1], str(tmp_path / "missing"), "--no-sandbox"]) == 2
+    assert "not a directory" in capsys.readouterr().err
+
+
 def test_command_refuses_duplicate_names(capsys):
     assert main(["crossplay", "--blues", PURE_PURSUIT, PURE_PURSUIT, "--no-sandbox"]) == 2
     assert "share a name" in capsys.readouterr().err
