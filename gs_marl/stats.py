@@ -212,3 +212,36 @@ def paired_bootstrap_steps(
     low, high = percentile_interval(means, confidence)
     p = min(1.0, 2 * min(np.mean(means <= 0), np.mean(means >= 0))) if np.any(d != 0) else 1.0
     return {"n": n, "mean_difference": float(d.mean()), "low": low, "high": high, "p": float(p)}
+
+
+# --------------------------------------------------------------------------- the board
+#: Level at which the board calls two adjacent entries separated.
+SEPARATION_ALPHA = 0.05
+
+
+def adjacent_separation(table, results, alpha: float = SEPARATION_ALPHA):
+    """For each row of a ranked board table (``board.board_table``): the exact McNemar test
+    of its wins against the next-ranked entry's on the same track, paired by case (the
+    same starts; rows of another suite hash are not paired). A Series of ``(p, separated)``
+    tuples, ``separated`` being ``p < alpha``; None for the last entry of a track or where no
+    case pairs."""
+    import pandas as pd
+
+    won = results.assign(won=results["outcome"].eq("blue_win"))
+    keyed = {
+        key: g[["case", "suite_hash", "won"]] for key, g in won.groupby(["track", "submission"], sort=False)
+    }
+    out = pd.Series([None] * len(table), index=table.index, dtype=object)
+    for _, rows in table.sort_values(["track", "rank"]).groupby("track", sort=False):
+        ranked = list(rows.index)
+        for this, after in zip(ranked, ranked[1:]):
+            track = table.at[this, "track"]
+            a = keyed.get((track, table.at[this, "submission"]))
+            b = keyed.get((track, table.at[after, "submission"]))
+            if a is None or b is None:
+                continue
+            pair = a.merge(b, on=["case", "suite_hash"], suffixes=("_a", "_b"))
+            if len(pair):
+                p = mcnemar_exact(pair["won_a"], pair["won_b"])["p"]
+                out[this] = (p, p < alpha)
+    return out

@@ -152,3 +152,43 @@ def test_against_rliable_on_the_same_data():
     taus = np.linspace(0, 1, 11)
     profiles, _ = rly.create_performance_profile(data, taus)
     np.testing.assert_allclose(stats.performance_profile(SCORES_X, taus), profiles["x"])
+
+
+# --------------------------------------------------------------------------- the board
+def test_the_board_states_whether_adjacent_entries_are_separated(tmp_path):
+    import pandas as pd
+
+    from gs_marl.policies.base import as_policy
+    from gs_marl.policies.pursuit import LeadPursuit, PurePursuit
+    from gs_marl.scoring import board, evaluate
+    from gs_marl.scoring.tracks import TRACKS
+
+    track = TRACKS["canonical"]
+    plays = {
+        "lead": LeadPursuit(),
+        "lead_again": LeadPursuit(),
+        "pure": PurePursuit(),
+        "straight": as_policy(lambda obs: 2),
+    }
+    results = pd.concat(
+        [evaluate.evaluate(p, track, {"name": name}) for name, p in plays.items()], ignore_index=True
+    )
+    table = board.board_table(results)
+    separation = stats.adjacent_separation(table, results)
+    by_name = dict(zip(table["submission"], separation))
+    ranked = list(table.sort_values("rank")["submission"])
+    assert by_name[ranked[-1]] is None  # nothing ranked below the last
+    won = results.assign(won=results["outcome"].eq("blue_win"))
+    for this, after in zip(ranked, ranked[1:]):
+        a = won[won["submission"] == this].sort_values("case")["won"].to_numpy()
+        b = won[won["submission"] == after].sort_values("case")["won"].to_numpy()
+        p, separated = by_name[this]
+        assert p == pytest.approx(stats.mcnemar_exact(a, b)["p"])
+        assert separated == (p < stats.SEPARATION_ALPHA)
+    # identical plays are never separated
+    pair = sorted(["lead", "lead_again"], key=ranked.index)
+    if ranked.index(pair[1]) == ranked.index(pair[0]) + 1:
+        assert by_name[pair[0]] == (1.0, False)
+    text = board.markdown_tables(table, tmp_path, results=results)
+    assert "separated from next (McNemar p)" in text
+    assert text.count(" (p=") == len(ranked) - 1

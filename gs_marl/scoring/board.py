@@ -365,9 +365,16 @@ def changed_rows(table: pd.DataFrame, board_dir: Path) -> pd.Series:
 
 
 # --------------------------------------------------------------------------- README
-def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) -> str:
+def markdown_tables(
+    table: pd.DataFrame, board_dir: Path, links: bool = True, results: pd.DataFrame | None = None
+) -> str:
+    """The track tables; given the ``results`` rows, each entry also says whether its wins
+    are separated from the next-ranked entry's (exact McNemar on the paired cases)."""
     if table.empty:
         return "_No results yet: `gs-marl submit SPEC`._\n"
+    from gs_marl.stats import adjacent_separation
+
+    separation = adjacent_separation(table, results) if results is not None else None
     stale = stale_rows(table)
     changed = changed_rows(table, board_dir)
     has_gap = "gap_mean" in table.columns
@@ -399,6 +406,8 @@ def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) ->
         ]
         if gap:
             head += ["mean gap to optimal", "optimal-time wins"]
+        if separation is not None:
+            head += ["separated from next (McNemar p)"]
         head += ["content hash"]
         parts.append("| " + " | ".join(head) + " |")
         parts.append("|" + "|".join("---" if i == 1 else "---:" for i in range(len(head))) + "|")
@@ -421,6 +430,9 @@ def markdown_tables(table: pd.DataFrame, board_dir: Path, links: bool = True) ->
             ]
             if gap:
                 cells += [_num(r.get("gap_mean"), 2), _num(r.get("optimal_wins"), 0)]
+            if separation is not None:
+                test = separation[idx]
+                cells.append("-" if test is None else f"{'yes' if test[1] else 'no'} (p={test[0]:.2g})")
             cells.append(f"`{r['submission_hash']}`")
             parts.append("| " + " | ".join(cells) + " |")
         parts.append("")
@@ -482,7 +494,7 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
             "count the cases won in at most the planner's time.",
             "",
         ]
-    lines.append(markdown_tables(table, board_dir))
+    lines.append(markdown_tables(table, board_dir, results=results))
     held = held_out_markdown(results, table, board_dir, read_variant_capture(board_dir))
     if held:
         lines.append(held)
