@@ -53,6 +53,17 @@ def run_train(args: argparse.Namespace) -> int:
     except FileNotFoundError as exc:
         print(f"gs-marl train: {exc}", file=sys.stderr)
         return 2
+    except ImportError as exc:
+        from gs_marl.integrations import EXTRAS
+
+        missing = (exc.name or "").split(".")[0]
+        if missing not in EXTRAS:
+            raise
+        print(
+            f'gs-marl train {args.name}: {missing} is not installed: pip install "gs-marl[{EXTRAS[missing]}]"',
+            file=sys.stderr,
+        )
+        return 2
     parser = argparse.ArgumentParser(
         prog=f"gs-marl train {args.name}",
         description=(trainer.__doc__ or "").strip().splitlines()[0] if trainer.__doc__ else None,

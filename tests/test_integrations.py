@@ -165,3 +165,16 @@ def test_sb3_learns_and_the_model_is_a_submission(tmp_path):
     assert out.outcome.shape == (80,)
     policy = sb3.load_sb3_policy(red_dir / "weights.zip", "DQN", side="red")
     assert policy.act(np.zeros((5, 3)) + 0.5).dtype == np.int64
+
+
+def test_train_without_torch_names_the_extra():
+    result = run_without(
+        ["torch"],
+        """
+        from gs_marl import cli
+        print(cli.main(["train", "dqn", "--steps", "10"]))
+        """,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "2"
+    assert 'gs-marl train dqn: torch is not installed: pip install "gs-marl[torch]"' in result.stderr
