@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 
 from gs_marl import __version__, suites
-from gs_marl.config import make_config
+from gs_marl.config import PRESETS, make_config
 from gs_marl.kernel import Outcome
 
 #: Reds built by name rather than loaded from a spec.
@@ -559,7 +559,9 @@ def configure_crossplay(p: argparse.ArgumentParser) -> None:
         metavar="SPEC",
         help=f"red specs or {', '.join(SCRIPTED_REDS)} (default: those two and every side = 'red' baseline)",
     )
-    p.add_argument("--baselines-dir", default="baselines", help="where the default players are found")
+    p.add_argument(
+        "--baselines-dir", default="baselines", metavar="DIR", help="where the default players are found"
+    )
     p.add_argument(
         "--snapshots",
         nargs="+",
@@ -568,16 +570,30 @@ def configure_crossplay(p: argparse.ArgumentParser) -> None:
         help="also every submission directory under DIR, by side (a self-play run's pool)",
     )
     p.add_argument("--out", default="crossplay", metavar="DIR", help="output folder (default ./crossplay)")
-    p.add_argument("--preset", default="reference", help="the rules' preset (default reference)")
-    p.add_argument("--cases", type=int, default=None, help="play only the first N canonical cases")
     p.add_argument(
-        "--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, help="bootstrap resamples of the cases"
+        "--preset", default="reference", choices=list(PRESETS), help="the rules (default reference)"
     )
     p.add_argument(
-        "--prior-sd", type=float, default=DEFAULT_PRIOR_SD, help="Bradley-Terry prior sd (log-odds)"
+        "--cases", type=int, default=None, metavar="N", help="play only the first N canonical cases"
     )
-    p.add_argument("--seed", type=int, default=0, help="the bootstrap's seed")
-    p.add_argument("--workers", type=int, default=1, help="blues played at once (one child process each)")
+    p.add_argument(
+        "--bootstrap",
+        type=int,
+        default=DEFAULT_BOOTSTRAP,
+        metavar="N",
+        help=f"bootstrap resamples of the cases (default {DEFAULT_BOOTSTRAP})",
+    )
+    p.add_argument(
+        "--prior-sd",
+        type=float,
+        default=DEFAULT_PRIOR_SD,
+        metavar="S",
+        help=f"the Bradley-Terry prior's sd in log-odds (default {DEFAULT_PRIOR_SD:g})",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="the bootstrap's seed (default 0)")
+    p.add_argument(
+        "--workers", type=int, default=1, metavar="N", help="blues played at once (one child process each)"
+    )
     p.add_argument("--no-sandbox", action="store_true", help="play in this process (trusted code only)")
 
 
@@ -599,10 +615,17 @@ def run_crossplay(args) -> int:
         if len(set(names)) != len(names):
             print(f"gs-marl crossplay: two {side} players share a name: {names}", file=sys.stderr)
             return 2
-    try:
-        make_config(args.preset)
-    except (KeyError, ValueError) as exc:
-        print(f"gs-marl crossplay: {exc}", file=sys.stderr)
+    n_cases = len(suites.canonical())
+    problems = [
+        f"--cases must be 1..{n_cases}, got {args.cases}"
+        if args.cases is not None and not 1 <= args.cases <= n_cases
+        else "",
+        f"--bootstrap must be at least 1, got {args.bootstrap}" if args.bootstrap < 1 else "",
+        f"--prior-sd must be positive, got {args.prior_sd:g}" if not args.prior_sd > 0 else "",
+        f"--workers must be at least 1, got {args.workers}" if args.workers < 1 else "",
+    ]
+    for problem in filter(None, problems):
+        print(f"gs-marl crossplay: {problem}", file=sys.stderr)
         return 2
     start = time.monotonic()
     from tqdm import tqdm

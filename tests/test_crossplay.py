@@ -250,3 +250,31 @@ def test_snapshots_join_the_players(tmp_path, capsys):
 def test_command_refuses_duplicate_names(capsys):
     assert main(["crossplay", "--blues", PURE_PURSUIT, PURE_PURSUIT, "--no-sandbox"]) == 2
     assert "share a name" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (["--cases", "0"], "--cases must be 1..80"),
+        (["--cases", "81"], "--cases must be 1..80"),
+        (["--bootstrap", "0"], "--bootstrap must be at least 1"),
+        (["--prior-sd", "0"], "--prior-sd must be positive"),
+        (["--prior-sd", "nan"], "--prior-sd must be positive"),
+        (["--workers", "0"], "--workers must be at least 1"),
+    ],
+)
+def test_command_refuses_bad_numbers(bad, message, capsys):
+    assert main(["crossplay", "--blues", PURE_PURSUIT, "--no-sandbox", *bad]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_unknown_blue_spec_is_named(tmp_path, capsys):
+    out = tmp_path / "report"
+    code = main(
+        ["crossplay", "--blues", "no/such/dir", PURE_PURSUIT, "--reds", "greedy", "--cases", "4"]
+        + ["--bootstrap", "5", "--out", str(out)]
+    )
+    assert code == 1  # played what it could, named what it could not
+    err = capsys.readouterr().err
+    assert "not played: blue dir" in err and "no/such/dir" in err
+    assert set(pd.read_csv(out / "ratings.csv").player) == {"pure_pursuit", "greedy"}
