@@ -88,9 +88,10 @@ def aggregates_table(matrices, seeds, reps: int = stats.DEFAULT_REPS, seed: int 
 
 
 def per_task_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """Per task and entry (sorted by name): the win rate's mean, min and max over seeds."""
     scores = cell_scores(rows)
     return (
-        scores.groupby(["task", "entry"], sort=False)
+        scores.groupby(["task", "entry"], sort=True)
         .agg(
             runs=("seed", "size"),
             mean_win_rate=("win_rate", "mean"),
