@@ -196,6 +196,15 @@ def test_a_cell_returns_the_boards_rows_plus_the_sweeps_columns(factory, tmp_pat
     assert set(ours["variant"]) == {"gs_marl/GreedyShooter-RedSpeed0.12-v0"}
 
 
+def test_a_cell_that_exits_is_a_failed_cell_not_a_dead_driver(tmp_path):
+    exits = tmp_path / "exits.py"
+    exits.write_text("def make(seed):\n    raise SystemExit('bad option')\n")
+    bad_option = grid_from_dict({"entry": [{"train": "dqn", "args": ["--set", "no_such_field=1"]}]})
+    for cell in (factory_grid(exits, seeds="0").cells()[0], bad_option.cells(REPO)[0]):
+        result = execute(cell.to_dict(), str(tmp_path / "sweep"), str(REPO))
+        assert result["status"] == "error" and "SystemExit" in result["traceback"]
+
+
 def test_a_submission_cell_is_scored_through_the_sandbox(tmp_path):
     grid = grid_from_dict(
         {"entry": [{"submission": "baselines/lead_pursuit"}], "seeds": "0", "tracks": ["fair-30"]}

@@ -64,7 +64,7 @@ def execute(cell_data: dict[str, Any], sweep_dir: str, root: str = "") -> dict[s
     base = {"cell": cell.id, "pid": os.getpid()}
     try:
         frame = cell_rows(cell, Path(sweep_dir))
-    except Exception:
+    except (Exception, SystemExit):  # SystemExit: a trainer's argparse or its own checks
         return {
             **base,
             "status": "error",
