@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("gs_marl.sweep.command", "run a grid of entries x seeds x variants x tracks, resumable"),
     "report": ("gs_marl.report", "a sweep's rows as tables and figures: IQM, intervals, paired tests"),
     "variants": ("gs_marl.variants", "list the registered variants (ids, what differs, purpose)"),
+    "exploit": ("gs_marl.exploit.command", "search the best response to a policy, per canonical case"),
     "crossplay": ("gs_marl.crossplay", "every blue against every red: tidy rows, win-rate heatmap, ratings"),
     "selfplay": ("gs_marl.selfplay", "PSRO self-play: blue and red pools grown by DQN best responses"),
 }
