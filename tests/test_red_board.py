@@ -265,3 +265,48 @@ def test_show_draws_a_game_against_a_red_spec(tmp_path, capsys):
     args = ["show", "baselines/lead_pursuit", "--case", "7", "--red", str(RED_DIR), "--out", str(out)]
     assert main(args) == 0
     assert out.stat().st_size > 0 and "wrote" in capsys.readouterr().out
+
+
+@pytest.fixture(scope="module")
+def shared_field(tmp_path_factory):
+    root = tmp_path_factory.mktemp("field")
+    shutil.copytree(ROOT / "baselines" / "lead_pursuit", root / "lead_pursuit")
+    board_dir = root / "board"
+    args = [
+        "submit",
+        str(root / "lead_pursuit"),
+        "--tracks",
+        "canonical",
+        "--board-dir",
+        str(board_dir),
+        "--quiet",
+    ]
+    assert main([*args, "--no-figures"]) == 0
+    return root, board_dir
+
+
+@pytest.mark.parametrize(
+    "name, verdict",
+    [
+        ("OutOfRange", "INVALID (track red-field/blue=lead_pursuit, case 2, step 1)"),
+        ("WrongShape", "INVALID (track red-field/blue=lead_pursuit, step 1)"),
+        ("Raises", "ERROR (track red-field/blue=lead_pursuit, step 1)"),
+        ("Sleeps", "TIMEOUT (track red-field/blue=lead_pursuit, step 1)"),
+    ],
+)
+def test_bad_red_submissions_get_their_verdict_and_leave_the_board_alone(
+    shared_field, reds, name, verdict, capsys
+):
+    root, board_dir = shared_field
+    bad = root / f"bad_{name}"
+    if not bad.exists():
+        bad.mkdir()
+        shutil.copy(reds[0], bad / "reds.py")
+        (bad / "submission.toml").write_text(
+            f'name = "bad_{name}"\nauthors = ["t"]\nside = "red"\nentry_point = "reds.py:{name}"\n'
+        )
+    before = board_bytes(board_dir)
+    args = ["submit", str(bad), "--board-dir", str(board_dir), "--quiet", "--no-figures", "--call-limit", "2"]
+    assert main(args) == 1
+    assert verdict in capsys.readouterr().err
+    assert board_bytes(board_dir) == before
