@@ -39,6 +39,15 @@ PROFILE_TAUS = np.linspace(0.0, 1.0, 101)
 # --------------------------------------------------------------------------- scores
 def cell_scores(rows: pd.DataFrame) -> pd.DataFrame:
     """One row per (entry, seed, task): ``win_rate``, ``n`` cases, ``mean_steps_to_win``."""
+    cells = rows.drop_duplicates(["entry", "seed", "track", "cell"])
+    twice = cells[cells.duplicated(["entry", "seed", "track"], keep=False)]
+    if len(twice):
+        first = twice.iloc[0]
+        raise ValueError(
+            f"entry {first['entry']!r} has {len(twice)} cells for seed {first['seed']} on "
+            f"{first['track']} (cells {', '.join(sorted(set(twice['cell'])))[:80]}): two grids in "
+            "one sweep directory gave different entries one name; rename one, or use a fresh directory"
+        )
     won = rows["outcome"].eq("blue_win")
     frame = rows.assign(win=won, win_steps=rows["steps"].where(won))
     out = (

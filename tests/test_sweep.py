@@ -401,3 +401,22 @@ def test_report_tables_figures_and_marl_eval_export(factory, tmp_path):
                 ]
                 assert sum(step["win_rate"]) == cell["outcome"].eq("blue_win").sum()
                 assert step["episode_length"] == cell.sort_values("case")["steps"].tolist()
+
+
+def test_report_refuses_two_cells_of_one_entry_seed_and_task():
+    from gs_marl.report import cell_scores
+
+    rows = pd.DataFrame(
+        {
+            "entry": ["dqn"] * 4,
+            "seed": [0] * 4,
+            "track": ["canonical"] * 4,
+            "cell": ["a", "a", "b", "b"],
+            "case": [1, 2, 1, 2],
+            "outcome": ["blue_win", "red_win"] * 2,
+            "steps": [10, 20, 11, 21],
+        }
+    )
+    assert cell_scores(rows[rows["cell"] == "a"])["win_rate"].tolist() == [0.5]
+    with pytest.raises(ValueError, match="rename one"):
+        cell_scores(rows)
