@@ -1,5 +1,6 @@
 """Reds as submissions: ``--red SPEC`` in the sandbox, red verdicts, red entries on the board."""
 
+import json
 import shutil
 import textwrap
 from pathlib import Path
@@ -309,4 +310,15 @@ def test_bad_red_submissions_get_their_verdict_and_leave_the_board_alone(
     args = ["submit", str(bad), "--board-dir", str(board_dir), "--quiet", "--no-figures", "--call-limit", "2"]
     assert main(args) == 1
     assert verdict in capsys.readouterr().err
+    assert board_bytes(board_dir) == before
+
+
+def test_evaluate_of_a_red_plays_the_field_and_writes_nothing(shared_field, capsys):
+    root, board_dir = shared_field
+    before = board_bytes(board_dir)
+    assert main(["evaluate", str(RED_DIR), "--board-dir", str(board_dir), "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    scripted = evaluate.evaluate(LeadPursuit(), get_track("lead-pursuit"))
+    assert payload["side"] == "red" and payload["n"] == 80
+    assert payload["per_blue"]["lead_pursuit"]["red_wins"] == int(scripted["outcome"].eq("red_win").sum())
     assert board_bytes(board_dir) == before

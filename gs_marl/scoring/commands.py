@@ -21,7 +21,8 @@ no effect in combination with the others is an error naming it.
 
 ``submit`` takes red submissions too (a directory whose manifest says ``side = "red"``):
 a red plays the canonical suite against every blue submission on the board, and the board's
-README gets a red table (:func:`gs_marl.scoring.board.red_table`).
+README gets a red table (:func:`gs_marl.scoring.board.red_table`). ``evaluate`` of a red
+directory plays the same games and prints them, writing nothing.
 
 Every policy runs in the sandbox (:mod:`gs_marl.scoring.sandbox`: contained children, the
 board guarded); ``--no-sandbox`` plays it in this process instead (same checks, the board
@@ -346,6 +347,8 @@ def run_evaluate(args) -> int:
     except (OSError, ValueError) as exc:
         print(f"gs-marl evaluate: {exc}", file=sys.stderr)
         return 2
+    if manifest_side(args.spec) == "red":
+        return _evaluate_red(args)
     result = _score(args.spec, [track], args, quiet=args.json)
     if not result.verdict.ok:
         if args.json:
@@ -415,6 +418,63 @@ def run_evaluate(args) -> int:
         f"  {result.verdict}  ({result.seconds:.1f} s in all; the policy's act() took "
         f"{' and '.join(f'{a:.2f} s' for a in acts)} in the two plays)"
     )
+    return 0
+
+
+def _evaluate_red(args) -> int:
+    """``evaluate`` of a red submission: its games against the board's blue field, as
+    ``submit`` would score them, printed and not written."""
+    board_dir = _board_dir(args)
+    tracks, problem = red_field_tracks(board_dir)
+    if problem:
+        print(f"gs-marl evaluate: {args.spec} is a red submission: {problem}", file=sys.stderr)
+        return 2
+    if args.track or args.suite or args.variant or args.preset or args.set_ or args.red:
+        print(
+            f"note: {args.spec} is a red: it plays the canonical cases (reference preset) against "
+            "the board's blue field; --track, --suite, --variant, --preset, --set and --red do not apply",
+            file=sys.stderr,
+        )
+    result = _score(args.spec, tracks, args, quiet=args.json)
+    if not result.verdict.ok:
+        if args.json:
+            print(
+                json.dumps({"spec": args.spec, "track": RED_FIELD, "verdict": _verdict_dict(result.verdict)})
+            )
+        else:
+            print(f"{args.spec}: {result.verdict}", file=sys.stderr)
+        return 1
+    rows = result.rows
+    per_blue = {
+        str(blue): {
+            "red_wins": int(g["outcome"].eq("red_win").sum()),
+            "n": len(g),
+            "mean_steps_of_wins": _plain(g.loc[g["outcome"].eq("red_win"), "steps"].mean()),
+            "blue_hash": str(g["blue_hash"].iloc[0]),
+        }
+        for blue, g in rows.groupby("blue", sort=True)
+    }
+    wins = int(rows["outcome"].eq("red_win").sum())
+    if args.json:
+        payload = {
+            "spec": args.spec,
+            "submission": result.submission["name"],
+            "side": "red",
+            "track": RED_FIELD,
+            "verdict": _verdict_dict(result.verdict),
+            "red_wins": wins,
+            "n": len(rows),
+            "per_blue": per_blue,
+            "submission_hash": str(rows["submission_hash"].iloc[0]),
+        }
+        print(json.dumps(payload, indent=2))
+        return 0
+    print(
+        f"{result.submission['name']} (red) against the blue field of {board_dir}: {wins}/{len(rows)} cases won"
+    )
+    for blue, p in per_blue.items():
+        print(f"  vs {blue}: {p['red_wins']}/{p['n']}, mean steps of wins {_fmt(p['mean_steps_of_wins'], 1)}")
+    print(f"  {result.verdict}  ({result.seconds:.1f} s in all)")
     return 0
 
 
@@ -745,8 +805,15 @@ def run_board(args) -> int:
 
 # --------------------------------------------------------------------------- show
 def configure_show(p: argparse.ArgumentParser) -> None:
-    p.add_argument("spec", metavar="SPEC")
-    p.add_argument("--case", type=int, required=True, metavar="N", help="case number")
+    p.add_argument("spec", metavar="SPEC", nargs="?", help="the policy (not with --record)")
+    p.add_argument("--case", type=int, default=None, metavar="N", help="case number (required with SPEC)")
+    p.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="draw a line saved by `gs-marl exploit --out`",
+    )
     which = p.add_mutually_exclusive_group()
     which.add_argument(
         "--track", default=None, choices=list(board_tracks()), help=f"track of the case (default {HEADLINE})"
@@ -770,6 +837,8 @@ def run_show(args) -> int:
     """Score the track in the sandbox, then re-play the case from its recorded actions."""
     from gs_marl.scoring import evaluate, figures
 
+    if args.record is not None or args.spec is None or args.case is None:
+        return show_record(args)
     try:
         track = _track_from_args(args)
         suite = track.load_suite()
@@ -802,6 +871,22 @@ def run_show(args) -> int:
         red=track.red,
     )
     print(f"wrote {out}: {row['outcome']} in {row['steps']} steps")
+    return 0
+
+
+def show_record(args) -> int:
+    """``gs-marl show --record FILE --out x.png``: a saved exploit line, re-played and drawn."""
+    from gs_marl.exploit.replay import draw_record
+
+    if args.record is None or args.spec is not None:
+        print("gs-marl show: give SPEC and --case N, or --record FILE alone", file=sys.stderr)
+        return 2
+    try:
+        out, text = draw_record(args.record, Path(args.out))
+    except (OSError, ValueError) as exc:
+        print(f"gs-marl show: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}: {text}")
     return 0
 
 
