@@ -192,6 +192,13 @@ def test_red_submission_is_scored_against_the_blue_field(field):
     track = red_field_track("lead_pursuit", str(root / "lead_pursuit"))
     replayed = evaluate.replay_row(mine.iloc[5], track)
     assert int(replayed.steps[0]) == mine.iloc[5]["steps"]
+    # the red's directory changes: the red table says so
+    (root / "red" / "notes.txt").write_text("new content")
+    assert main(["board", "--board-dir", str(board_dir), "--no-figures"]) == 0
+    assert (
+        "test_lead_pursuit_red](../red) (changed since scored: re-submit)"
+        in (board_dir / board.README).read_text()
+    )
 
 
 def test_blue_submission_rows_are_unchanged_by_red_entries(field):

@@ -2,6 +2,7 @@
 
 import gymnasium as gym
 import numpy as np
+import pettingzoo
 import pytest
 from gymnasium.utils.env_checker import check_env
 
@@ -176,3 +177,22 @@ def test_vector_bad_actions_name_the_game():
     with pytest.raises(TypeError):
         discrete.step(np.zeros(4))
     np.testing.assert_array_equal(envs.world_state(), before)
+
+
+def test_a_superseded_variant_retires_its_red_id_too():
+    from gs_marl.variants import RetiredVariantError, Variant, VariantRegistry
+
+    reg = VariantRegistry(namespace="gs_marl_redtest", register_envs=True)
+    try:
+        old_id = reg.register(Variant("quick", 0, "q", overrides={"red_speed": 0.12}))
+        assert gym.make(red_env_id(old_id)).unwrapped.config.red_speed == 0.12
+        new_id = reg.register(
+            Variant("quick", 1, "q", overrides={"red_speed": 0.12, "max_steps": 60}), supersedes=old_id
+        )
+        with pytest.raises(RetiredVariantError, match=f"use {red_env_id(new_id)}"):
+            gym.make(red_env_id(old_id))
+        assert gym.make(red_env_id(new_id)).unwrapped.config.max_steps == 60
+    finally:
+        for registry in (gym.registry, pettingzoo.parallel_registry, pettingzoo.aec_registry):
+            for key in [k for k in registry if k.startswith("gs_marl_redtest/")]:
+                del registry[key]

@@ -297,9 +297,12 @@ def red_markdown(results: pd.DataFrame, board_dir: Path) -> str:
         "| rank | red | blues faced | cases won | wins per blue | mean steps of wins | content hash |",
         "|---:|---|---:|---:|---|---:|---:|",
     ]
+    changed = changed_rows(table, board_dir)  # the red's own directory, by content hash
     for rank, r in enumerate(table.itertuples(index=False), start=1):
         name = _link(pd.Series(r._asdict()), board_dir)
-        if r.field_changed:
+        if changed.iloc[rank - 1]:
+            name += " (changed since scored: re-submit)"
+        elif r.field_changed:
             name += " (blue field changed since scored: re-submit)"
         per_blue = ", ".join(f"{b} {w}/{n}" for b, (w, n) in r.per_blue.items())
         lines.append(
