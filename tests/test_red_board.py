@@ -208,6 +208,10 @@ def test_blue_submission_rows_are_unchanged_by_red_entries(field):
     after = board.read_results(board_dir)
     blue_after = after[after["side"] == "blue"].reset_index(drop=True)
     assert blue_after.equals(before.reset_index(drop=True))
+    # the same red again: every file byte-identical
+    once = board_bytes(board_dir)
+    assert submit(board_dir, root / "red") == 0
+    assert board_bytes(board_dir) == once
 
 
 def test_failing_red_submission_leaves_the_board_byte_identical(field, capsys):

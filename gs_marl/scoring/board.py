@@ -120,7 +120,7 @@ def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
     key = frame["track"].map(lambda t: order.get(t, len(order)))
     return (
         frame.assign(_track_order=key)
-        .sort_values(["_track_order", "track", "submission", "case"], kind="mergesort")
+        .sort_values(["_track_order", "track", "submission", "blue", "case"], kind="mergesort")
         .drop(columns="_track_order")
         .reset_index(drop=True)
     )
