@@ -590,7 +590,7 @@ def terminal_tables(
     if table.empty and reds.empty:
         return "no results yet"
     out = []
-    for name in _track_names(table):
+    for name in _track_names(table) if not table.empty else []:
         if is_held_out(name):
             continue
         rows = table[table["track"] == name]
