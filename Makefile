@@ -1,11 +1,17 @@
 # Quick start:  make leaderboard   (set up, score the baselines on every track, print the board)
 #               make test          (set up, run the test suite, the docs' examples, the docs build)
 #               make docs          (set up, build the site into docs/_build/html)
+#               make test-integrations  (a second venv with the SB3, RLlib and TorchRL extras:
+#                                  run examples/ and the integration tests there)
 PYTHON ?= python3
 VENV ?= .venv
 BIN = $(VENV)/bin
+# ray[rllib] pins gymnasium (1.2.2), so the integrations get a venv of their own and the
+# core's venv keeps the newest gymnasium.
+INTEGRATIONS_VENV ?= .venv-integrations
+INTEGRATIONS_BIN = $(INTEGRATIONS_VENV)/bin
 
-.PHONY: setup leaderboard test docs paper-figures bench clean
+.PHONY: setup leaderboard test test-integrations docs paper-figures bench clean
 
 setup: $(VENV)/.installed
 
@@ -22,6 +28,16 @@ leaderboard: setup
 test: setup
 	$(BIN)/python -m pytest -q
 
+$(INTEGRATIONS_VENV)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(INTEGRATIONS_VENV)
+	$(INTEGRATIONS_BIN)/python -m pip install --quiet --upgrade pip
+	$(INTEGRATIONS_BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev,integrations]"
+	$(INTEGRATIONS_BIN)/python -m pip check
+	touch $@
+
+test-integrations: $(INTEGRATIONS_VENV)/.installed
+	$(INTEGRATIONS_BIN)/python -m pytest -q -rs tests/test_examples.py tests/test_integrations.py tests/test_submission.py
+
 docs: setup
 	$(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
 	@echo "open docs/_build/html/index.html"
@@ -33,4 +49,4 @@ bench: setup
 	$(BIN)/python benchmarks/engine.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info docs/_build
+	rm -rf $(VENV) $(INTEGRATIONS_VENV) build *.egg-info docs/_build
