@@ -504,6 +504,11 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     reds = red_markdown(results, board_dir)
     if reds:
         lines.append(reds)
+    from gs_marl.exploit import board as exploitability
+
+    exploit_section = exploitability.markdown(board_dir)
+    if exploit_section:
+        lines.append(exploit_section)
     lines.append(submissions_section(_with_red_entries(table, results), board_dir))
     if figure_lines:
         lines += ["## Figures", ""] + figure_lines
