@@ -119,7 +119,7 @@ class GreedyShooterSB3VecEnv(vec_env.VecEnv):
         n, cfg = self.num_envs, self.config
         blue_seen, red_seen = self.seen
         if self.side == "blue":
-            blue = check_blue_actions(self.actions.astype(np.int64, copy=False).reshape(-1), n)
+            blue = check_blue_actions(self.actions.reshape(-1), n)
             red = None if self.opponent is None else check_red_actions(self.opponent.act(red_seen), n, cfg)
         else:
             red = check_red_actions(self.red_form(self.actions), n, cfg)
@@ -178,10 +178,9 @@ class GreedyShooterSB3VecEnv(vec_env.VecEnv):
         return (blue_obs if self.side == "blue" else red_obs).copy()
 
     def red_form(self, actions: np.ndarray) -> np.ndarray:
-        """SB3's red actions in the kernel's form: (N,) int64 indices or float64 turns."""
-        if self.config.red_action_count is not None:
-            return actions.astype(np.int64, copy=False).reshape(-1)
-        return actions.astype(np.float64, copy=False).reshape(-1)
+        """SB3's red actions, (N,) or (N, 1), as (N,): indices under a discrete form, turns
+        otherwise (checked by :func:`gs_marl.rollout.check_red_actions`, nothing cast)."""
+        return actions.reshape(-1)
 
     def world_state(self) -> np.ndarray:
         """The (N, 6) world states ``(xb, yb, hb, xr, yr, hr)``."""
