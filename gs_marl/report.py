@@ -226,12 +226,17 @@ def _cell(value) -> str:
     return str(value)
 
 
-def report_markdown(aggregates, per_task, improvement, paired, tasks, reps: int) -> str:
+def report_markdown(
+    aggregates, per_task, improvement, paired, tasks, reps: int, cells: int = 0, failed: int = 0
+) -> str:
     parts = [
         "# Sweep report",
         "",
         f"Scores: win rate per cell; runs are seeds, tasks the tracks ({', '.join(tasks)}). "
         f"Intervals: 95%, stratified bootstrap ({reps} replicates), percentile method.",
+        "",
+        f"Cells: {cells} finished, {failed} failed"
+        + (" (their tracebacks: failures/CELL.json in the sweep directory)." if failed else "."),
         "",
         "## Aggregates",
         "",
@@ -386,7 +391,13 @@ def build_report(
     ):
         frame.to_csv(out / name, index=False)
         written[name] = out / name
-    (out / "report.md").write_text(report_markdown(aggregates, per_task, improvement, paired, tasks, reps))
+    from gs_marl.sweep.store import read_failures
+
+    failed = len(read_failures(sweep_dir))
+    text = report_markdown(
+        aggregates, per_task, improvement, paired, tasks, reps, cells=rows["cell"].nunique(), failed=failed
+    )
+    (out / "report.md").write_text(text)
     written["report.md"] = out / "report.md"
     export = marl_eval_json(rows, step_counts=training_steps(rows, sweep_dir))
     (out / "marl_eval.json").write_text(json.dumps(export, indent=1) + "\n")

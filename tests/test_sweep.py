@@ -369,6 +369,7 @@ def test_report_tables_figures_and_marl_eval_export(factory, tmp_path):
         assert written[name].is_file()
     for name in ("aggregates.png", "profiles.png", "improvement.png"):
         assert written[name].stat().st_size > 1000
+    assert "Cells: 12 finished, 0 failed." in written["report.md"].read_text()
     aggregates = pd.read_csv(written["aggregates.csv"])
     assert set(aggregates["entry"]) == {"law", "other"}
     assert (aggregates["runs"] == 3).all() and (aggregates["tasks"] == 2).all()
