@@ -277,10 +277,14 @@ def test_a_failing_cell_is_retried_then_reported_with_its_traceback(factory, tmp
 
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="kill -9 of a worker by pid: Linux")
-def test_a_worker_killed_mid_cell_is_retried(factory, tmp_path):
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_a_worker_killed_mid_cell_is_retried(factory, tmp_path, backend):
+    if backend == "ray":
+        pytest.importorskip("ray", reason='Ray is an optional extra: pip install "gs-marl[ray]"')
     factory.with_name("hold-1").touch()
     sweep = tmp_path / "sweep"
-    proc = sweep_cli(sweep, "--factory", f"{factory}:make", "--seeds", "0-3", "--workers", "2")
+    args = ("--factory", f"{factory}:make", "--seeds", "0-3", "--workers", "2", "--backend", backend)
+    proc = sweep_cli(sweep, *args)
     try:
         wait_for(lambda: any(s == 1 for s, _ in calls(factory)), what="seed 1's cell to start")
         pid = next(p for s, p in calls(factory) if s == 1)
