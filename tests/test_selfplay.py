@@ -125,6 +125,9 @@ def test_meta_strategies():
     m = np.arange(6.0).reshape(2, 3)
     assert [s.tolist() for s in psro.uniform(m)] == [[0.5, 0.5], [1 / 3, 1 / 3, 1 / 3]]
     assert [s.tolist() for s in psro.latest(m)] == [[0, 1], [0, 0, 1]]
+    np.testing.assert_allclose(psro.anchored(np.array([0.0, 0.5, 0.5]), 0.25), [0.25, 0.375, 0.375])
+    with pytest.raises(ValueError, match="blue_anchor"):
+        psro.check_args(psro.Args(blue_anchor=1.5))
     with pytest.raises(ValueError, match="meta must be one of"):
         psro.check_args(psro.Args(meta="best"))
 

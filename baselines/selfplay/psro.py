@@ -51,7 +51,7 @@ class Args:
     """seed of numpy, torch and every oracle's starts"""
     preset: str = "reference"
     """engagement preset or variant name (gs_marl.get_variant), e.g. reference, symmetric"""
-    iterations: int = 6
+    iterations: int = 12
     """PSRO iterations; each trains one best response per side"""
     meta: str = "nash"
     """meta-strategy over each pool: nash (of the payoff matrix), uniform (fictitious play), latest (naive self-play)"""
@@ -59,10 +59,12 @@ class Args:
     """no new iteration starts after this many minutes (0: no limit); the iterations run are deterministic"""
     blue_start: str = "dqn"
     """blue's first pool member: dqn (the shipped baselines/dqn network) or fresh (a DQN best response to red's scripted pool)"""
-    oracle_steps: int = 120_000
+    oracle_steps: int = 50_000
     """env transitions of each oracle (all games together)"""
     first_oracle_steps: int = 200_000
     """env transitions of an oracle trained from scratch (no earlier network of its side)"""
+    blue_anchor: float = 0.25
+    """share of blue's oracle games against the greedy shooter whatever the meta-strategy (0: pure PSRO), so that no blue forgets the benchmark's opponent"""
     warm_start: bool = True
     """start each oracle from the latest network of its side (else from scratch)"""
     num_games: int = 64
@@ -111,7 +113,7 @@ class Args:
     """seed of the payoff suite"""
     exploit_every: int = 1
     """search the best-response red of the newest blue every this many iterations (0: never; needs gs_marl.exploit)"""
-    exploit_max_states: int = 20_000
+    exploit_max_states: int = 1_000
     """the best-response search's cap on states per step (cheaper than the reference 60,000)"""
     torch_threads: int = 1
     """torch.set_num_threads"""
@@ -122,6 +124,8 @@ def check_args(args: Args) -> None:
         raise ValueError(f"meta must be one of {sorted(META_SOLVERS)}, got {args.meta!r}")
     if args.blue_start not in ("dqn", "fresh"):
         raise ValueError(f"blue_start must be dqn or fresh, got {args.blue_start!r}")
+    if not 0.0 <= args.blue_anchor <= 1.0:
+        raise ValueError(f"blue_anchor must be in [0, 1], got {args.blue_anchor!r}")
     if args.iterations < 0 or args.oracle_steps < 1 or args.first_oracle_steps < 1:
         raise ValueError("iterations must be >= 0 and the oracle steps >= 1")
 
@@ -409,6 +413,14 @@ def latest(payoff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 META_SOLVERS = {"nash": nash, "uniform": uniform, "latest": latest}
 
 
+def anchored(red_meta: np.ndarray, anchor: float) -> np.ndarray:
+    """Blue's oracle mixture: red's meta-strategy with a share ``anchor`` moved to red's first
+    pool member, the greedy shooter."""
+    out = (1.0 - anchor) * np.asarray(red_meta, float)
+    out[0] += anchor
+    return out
+
+
 def payoff_starts(args: Args, config: EngagementConfig) -> np.ndarray:
     """The fixed suite of the payoff matrix: ``fair(payoff_size, payoff_seed)`` + canonical 80."""
     fair = suites.to_states(suites.fair(args.payoff_size, args.payoff_seed, config=config))
@@ -531,7 +543,7 @@ def run(
         last_red = next((m.network for m in reversed(reds) if m.network is not None), None)
         last_blue = blues[-1].network
         red_br = oracle("red", blues, blue_meta, last_red, f"red_{it:02d}")
-        blue_br = oracle("blue", reds, red_meta, last_blue, f"blue_{it:02d}")
+        blue_br = oracle("blue", reds, anchored(red_meta, args.blue_anchor), last_blue, f"blue_{it:02d}")
         new_red = member_of(red_br["network"], "red", f"red_{it:02d}", config)
         new_blue = member_of(blue_br["network"], "blue", f"blue_{it:02d}", config)
         old_shape = payoff.shape
