@@ -6,9 +6,9 @@ wall-clock seconds (at the end of the iteration, including its exploitability se
 each goal was first met:
 
 - ``blue``: the iteration's new blue wins 80/80 canonical cases against the greedy shooter
-  and loses fewer than ``--blue-losses`` (57: the shipped PPO, the fewest of the board's blues
-  under the reference search) to the run's best-response search (the capped setting in the
-  log: ``exploit_max_states``; the reference setting is 60,000 states);
+  and loses fewer canonical cases to the run's best-response search (the capped setting of
+  the log, ``exploit_max_states`` states per start per step) than every blue of
+  ``--board-blues`` (the shipped DQN and PPO) loses to the same search, run here once;
 - ``red``: the iteration's new red beats the shipped DQN on at least 40 canonical cases;
 - ``nash_conv``: the NashConv estimate has fallen below its first iteration's value;
 
@@ -22,6 +22,7 @@ not rerun (the benchmark resumes). Seconds depend on the machine's load: note it
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -65,6 +66,30 @@ def summarize(frame: pd.DataFrame, blue_losses: int) -> dict:
     }
 
 
+def board_losses(specs: list[str], run_dir: Path, out: Path) -> dict[str, float]:
+    """Canonical losses of each blue spec to the run's capped search (cached in OUT)."""
+    cache = out / "board_losses.json"
+    if cache.exists():
+        return json.loads(cache.read_text())
+    from gs_marl import import_file
+    from gs_marl.scoring.loading import load_policy
+
+    psro = import_file(ROOT / "baselines" / "selfplay" / "psro.py")
+    args = psro.Args(
+        **{
+            k: tuple(v) if isinstance(v, list) else v
+            for k, v in json.loads((run_dir / "args.json").read_text()).items()
+        }
+    )
+    config = psro.engagement(args.preset)
+    result = {}
+    for spec in specs:
+        member = psro.Member(spec, "blue", load_policy(spec))
+        result[spec] = psro.exploit_losses(member, config, args)[0]
+    cache.write_text(json.dumps(result))
+    return result
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -74,7 +99,12 @@ def main(argv=None) -> int:
     p.add_argument(
         "--set", action="append", default=[], metavar="FIELD=VALUE", help="passed to gs-marl selfplay"
     )
-    p.add_argument("--blue-losses", type=int, default=57, help="the blue goal: fewer search losses than this")
+    p.add_argument(
+        "--board-blues",
+        nargs="+",
+        default=["baselines/dqn", "baselines/ppo"],
+        help="the blues the blue goal must beat, searched with the run's capped setting",
+    )
     p.add_argument("--quick", action="store_true", help="one seed, two short iterations")
     p.add_argument("--out", default="runs/bench_selfplay")
     a = p.parse_args(argv)
@@ -83,7 +113,8 @@ def main(argv=None) -> int:
     if a.quick:
         seeds, iterations, budget, settings = seeds[:1], 2, 0.0, QUICK + settings
     out = Path(a.out)
-    rows = []
+    out.mkdir(parents=True, exist_ok=True)
+    rows, threshold = [], None
     for seed in seeds:
         run_dir = out / f"seed_{seed}"
         if not (run_dir / "done").exists():
@@ -105,7 +136,10 @@ def main(argv=None) -> int:
             print("running:", " ".join(command), flush=True)
             subprocess.run(command, check=True, env=env)
             (run_dir / "done").write_text("")
-        rows.append({"seed": seed, **summarize(pd.read_csv(run_dir / "log.csv"), a.blue_losses)})
+        if threshold is None:
+            threshold = board_losses(a.board_blues, run_dir, out)
+            print(f"board blues' losses to the capped search: {threshold}", flush=True)
+        rows.append({"seed": seed, **summarize(pd.read_csv(run_dir / "log.csv"), min(threshold.values()))})
     table = pd.DataFrame(rows)
     table.to_csv(out / "summary.csv", index=False)
     with pd.option_context("display.width", 200, "display.max_columns", 20):
