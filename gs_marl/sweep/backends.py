@@ -77,8 +77,10 @@ class LocalBackend:
     def __init__(self, workers: int) -> None:
         self.slots = max(1, int(workers))
         self.before = {p.pid for p in multiprocessing.active_children()}
+        #: which pool a future belongs to: a broken pool fails all of its own futures only
+        self.generation = 0
         self.pool = self._new_pool()
-        self.futures: dict[cf.Future, Cell] = {}
+        self.futures: dict[cf.Future, tuple[Cell, int]] = {}
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
         return cf.ProcessPoolExecutor(
@@ -87,30 +89,43 @@ class LocalBackend:
             initializer=_ignore_sigint,
         )
 
+    def _replace_pool(self) -> None:
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        self.generation += 1
+        self.pool = self._new_pool()
+
     def submit(self, cell: Cell, sweep_dir: str, root: str) -> None:
-        self.futures[self.pool.submit(execute, cell.to_dict(), sweep_dir, root)] = cell
+        try:
+            future = self.pool.submit(execute, cell.to_dict(), sweep_dir, root)
+        except BrokenProcessPool:  # it broke since the last wait: its futures say so there
+            self._replace_pool()
+            future = self.pool.submit(execute, cell.to_dict(), sweep_dir, root)
+        self.futures[future] = (cell, self.generation)
 
     def in_flight(self) -> int:
         return len(self.futures)
 
     def wait(self) -> list[Outcome]:
         done, _ = cf.wait(list(self.futures), timeout=0.5, return_when=cf.FIRST_COMPLETED)
-        out, broken = [], False
+        out, broken = [], set()
         for future in done:
-            cell = self.futures.pop(future)
+            cell, generation = self.futures.pop(future)
             try:
                 out.append(Outcome(cell, result=future.result()))
             except BrokenProcessPool as exc:
-                broken = True
+                broken.add(generation)
                 out.append(Outcome(cell, crash=f"a worker process died ({exc})"))
             except Exception as exc:  # the cell could not be sent or its result not received
                 out.append(Outcome(cell, crash=f"{type(exc).__name__}: {exc}"))
-        if broken:
-            for cell in list(self.futures.values()):
-                out.append(Outcome(cell, crash="the local pool broke while this cell ran (a worker died)"))
-            self.futures.clear()
-            self.pool.shutdown(wait=False, cancel_futures=True)
-            self.pool = self._new_pool()
+        for generation in sorted(broken):
+            for future, (cell, g) in list(self.futures.items()):
+                if g == generation:
+                    del self.futures[future]
+                    out.append(
+                        Outcome(cell, crash="the local pool broke while this cell ran (a worker died)")
+                    )
+            if generation == self.generation:
+                self._replace_pool()
         return out
 
     def close(self, abort: bool = False) -> None:
