@@ -159,6 +159,21 @@ def _red_policy(spec: str, config) -> tuple[Any, str]:
     return sub.policy, sub.content_hash
 
 
+def absolute_spec(spec: str) -> str:
+    """A path spec (a directory, ``FILE.py``, ``FILE.py:attr``) with its path made absolute;
+    a scripted red's name or a module spec as it is."""
+    from gs_marl.scoring.loading import split_spec
+
+    if spec in SCRIPTED_REDS:
+        return spec
+    if Path(spec).exists():
+        return str(Path(spec).resolve())
+    head, attr = split_spec(spec)
+    if attr and Path(head).exists():
+        return f"{Path(head).resolve()}:{attr}"
+    return spec
+
+
 def game_records(rollout) -> dict[str, list]:
     """A played batch as JSON-compatible lists: outcomes, steps, hashes and both sides'
     actions per game (enough to re-play it)."""
@@ -347,11 +362,23 @@ def play_blue(
     if sandbox:
         from gs_marl.scoring.sandbox import Limits, run_contained
 
-        payload = {"reds": specs, "starts": starts.tolist(), "cases": cases.tolist(), "preset": preset}
+        # The child's working directory is its scratch folder: path specs travel absolute.
+        absolute = {absolute_spec(spec): spec for spec in specs}
+        payload = {
+            "reds": list(absolute),
+            "starts": starts.tolist(),
+            "cases": cases.tolist(),
+            "preset": preset,
+        }
         result = run_contained(blue.spec, "gs_marl.crossplay:crossplay_task", payload, limits or Limits())
         if not result.verdict.ok:
             return {"error": str(result.verdict)}
-        pairs, protection = result.value, result.verdict.protection
+        pairs = {}
+        for sent, records in result.value.items():
+            if "error" in records:
+                records = {"error": records["error"].replace(sent, absolute[sent])}
+            pairs[absolute[sent]] = records
+        protection = result.verdict.protection
         blue_hash = (result.submission or {}).get("content_hash", "")
     else:
         from gs_marl.scoring.loading import load_submission

@@ -118,6 +118,19 @@ def test_sandboxed_play_with_a_red_submission(tmp_path):
     assert (contained.loc[contained.red == "straight_red", "red_hash"] != "").all()
 
 
+def test_relative_red_specs_are_found_from_the_working_directory(tmp_path, monkeypatch):
+    red_submission(tmp_path, "straight_red", "np.zeros(obs.shape[0])")
+    (tmp_path / "file_red.py").write_text(
+        "import numpy as np\n\n\nclass Red:\n    side = 'red'\n\n"
+        "    def act(self, obs):\n        return np.zeros(np.asarray(obs).shape[0])\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    reds = players("straight_red", "file_red.py:Red", side="red")
+    rows, failures = crossplay_rows(players(PURE_PURSUIT, side="blue"), reds, cases=4)
+    assert failures == []
+    assert set(rows["red"]) == {"straight_red", "file_red.py:Red"}
+
+
 def test_a_bad_red_fails_its_own_pairs_only(tmp_path):
     nan_red = red_submission(tmp_path, "nan_red", "np.full(obs.shape[0], np.nan)")
     blues = players(PURE_PURSUIT, side="blue")
