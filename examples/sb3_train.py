@@ -84,6 +84,7 @@ def make_model(args, env):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    require("stable_baselines3", "examples/sb3_train.py")
     torch = require("torch", "examples/sb3_train.py")
     torch.set_num_threads(1)
     from gs_marl import cli
