@@ -178,3 +178,22 @@ def test_train_without_torch_names_the_extra():
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "2"
     assert 'gs-marl train dqn: torch is not installed: pip install "gs-marl[torch]"' in result.stderr
+
+
+@pytest.mark.parametrize("side", ["blue", "red"])
+def test_sb3_vec_env_under_observation_noise_plays_the_true_states(side):
+    sb3 = sb3_module()
+    import gs_marl
+
+    noisy = gs_marl.get_variant("noisy").config()
+    env = sb3.GreedyShooterSB3VecEnv(num_envs=32, preset=noisy, side=side, seed=1)
+    obs = env.reset()
+    true_blue, true_red = kernel.observe(env.world_state())
+    true = true_blue if side == "blue" else true_red
+    assert 0 < np.abs(obs[:, :2] - true[:, :2]).max() < 0.2  # positions noisy, by about the noise
+    actions = np.full(32, 2) if side == "blue" else np.zeros((32, 1))
+    for _ in range(101):
+        obs, rewards, dones, infos = env.step(actions)
+    assert all("outcome" in info for info in infos)
+    bf, rf = kernel.can_fire(env.world_state(), env.config)
+    assert not ((bf | rf) & (env.t == 0)).any()  # restarts are fair starts of the true state
