@@ -17,6 +17,12 @@ not rerun (the benchmark resumes). Seconds depend on the machine's load: note it
 
     python benchmarks/selfplay.py --seeds 0 1 2 --budget-minutes 30 --out runs/bench_selfplay
     python benchmarks/selfplay.py --quick      # one seed, two short iterations (a smoke run)
+    python benchmarks/selfplay.py --reference-search baselines/selfplay_blue baselines/ppo
+
+``--reference-search SPEC ...`` runs only the best-response red search at its reference setting
+(``gs_marl.exploit.SearchSettings()``: 60,000 states per start per step) on each blue spec,
+in this process, the policy asked in chunks of 65,536 rows (a whole frontier in one batch can
+overrun the sandbox's memory limit under ``gs-marl exploit``), and prints its canonical losses.
 """
 
 from __future__ import annotations
@@ -90,6 +96,49 @@ def board_losses(specs: list[str], run_dir: Path, out: Path) -> dict[str, float]
     return result
 
 
+class Chunked:
+    """A stateless blue policy asked in chunks of rows (the same actions, less memory)."""
+
+    side = "blue"
+
+    def __init__(self, policy, rows: int = 65_536):
+        self.policy, self.rows = policy, rows
+
+    def act(self, obs):
+        return np.concatenate(
+            [self.policy.act(obs[i : i + self.rows]) for i in range(0, len(obs), self.rows)]
+        )
+
+    def reset(self):
+        reset = getattr(self.policy, "reset", None)
+        if callable(reset):
+            reset()
+
+
+def reference_search(specs: list[str]) -> int:
+    import time
+
+    from gs_marl import make_config, suites
+    from gs_marl.exploit import SearchSettings, best_response
+    from gs_marl.scoring.loading import load_policy
+
+    config, settings = make_config("reference"), SearchSettings()
+    print(settings.describe("blue"))
+    for spec in specs:
+        start = time.perf_counter()
+        result = best_response(
+            suites.to_states(suites.canonical()), Chunked(load_policy(spec)), config, "blue", settings
+        )
+        lost = [line for line in result.lines if line.steps is not None]
+        steps = np.mean([line.steps for line in lost]) if lost else float("nan")
+        print(
+            f"{spec}: loses {len(lost)} of 80 to the search, red's wins {steps:.2f} steps on average "
+            f"({time.perf_counter() - start:.0f} s); lost: {' '.join(str(line.case) for line in lost)}",
+            flush=True,
+        )
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -107,7 +156,12 @@ def main(argv=None) -> int:
     )
     p.add_argument("--quick", action="store_true", help="one seed, two short iterations")
     p.add_argument("--out", default="runs/bench_selfplay")
+    p.add_argument(
+        "--reference-search", nargs="+", metavar="SPEC", help="only search these blues (see above)"
+    )
     a = p.parse_args(argv)
+    if a.reference_search:
+        return reference_search(a.reference_search)
     settings = list(a.set)
     seeds, iterations, budget = a.seeds, a.iterations, a.budget_minutes
     if a.quick:
