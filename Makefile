@@ -2,7 +2,8 @@
 #               make test          (set up, run the test suite, the docs' examples, the docs build)
 #               make docs          (set up, build the site into docs/_build/html)
 #               make test-integrations  (a second venv with the SB3, RLlib and TorchRL extras:
-#                                  run examples/ and the integration tests there)
+#                                  run examples/, the integration tests and the sweep's Ray
+#                                  backend there)
 PYTHON ?= python3
 VENV ?= .venv
 BIN = $(VENV)/bin
@@ -37,6 +38,7 @@ $(INTEGRATIONS_VENV)/.installed: pyproject.toml constraints.txt
 
 test-integrations: $(INTEGRATIONS_VENV)/.installed
 	$(INTEGRATIONS_BIN)/python -m pytest -q -rs tests/test_examples.py tests/test_integrations.py tests/test_submission.py
+	$(INTEGRATIONS_BIN)/python -m pytest -q -rs tests/test_sweep.py -k ray
 
 docs: setup
 	$(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
