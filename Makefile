@@ -7,6 +7,8 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN = $(VENV)/bin
+# Every submission directory under baselines/ (baselines/selfplay is a trainer, not an entry).
+SUBMISSIONS = $(patsubst %/submission.toml,%,$(wildcard baselines/*/submission.toml))
 # ray[rllib] pins gymnasium (1.2.2), so the integrations get a venv of their own and the
 # core's venv keeps the newest gymnasium.
 INTEGRATIONS_VENV ?= .venv-integrations
@@ -23,7 +25,7 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	touch $@
 
 leaderboard: setup
-	$(BIN)/gs-marl submit baselines/* --quiet
+	$(BIN)/gs-marl submit $(SUBMISSIONS) --quiet
 	$(BIN)/gs-marl board --print
 
 test: setup
