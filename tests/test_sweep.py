@@ -305,10 +305,16 @@ def test_a_worker_killed_mid_cell_is_retried(factory, tmp_path, backend):
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SIGINT to the driver: POSIX")
 def test_ctrl_c_then_restart_recomputes_no_finished_cell(factory, tmp_path):
-    factory.with_name("slow").touch()
+    # seeds 2-7 wait until released, so Ctrl-C lands with those cells unfinished whatever
+    # the machine's speed (one-second cells let all 8 finish first in one fresh-clone run)
+    holds = [factory.with_name(f"hold-{seed}") for seed in range(2, 8)]
+    for hold in holds:
+        hold.touch()
     sweep = tmp_path / "sweep"
     args = (sweep, "--factory", f"{factory}:make", "--seeds", "0-7", "--workers", "2")
-    proc = sweep_cli(*args)
+    # A non-interactive shell's background job (`make test &`) starts with SIGINT ignored, and an
+    # ignored signal stays ignored across exec: give the driver Ctrl-C's default action back.
+    proc = sweep_cli(*args, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     cells = sweep / store.CELLS
     try:
         wait_for(lambda: cells.is_dir() and len(list(cells.glob("*.csv"))) >= 2, what="two finished cells")
@@ -321,7 +327,8 @@ def test_ctrl_c_then_restart_recomputes_no_finished_cell(factory, tmp_path):
     finished = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.csv")}
     assert 2 <= len(finished) < 8
     seeds_done = {int(store.read_cell(cells / name)["seed"].iloc[0]) for name in finished}
-    factory.with_name("slow").unlink()
+    for hold in holds:
+        hold.unlink()
     proc = sweep_cli(*args)
     out, err = proc.communicate(timeout=180)
     assert proc.returncode == 0, err
