@@ -38,7 +38,41 @@ _BLUE_WIN, _RED_WIN, _DRAW = int(Outcome.BLUE_WIN), int(Outcome.RED_WIN), int(Ou
 _TIE = int(Outcome.TIE)
 
 
-class GreedyShooterEnv(gym.Env):
+class SingleGameEnv(gym.Env):
+    """What the one-game envs (blue's :class:`GreedyShooterEnv`, red's
+    ``gs_marl.envs.red.GreedyShooterRedEnv``) share: the world state and the drawing of the
+    game kept in ``self._game``, with the poses so far in ``self._trail``."""
+
+    def state(self) -> np.ndarray:
+        """The world 6-vector ``(xb, yb, hb, xr, yr, hr)``."""
+        return self._game.state[0].copy()
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render_mode: pass render_mode='rgb_array' or 'human' to gym.make"
+            )
+            return None
+        from gs_marl import render
+
+        trail = np.array(self._trail) if self._trail else self._game.state.copy()
+        kwargs = dict(step=int(self._game.t[0]), outcome=int(self._game.outcome[0]))
+        if self.render_mode == "rgb_array":
+            if self._frames is None:
+                self._frames = render.FrameRenderer()
+            return self._frames.frame(trail, self.config, **kwargs)
+        if self._viewer is None:
+            self._viewer = render.Viewer(fps=self.metadata["render_fps"])
+        self._viewer.show(trail, self.config, **kwargs)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+
+class GreedyShooterEnv(SingleGameEnv):
     """Blue (the learner) against a scripted red in the 2-D greedy-shooter engagement.
 
     ## Description
@@ -207,31 +241,3 @@ class GreedyShooterEnv(gym.Env):
             outcome == _DRAW,
             {"outcome": outcome, "step": game.t.item()},
         )
-
-    def state(self) -> np.ndarray:
-        """The world 6-vector ``(xb, yb, hb, xr, yr, hr)``."""
-        return self._game.state[0].copy()
-
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn(
-                "render() called without a render_mode: pass render_mode='rgb_array' or 'human' to gym.make"
-            )
-            return None
-        from gs_marl import render
-
-        trail = np.array(self._trail) if self._trail else self._game.state.copy()
-        kwargs = dict(step=int(self._game.t[0]), outcome=int(self._game.outcome[0]))
-        if self.render_mode == "rgb_array":
-            if self._frames is None:
-                self._frames = render.FrameRenderer()
-            return self._frames.frame(trail, self.config, **kwargs)
-        if self._viewer is None:
-            self._viewer = render.Viewer(fps=self.metadata["render_fps"])
-        self._viewer.show(trail, self.config, **kwargs)
-        return None
-
-    def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None

@@ -19,12 +19,12 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from gs_marl import kernel, suites
 from gs_marl.config import EngagementConfig
+from gs_marl.envs.gymnasium_env import SingleGameEnv
 from gs_marl.envs.parallel import (
     Game,
     observation_space,
@@ -61,7 +61,7 @@ def make_blue(blue_policy: Any, config: EngagementConfig) -> Any:
     return as_policy(blue_policy, "blue")
 
 
-class GreedyShooterRedEnv(gym.Env):
+class GreedyShooterRedEnv(SingleGameEnv):
     """Red (the learner) against a blue policy in the 2-D greedy-shooter engagement.
 
     ## Description
@@ -219,34 +219,6 @@ class GreedyShooterRedEnv(gym.Env):
             outcome == _DRAW,
             {"outcome": outcome, "step": game.t.item()},
         )
-
-    def state(self) -> np.ndarray:
-        """The world 6-vector ``(xb, yb, hb, xr, yr, hr)``."""
-        return self._game.state[0].copy()
-
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn(
-                "render() called without a render_mode: pass render_mode='rgb_array' or 'human' to gym.make"
-            )
-            return None
-        from gs_marl import render
-
-        trail = np.array(self._trail) if self._trail else self._game.state.copy()
-        kwargs = dict(step=int(self._game.t[0]), outcome=int(self._game.outcome[0]))
-        if self.render_mode == "rgb_array":
-            if self._frames is None:
-                self._frames = render.FrameRenderer()
-            return self._frames.frame(trail, self.config, **kwargs)
-        if self._viewer is None:
-            self._viewer = render.Viewer(fps=self.metadata["render_fps"])
-        self._viewer.show(trail, self.config, **kwargs)
-        return None
-
-    def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
 
 
 class GreedyShooterRedVectorEnv(GreedyShooterVectorEnv):
