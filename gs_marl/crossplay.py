@@ -293,50 +293,14 @@ crossplay_task.prepare = _prepare_crossplay  # type: ignore[attr-defined]
 crossplay_task.reads = _crossplay_reads  # type: ignore[attr-defined]
 
 
-class RecordedBlue:
-    """Blue's recorded actions, one per step per game (a finished game's entries are unused)."""
-
-    side = "blue"
-
-    def __init__(self, encoded: Sequence[str]) -> None:
-        from gs_marl.scoring import evaluate
-
-        self.actions = [evaluate.decode_actions(text) for text in encoded]
-        self.step = 0
-
-    def reset(self) -> None:
-        self.step = 0
-
-    def act(self, obs):
-        out = np.array([a[self.step] if self.step < a.size else 1 for a in self.actions], dtype=np.int64)
-        self.step += 1
-        return out
-
-
-class RecordedRed:
-    """Red's recorded turns, one per step per game."""
-
-    side = "red"
-
-    def __init__(self, turns: Sequence[Sequence[float]]) -> None:
-        self.turns = [np.asarray(t, dtype=np.float64) for t in turns]
-        self.step = 0
-
-    def reset(self) -> None:
-        self.step = 0
-
-    def act(self, obs):
-        out = np.array([t[self.step] if self.step < t.size else 0.0 for t in self.turns], dtype=np.float64)
-        self.step += 1
-        return out
-
-
 def verify_records(records: dict[str, list], starts: np.ndarray, config) -> None:
     """Re-play a pair's games from their recorded actions; a ValueError if any outcome,
     step count or trajectory hash differs from what was reported."""
-    replay = _play_pair(
-        RecordedBlue(records["blue_actions"]), RecordedRed(records["red_actions"]), starts, config
-    )
+    from gs_marl.scoring.evaluate import RecordedActions
+
+    blue = RecordedActions.blue_from_rows(records["blue_actions"])
+    red = RecordedActions(records["red_actions"], "red", np.float64)
+    replay = _play_pair(blue, red, starts, config)
     for key in ("outcome", "steps", "trajectory_hash"):
         if replay[key] != records[key]:
             i = next(k for k in range(len(replay[key])) if replay[key][k] != records[key][k])

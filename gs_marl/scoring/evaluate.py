@@ -267,31 +267,33 @@ def replay_row(row: pd.Series | dict, track: Track, suite: pd.DataFrame | None =
     if track.red_is_scripted and (_is_missing(recorded) or not str(recorded).strip()):
         red = track.red_policy()
     else:  # a submission's red: its recorded actions (its code does not run here)
-        red = RecordedRed.from_rows([recorded], config)
-    return play(start, _Replay(actions), config, red=red, record=True, rng=track.noise_seed)
+        red = RecordedActions.red_from_rows([recorded], config)
+    return play(start, RecordedActions([actions], "blue"), config, red=red, record=True, rng=track.noise_seed)
 
 
-class RecordedRed:
-    """Red replaying recorded actions: ``actions[t, i]`` for game i at step t (T, N), the
-    last row again past the end (those games are over; their actions are ignored)."""
+class RecordedActions:
+    """One side replaying recorded actions, every game of a batch: ``per_game[i]`` is game
+    i's sequence. Past a game's end (it is over, its actions are ignored) each step returns a
+    valid filler: blue's action 2, red's 0."""
 
-    side = "red"
-
-    def __init__(self, actions: np.ndarray) -> None:
-        a = np.asarray(actions)
-        pad = np.zeros((1, a.shape[1]), a.dtype)
-        self.actions = np.concatenate([a, pad]) if a.size else pad
+    def __init__(self, per_game, side: str, dtype=np.int64) -> None:
+        self.side = side
+        longest = max((len(a) for a in per_game), default=0)
+        self.actions = np.full((longest + 1, len(per_game)), 2 if side == "blue" else 0, dtype)
+        for i, a in enumerate(per_game):
+            self.actions[: len(a), i] = a
         self.t = 0
 
     @classmethod
-    def from_rows(cls, encoded, config) -> RecordedRed:
+    def blue_from_rows(cls, encoded) -> RecordedActions:
+        """From one :func:`encode_actions` string per game."""
+        return cls([decode_actions(e) for e in encoded], "blue")
+
+    @classmethod
+    def red_from_rows(cls, encoded, config) -> RecordedActions:
         """From one :func:`encode_red_actions` string per game."""
-        decoded = [decode_red_actions(e, config) for e in encoded]
         dtype = np.int64 if config.red_action_count is not None else np.float64
-        table = np.zeros((max((len(d) for d in decoded), default=0), len(decoded)), dtype)
-        for i, d in enumerate(decoded):
-            table[: len(d), i] = d
-        return cls(table)
+        return cls([decode_red_actions(e, config) for e in encoded], "red", dtype)
 
     def reset(self) -> None:
         self.t = 0
@@ -300,24 +302,6 @@ class RecordedRed:
         row = self.actions[min(self.t, self.actions.shape[0] - 1)]
         self.t += 1
         return row.copy()
-
-
-class _Replay:
-    """Blue replaying a fixed action sequence (one game)."""
-
-    side = "blue"
-
-    def __init__(self, actions: np.ndarray) -> None:
-        self.actions = actions
-        self.t = 0
-
-    def reset(self) -> None:
-        self.t = 0
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        a = self.actions[self.t] if self.t < self.actions.shape[0] else 2
-        self.t += 1
-        return np.full(np.asarray(obs).reshape(-1, 3).shape[0], a, np.int64)
 
 
 def _is_missing(value) -> bool:

@@ -1106,27 +1106,6 @@ def run(
     return result
 
 
-class _RecordedActions:
-    """Blue replaying the recorded actions of every game of a batch (a digit string each)."""
-
-    side = "blue"
-
-    def __init__(self, encoded: Sequence[str]) -> None:
-        longest = max((len(e) for e in encoded), default=0)
-        self.actions = np.full((longest + 1, len(encoded)), 2, np.int64)
-        for i, text in enumerate(encoded):
-            self.actions[: len(text), i] = [int(c) for c in text]
-        self.t = 0
-
-    def reset(self) -> None:
-        self.t = 0
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        row = self.actions[min(self.t, self.actions.shape[0] - 1)]
-        self.t += 1
-        return row.copy()
-
-
 def verify_by_replay(result: SandboxResult, tracks: Sequence) -> None:
     """Re-play every returned row here from its recorded actions (no submission code runs)
     and check its outcome, steps and trajectory hash: a child that reports games it did not
@@ -1142,8 +1121,8 @@ def verify_by_replay(result: SandboxResult, tracks: Sequence) -> None:
         else:
             red = None
             if not track.red_is_scripted:
-                red = evaluate.RecordedRed.from_rows(list(mine["red_actions"]), track.config())
-            blue = _RecordedActions(list(mine["blue_actions"]))
+                red = evaluate.RecordedActions.red_from_rows(list(mine["red_actions"]), track.config())
+            blue = evaluate.RecordedActions.blue_from_rows(list(mine["blue_actions"]))
             _, rollout = evaluate.play_track(blue, track, suite, red=red)
             hashes = evaluate.trajectory_hashes(rollout)
             outcomes = [evaluate.OUTCOME_NAMES[int(o)] for o in rollout.outcome]
