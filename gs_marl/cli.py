@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "exploit": ("gs_marl.exploit.command", "search the best response to a policy, per canonical case"),
     "crossplay": ("gs_marl.crossplay", "every blue against every red: tidy rows, win-rate heatmap, ratings"),
     "selfplay": ("gs_marl.selfplay", "PSRO self-play: blue and red pools grown by DQN best responses"),
+    "certify": ("gs_marl.certify.command", "safety certificate: build, check, and the game-value table"),
 }
 
 

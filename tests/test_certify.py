@@ -212,3 +212,59 @@ def test_the_shield_keeps_red_from_firing_on_certified_starts(small_cert):
             res = kernel.step(s, t, bt, bv, rt, SHORT, outcome=oc)
             s, t, oc = res.state, res.t, res.outcome
         assert not np.any(oc == kernel.Outcome.RED_WIN), red
+
+
+def test_the_robust_blue_ships_exact_copies_of_the_value_iteration_blue():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "baselines"
+    for copy, source in (
+        ("value_iteration.py", "policy.py"),
+        ("values_reference.npz", "values_reference.npz"),
+    ):
+        assert (root / "robust" / copy).read_bytes() == (root / "value_iteration" / source).read_bytes(), copy
+
+
+def test_the_game_value_table_holds_only_what_its_proofs_say():
+    """Every safe row of leaderboard/game_values.csv passes the independent checker on the
+    certificate it names; every lost row is a lost row of unavoidable_losses.csv; no case is
+    both; the table names the shipped certificate's digest."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from gs_marl.certify import values
+
+    root = Path(__file__).resolve().parents[1]
+    df = values.read(root / values.TABLE)
+    assert sorted(df["case"]) == list(range(1, 81))
+    losses = pd.read_csv(root / values.LOSSES)
+    assert set(df.loc[df["value"] == "lost", "case"]) == set(losses.loc[losses["status"] == "lost", "case"])
+    safe = df[df["value"] == "safe"]
+    assert len(safe) > 0
+    import os
+
+    cwd = os.getcwd()
+    os.chdir(root)
+    try:
+        checked = values.check_rows(df, REF)
+    finally:
+        os.chdir(cwd)
+    assert set(checked) == set(safe["case"])
+
+
+def test_a_table_row_that_disagrees_with_its_certificate_is_refused(small_cert, tmp_path):
+    import pandas as pd
+
+    from gs_marl.certify import values
+
+    path = cm.save(small_cert, tmp_path / "c.npz")
+    report = check(small_cert, SHORT, suites.to_states(suites.canonical()), list(range(1, 81)))
+    unsafe = next(c for c, v in report.safe.items() if v is not True)
+    row = {"case": unsafe, "value": "safe", "depth": "", "nodes": "", "level": 12, "made_by": "", "check": ""}
+    wrong_digest = pd.DataFrame([{**row, "certificate": f"{path}@0000000000000000"}])
+    with pytest.raises(values.TableError, match=f"case {unsafe}: row names certificate 0000000000000000"):
+        values.check_rows(wrong_digest, SHORT)
+    not_safe = pd.DataFrame([{**row, "certificate": f"{path}@{small_cert.digest}"}])
+    with pytest.raises(values.TableError, match=f"case {unsafe}: row says safe, the checker says"):
+        values.check_rows(not_safe, SHORT)

@@ -297,7 +297,8 @@ def start_claims(cert: Certificate, states) -> tuple[np.ndarray, np.ndarray]:
     i = np.floor(rel[:, 1] / (_TAU / g["n_theta"])).astype(np.int64) % g["n_theta"]
     j = np.floor(rel[:, 2] / (_TAU / g["n_phi"])).astype(np.int64) % g["n_phi"]
     claims = np.stack([np.full(len(i), K), i, j], axis=1)
-    meets = rel[:, 0] >= cert.thresholds[K, i, j].astype(np.float64) + g["pad"]
+    # every claim is proved from ``threshold - pad`` up: rounding of rho (1e-15) is covered
+    meets = rel[:, 0] >= cert.thresholds[K, i, j].astype(np.float64)
     return claims, meets
 
 

@@ -67,9 +67,9 @@ def configure_certify(p: argparse.ArgumentParser) -> None:
     b.add_argument("--preset", default="reference", choices=["reference", "paper"])
     b.add_argument("--out", type=Path, default=CERTIFICATE, help=f"file written (default {CERTIFICATE})")
     b.add_argument(
-        "--n-theta", type=_positive_int("--n-theta", 8), default=64, help="bearing cells (default 64)"
+        "--n-theta", type=_positive_int("--n-theta", 8), default=96, help="bearing cells (default 96)"
     )
-    b.add_argument("--n-phi", type=_positive_int("--n-phi", 8), default=64, help="heading cells (default 64)")
+    b.add_argument("--n-phi", type=_positive_int("--n-phi", 8), default=96, help="heading cells (default 96)")
     b.add_argument(
         "--leaf",
         type=_positive_float("--leaf"),

@@ -27,9 +27,10 @@ from gs_marl.certify.abstraction import (
 from gs_marl.certify.certificate import Certificate
 from gs_marl.config import EngagementConfig
 
-#: A state counts for a claim when its distance clears the threshold by this margin (m), far
-#: above the rounding of a distance computed from an observation (about 1e-15 m).
-MARGIN = 1e-9
+#: A state counts for a claim when its distance is at least the threshold plus this margin
+#: (m). None is needed: every claim is proved from ``threshold - pad`` (1e-9 m) up, far more
+#: than the rounding of a distance computed from an observation (about 1e-15 m).
+MARGIN = 0.0
 
 
 @numba.njit(cache=True)
@@ -90,6 +91,21 @@ def _shield(rho, th, ph, i, j, ranking, thr, acts, controls, params, split, pad,
     return out, levels, kept
 
 
+@numba.njit(cache=True)
+def _allowed(rho, th, ph, i, j, thr, controls, params, split, pad, margin):
+    n = rho.shape[0]
+    levels = _levels(rho, i, j, thr, margin)
+    mask = np.ones((n, 10), np.bool_)
+    buf = np.empty((256, 8))
+    for q in range(n):
+        L = levels[q]
+        if L == 0:
+            continue
+        for a in range(10):
+            mask[q, a] = _point_ok(rho[q], th[q], ph[q], a, L, thr, controls, params, split, pad, buf)
+    return levels, mask
+
+
 class Shield:
     """The certificate's guarantee around any nominal blue (batched, deterministic)."""
 
@@ -117,6 +133,12 @@ class Shield:
         """The level of each observation's state (0: no claim holds it)."""
         rho, _, _, i, j = self.cells(obs)
         return _levels(rho, i, j, self.thr, MARGIN)
+
+    def allowed(self, obs) -> tuple[np.ndarray, np.ndarray]:
+        """(levels, mask): each observation's level and which of the 10 actions the point
+        check lets it play (all 10 where no claim holds the state)."""
+        rho, th, ph, i, j = self.cells(obs)
+        return _allowed(rho, th, ph, i, j, self.thr, self.controls, self.params, self.split, self.pad, MARGIN)
 
     def actions(self, obs, ranking) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(actions, levels, kept) for a batch of blue observations and the nominal blue's
