@@ -209,7 +209,7 @@ def crossplay_task(sub, payload: dict, limits, report) -> Any:
     {"error": message}}``: a red that cannot be loaded, raises, hangs or plays out of
     contract fails its own pair only; a fault of the blue's is the verdict.
     """
-    from gs_marl.policies.base import ActionError
+    from gs_marl.actions import ActionError
     from gs_marl.scoring.sandbox import (
         INVALID,
         VALID,

@@ -12,9 +12,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from gs_marl import kernel
+from gs_marl.actions import check_blue_actions, check_red_actions, check_red_turns
 from gs_marl.config import EngagementConfig
-from gs_marl.policies.base import ActionError, as_policy, reset_policy
+from gs_marl.policies.base import as_policy, reset_policy
 from gs_marl.policies.scripted import GreedyShooter
+
+__all__ = [
+    "DEFAULT_NOISE_SEED",
+    "Rollout",
+    "check_blue_actions",
+    "check_red_actions",
+    "check_red_turns",
+    "play",
+]
 
 
 @dataclass
@@ -31,81 +41,6 @@ class Rollout:
 #: The seed of the observation noise when :func:`play` is given no ``rng`` for a noisy
 #: configuration, so that a replay (the leaderboard plays every suite twice) is exact.
 DEFAULT_NOISE_SEED = 0
-
-
-def check_blue_actions(actions, n: int) -> np.ndarray:
-    """Blue's actions as int64 (n,), or an :class:`~gs_marl.policies.base.ActionError` (a
-    ValueError) naming what is wrong and, where one game is to blame, which. Strict: an
-    integer dtype only (a float array, even of whole numbers, a bool array or NaN is an
-    error; nothing is cast)."""
-    a = np.asarray(actions)
-    if a.shape != (n,):
-        a = a.reshape(-1) if a.size == n else a
-        if a.shape != (n,):
-            raise ActionError(f"blue actions must have shape ({n},), got {np.shape(actions)}")
-    if a.dtype.kind not in "iu":
-        first = 0
-        if a.dtype.kind == "f":
-            bad = np.flatnonzero(~np.isfinite(a) | (a != np.round(a)))
-            first = int(bad[0]) if bad.size else 0
-        value = a[first].item() if a.size else None
-        raise ActionError(
-            f"blue actions must be integers in 0..9, got dtype {a.dtype} (game {first}: {value!r})",
-            first if a.size else None,
-            value,
-        )
-    bad = np.flatnonzero((a < 0) | (a > 9))
-    if bad.size:
-        raise ActionError(
-            f"blue action out of range 0..9: {a[bad[0]].item()!r} (game {bad[0]})",
-            int(bad[0]),
-            a[bad[0]].item(),
-        )
-    return np.ascontiguousarray(a, dtype=np.int64)
-
-
-def check_red_turns(turns, n: int, limit: float) -> np.ndarray:
-    """Red's turns as float64 (n,) within [-limit, +limit], or a ValueError."""
-    r = np.asarray(turns)
-    if r.size == n:
-        r = r.reshape(n)
-    if r.shape != (n,):
-        raise ValueError(f"red turns must have shape ({n},), got {np.shape(turns)}")
-    if r.dtype.kind not in "fiu":
-        raise ActionError(f"red turns must be real numbers, got dtype {r.dtype}")
-    r = r.astype(np.float64)
-    bad = np.flatnonzero(~np.isfinite(r) | (np.abs(r) > limit))
-    if bad.size:
-        raise ActionError(
-            f"red turn out of range [-{limit:.6g}, {limit:.6g}]: {r[bad[0]]!r} (game {bad[0]})",
-            int(bad[0]),
-            float(r[bad[0]]),
-        )
-    return np.ascontiguousarray(r)
-
-
-def check_red_actions(actions, n: int, config: EngagementConfig) -> np.ndarray:
-    """Red's actions in the form of ``config.red_actions`` (docs/rules.md, "Red's action"):
-    float64 turns (:func:`check_red_turns`), or for a discrete form int64 indices in
-    0..K-1 (an integer dtype only: a float, bool or out-of-range value is a ValueError)."""
-    count = config.red_action_count
-    if count is None:
-        return check_red_turns(actions, n, config.red_turn_limit)
-    a = np.asarray(actions)
-    if a.size == n:
-        a = a.reshape(n)
-    if a.shape != (n,):
-        raise ValueError(f"red actions must have shape ({n},), got {np.shape(actions)}")
-    if a.dtype.kind not in "iu":
-        first = a.reshape(-1)[0] if a.size else None
-        raise ValueError(
-            f"red actions must be integers in 0..{count - 1} (red_actions="
-            f"{config.red_actions!r}), got dtype {a.dtype} (first value {first!r})"
-        )
-    bad = np.flatnonzero((a < 0) | (a >= count))
-    if bad.size:
-        raise ValueError(f"red action out of range 0..{count - 1}: {a[bad[0]]!r} (game {bad[0]})")
-    return np.ascontiguousarray(a, dtype=np.int64)
 
 
 def play(

@@ -158,8 +158,13 @@ def test_wrapper_bad_action_changes_nothing():
 
 
 # ------------------------------------------------------------------ strict actions in play
-from gs_marl.policies.base import ActionError, PerObservationPolicy  # noqa: E402
-from gs_marl.rollout import check_blue_actions, check_red_actions, play  # noqa: E402
+from gs_marl.actions import (  # noqa: E402
+    ActionError,  # noqa: E402
+    check_blue_actions,
+    check_red_actions,
+)
+from gs_marl.policies.base import PerObservationPolicy  # noqa: E402
+from gs_marl.rollout import play  # noqa: E402
 
 
 @pytest.mark.parametrize(

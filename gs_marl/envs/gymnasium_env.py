@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium import spaces
 
 from gs_marl import kernel, suites
+from gs_marl.actions import check_red_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.parallel import (
     NUM_BLUE_ACTIONS,
@@ -32,7 +33,6 @@ from gs_marl.envs.parallel import (
 from gs_marl.kernel import Outcome
 from gs_marl.policies.base import as_policy, reset_policy
 from gs_marl.policies.scripted import GreedyShooter
-from gs_marl.rollout import check_red_actions
 
 _BLUE_WIN, _RED_WIN, _DRAW = int(Outcome.BLUE_WIN), int(Outcome.RED_WIN), int(Outcome.DRAW)
 _TIE = int(Outcome.TIE)

@@ -24,12 +24,12 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from gs_marl import kernel, suites
+from gs_marl.actions import NUM_BLUE_ACTIONS
 from gs_marl.config import EngagementConfig, make_config
 from gs_marl.kernel import Outcome
 
 BLUE, RED = "blue_0", "red_0"
 AGENTS = (BLUE, RED)
-NUM_BLUE_ACTIONS = 10
 TWO_PI = 2.0 * math.pi
 
 # Scalar types taken without a trip through numpy (the per-step fast path).

@@ -23,6 +23,7 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from gs_marl import kernel, suites
+from gs_marl.actions import check_blue_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.gymnasium_env import SingleGameEnv
 from gs_marl.envs.parallel import (
@@ -38,7 +39,6 @@ from gs_marl.envs.parallel import (
 from gs_marl.envs.vector import GreedyShooterVectorEnv
 from gs_marl.kernel import Outcome
 from gs_marl.policies.base import as_policy, reset_policy
-from gs_marl.rollout import check_blue_actions
 
 _BLUE_WIN, _RED_WIN, _DRAW = int(Outcome.BLUE_WIN), int(Outcome.RED_WIN), int(Outcome.DRAW)
 _TIE = int(Outcome.TIE)

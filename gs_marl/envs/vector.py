@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from gs_marl import kernel, suites
+from gs_marl.actions import check_red_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.parallel import (
     NUM_BLUE_ACTIONS,
@@ -20,7 +21,6 @@ from gs_marl.envs.parallel import (
 from gs_marl.kernel import Outcome
 from gs_marl.policies.base import as_policy, reset_policy
 from gs_marl.policies.scripted import GreedyShooter
-from gs_marl.rollout import check_red_actions
 
 
 class GreedyShooterVectorEnv(VectorEnv):

@@ -28,13 +28,13 @@ from typing import Any
 import numpy as np
 
 from gs_marl import kernel, suites
+from gs_marl.actions import check_blue_actions, check_red_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.parallel import observation_space, red_action_space, resolve_config, reward_table
 from gs_marl.integrations import require
 from gs_marl.kernel import Outcome
 from gs_marl.policies.base import as_policy, check_side, reset_policy
 from gs_marl.policies.scripted import GreedyShooter
-from gs_marl.rollout import check_blue_actions, check_red_actions
 
 vec_env = require("stable_baselines3.common.vec_env", "gs_marl.integrations.sb3")
 

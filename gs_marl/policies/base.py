@@ -30,6 +30,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from gs_marl.actions import blue_action, red_action
+
 SIDES = ("blue", "red")
 
 
@@ -38,56 +40,6 @@ class Policy(Protocol):
     """Batched policy: ``act(obs[N, 3]) -> actions[N]``; optional ``reset()`` and ``side``."""
 
     def act(self, obs: np.ndarray) -> np.ndarray: ...
-
-
-class ActionError(ValueError):
-    """An action outside its side's contract. ``game`` is the row of the batch that returned
-    it (None when the whole array is wrong), ``value`` the offending value."""
-
-    def __init__(self, message: str, game: int | None = None, value: Any = None) -> None:
-        super().__init__(message)
-        self.game = game
-        self.value = value
-
-
-def blue_action(value: Any, game: int | None = None) -> int:
-    """One blue action, strictly: an integer (Python or NumPy, not bool) in 0..9. A float,
-    even ``7.0``, a bool, NaN or anything else is an :class:`ActionError`; nothing is cast."""
-    v = _scalar(value)
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
-        raise ActionError(
-            f"returned {value!r} ({type(value).__name__}); blue's actions must be integers in 0..9",
-            game,
-            value,
-        )
-    if not 0 <= int(v) <= 9:
-        raise ActionError(f"returned action {int(v)!r}, outside 0..9", game, value)
-    return int(v)
-
-
-def red_action(value: Any, game: int | None = None) -> int | float:
-    """One red action, strictly typed: a real number (a turn) or an integer (an index under a
-    discrete ``red_actions`` form); a bool, NaN, infinity or anything else is an
-    :class:`ActionError`. The range is the configuration's, checked by
-    :func:`gs_marl.rollout.check_red_actions`."""
-    v = _scalar(value)
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ActionError(
-            f"returned {value!r} ({type(value).__name__}); red's actions must be "
-            "real turns or integer indices",
-            game,
-            value,
-        )
-    if isinstance(v, (float, np.floating)) and not np.isfinite(v):
-        raise ActionError(f"returned {float(v)!r}, not a finite action", game, value)
-    return v.item() if isinstance(v, np.generic) else v
-
-
-def _scalar(value: Any) -> Any:
-    """A NumPy 0-d or one-element array as its element; anything else unchanged."""
-    if isinstance(value, np.ndarray) and value.size == 1:
-        return value.reshape(-1)[0]
-    return value
 
 
 class PerObservationPolicy:

@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from gs_marl.policies.base import ActionError
+from gs_marl.actions import ActionError
 
 VALID, INVALID, ERROR, TIMEOUT = "VALID", "INVALID", "ERROR", "TIMEOUT"
 #: Seconds a fresh child may take to import gs_marl and report in.
