@@ -72,7 +72,7 @@ def blues(names: list[str]):
             out.append((name, BrakeAndTurn()))
             continue
         try:
-            from gs_marl.scoring.loading import load_policy
+            from gs_marl.submissions.loading import load_policy
 
             out.append((name, load_policy(str(ROOT / name) if (ROOT / name).exists() else name, side="blue")))
         except Exception as exc:  # noqa: BLE001 - a missing optional opponent is skipped, said so

@@ -41,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
 
-    from gs_marl.scoring import isolation, sandbox
+    from gs_marl import sandbox
+    from gs_marl.sandbox import isolation
     from gs_marl.scoring.tracks import get_track
 
     track = get_track("canonical")

@@ -78,7 +78,7 @@ def board_losses(specs: list[str], run_dir: Path, out: Path) -> dict[str, float]
     if cache.exists():
         return json.loads(cache.read_text())
     from gs_marl import import_file
-    from gs_marl.scoring.loading import load_policy
+    from gs_marl.submissions.loading import load_policy
 
     psro = import_file(ROOT / "baselines" / "selfplay" / "psro.py")
     args = psro.Args(
@@ -120,7 +120,7 @@ def reference_search(specs: list[str]) -> int:
 
     from gs_marl import make_config, suites
     from gs_marl.exploit import SearchSettings, best_response
-    from gs_marl.scoring.loading import load_policy
+    from gs_marl.submissions.loading import load_policy
 
     config, settings = make_config("reference"), SearchSettings()
     print(settings.describe("blue"))

@@ -26,45 +26,45 @@ Public names here: ``PRESETS``, ``EngagementConfig``, ``make_config``, ``Outcome
 and ``__version__``.
 """
 
+import importlib
+
 from gs_marl.config import PRESETS, EngagementConfig, make_config
-from gs_marl.kernel import Outcome
+from gs_marl.registration import GYMNASIUM_ID, PETTINGZOO_ID
+from gs_marl.variants import get_variant, list_variants, register_variant
+from gs_marl.version import __version__
 
-__version__ = "0.1.0"
+#: Public names that load their module on first use, so that ``import gs_marl`` (which
+#: registers the environments) imports neither numba nor pandas.
+_ON_FIRST_USE = {
+    "Outcome": "gs_marl.kernel",
+    "env": "gs_marl.envs.parallel",
+    "parallel_env": "gs_marl.envs.parallel",
+    "raw_env": "gs_marl.envs.parallel",
+    "import_file": "gs_marl.submissions.loading",
+    "load_policy": "gs_marl.submissions.loading",
+}
 
-__all__ = ["PRESETS", "EngagementConfig", "Outcome", "make_config", "__version__"]
-
-# The environments, registered with Gymnasium and PettingZoo on import.
-from gs_marl.envs.parallel import env, parallel_env, raw_env  # noqa: E402
-
-GYMNASIUM_ID = "gs_marl/GreedyShooter-v0"
-PETTINGZOO_ID = "gs_marl/GreedyShooter-v0"
-
-
-def _register() -> None:
-    import gymnasium
-    import pettingzoo
-
-    if GYMNASIUM_ID not in gymnasium.registry:
-        gymnasium.register(
-            id=GYMNASIUM_ID,
-            entry_point="gs_marl.envs.gymnasium_env:GreedyShooterEnv",
-            vector_entry_point="gs_marl.envs.vector:GreedyShooterVectorEnv",
-        )
-    if PETTINGZOO_ID not in pettingzoo.parallel_registry:
-        pettingzoo.register("parallel", PETTINGZOO_ID, entry_point="gs_marl.envs.parallel:parallel_env")
-    if PETTINGZOO_ID not in pettingzoo.aec_registry:
-        pettingzoo.register("aec", PETTINGZOO_ID, entry_point="gs_marl.envs.parallel:env")
+__all__ = [
+    "GYMNASIUM_ID",
+    "PETTINGZOO_ID",
+    "PRESETS",
+    "EngagementConfig",
+    "__version__",
+    "get_variant",
+    "list_variants",
+    "make_config",
+    "register_variant",
+    *_ON_FIRST_USE,
+]
 
 
-_register()
-__all__ += ["GYMNASIUM_ID", "PETTINGZOO_ID", "env", "parallel_env", "raw_env"]
+def __getattr__(name: str):
+    if name in _ON_FIRST_USE:
+        value = getattr(importlib.import_module(_ON_FIRST_USE[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'gs_marl' has no attribute {name!r}")
 
-# The named variants (gs_marl.variants), each registered under its own versioned id.
-from gs_marl.variants import get_variant, list_variants, register_variant  # noqa: E402
 
-__all__ += ["get_variant", "list_variants", "register_variant"]
-
-# Loading a policy from a submission spec (a directory, a file or package.module:attr).
-from gs_marl.scoring.loading import import_file, load_policy  # noqa: E402
-
-__all__ += ["import_file", "load_policy"]
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_ON_FIRST_USE})

@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
             configure(p)
     args = parser.parse_args(argv)
     if args.version:
-        from gs_marl import __version__
+        from gs_marl.version import __version__
 
         print(__version__)
         return 0

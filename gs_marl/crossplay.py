@@ -18,7 +18,7 @@ meta-game between a blue meta-player and a red one (:func:`gs_marl.gametheory.na
 
 Blues default to every ``baselines/*`` directory whose manifest says ``side = "blue"``; reds
 to the greedy shooter, the lead-pursuit red and every ``side = "red"`` directory there. A
-blue submission is played in a contained child (:func:`gs_marl.scoring.sandbox.run_contained`),
+blue submission is played in a contained child (:func:`gs_marl.sandbox.run_contained`),
 with each red submission loaded in that child after isolation (its files are added to the
 reads); scripted reds (``greedy``, ``lead-pursuit``) are built there. ``--no-sandbox`` plays
 everything in this process. Every game the child reports is re-played here from its
@@ -39,9 +39,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from gs_marl import __version__, suites
+from gs_marl import suites
 from gs_marl.config import PRESETS, make_config
 from gs_marl.kernel import Outcome
+from gs_marl.version import __version__
 
 #: Reds built by name rather than loaded from a spec.
 SCRIPTED_REDS = ("greedy", "lead-pursuit")
@@ -94,7 +95,7 @@ def directory_players(root: str | Path) -> tuple[list[Player], list[Player]]:
     """``(blues, reds)``: every submission directory directly under ``root`` (the
     baselines, a self-play run's pool of snapshots), by its manifest's side, sorted by
     folder name. A folder without a valid manifest is skipped."""
-    from gs_marl.scoring.loading import SubmissionError, find_manifest, read_manifest
+    from gs_marl.submissions.loading import SubmissionError, find_manifest, read_manifest
 
     blues, reds = [], []
     root = Path(root)
@@ -122,7 +123,7 @@ def player_from_spec(spec: str, side: str) -> Player:
     directory's manifest name, else the spec's last path part)."""
     if side == "red" and spec in SCRIPTED_REDS:
         return Player(spec, spec, "red")
-    from gs_marl.scoring.loading import SubmissionError, find_manifest, read_manifest
+    from gs_marl.submissions.loading import SubmissionError, find_manifest, read_manifest
 
     path = Path(spec)
     name = path.name or spec
@@ -151,7 +152,7 @@ def _red_policy(spec: str, config) -> tuple[Any, str]:
     """(policy, content hash) of a red: scripted by name, or a submission loaded as red."""
     if spec in SCRIPTED_REDS:
         return scripted_red(spec, config), ""
-    from gs_marl.scoring.loading import load_submission
+    from gs_marl.submissions.loading import load_submission
 
     sub = load_submission(spec)
     if sub.side != "red":
@@ -162,7 +163,7 @@ def _red_policy(spec: str, config) -> tuple[Any, str]:
 def absolute_spec(spec: str) -> str:
     """A path spec (a directory, ``FILE.py``, ``FILE.py:attr``) with its path made absolute;
     a scripted red's name or a module spec as it is."""
-    from gs_marl.scoring.loading import split_spec
+    from gs_marl.submissions.loading import split_spec
 
     if spec in SCRIPTED_REDS:
         return spec
@@ -200,17 +201,17 @@ def _play_pair(blue, red, starts: np.ndarray, config) -> dict[str, list]:
 
 
 def crossplay_task(sub, payload: dict, limits, report) -> Any:
-    """The :func:`~gs_marl.scoring.sandbox.run_contained` task: the loaded blue ``sub``
+    """The :func:`~gs_marl.sandbox.run_contained` task: the loaded blue ``sub``
     against each red of ``payload["reds"]`` on the payload's cases, one batch per red.
 
-    Both sides are guarded (:class:`~gs_marl.scoring.sandbox.GuardedPolicy` for blue,
-    :class:`~gs_marl.scoring.sandbox.GuardedRed` for a red submission: time per call and
+    Both sides are guarded (:class:`~gs_marl.sandbox.GuardedPolicy` for blue,
+    :class:`~gs_marl.sandbox.GuardedRed` for a red submission: time per call and
     per play, the actions' contract). ``value`` is ``{red spec: {"red_hash", records...} or
     {"error": message}}``: a red that cannot be loaded, raises, hangs or plays out of
     contract fails its own pair only; a fault of the blue's is the verdict.
     """
     from gs_marl.actions import ActionError
-    from gs_marl.scoring.sandbox import (
+    from gs_marl.sandbox import (
         INVALID,
         VALID,
         GuardedPolicy,
@@ -284,7 +285,7 @@ def _prepare_crossplay(payload: dict) -> dict:
 
 
 def _crossplay_reads(payload: dict) -> list[Path]:
-    from gs_marl.scoring.loading import submission_reads
+    from gs_marl.submissions.loading import submission_reads
 
     return [p for spec in payload["reds"] if spec not in SCRIPTED_REDS for p in submission_reads(spec)]
 
@@ -320,11 +321,11 @@ def play_blue(
 ) -> dict[str, Any]:
     """One blue against every red: ``{"blue_hash", "protection", "pairs": {red spec:
     records or {"error"}}}``, or ``{"error": verdict}`` if the blue itself failed.
-    ``limits``: the sandbox's :class:`~gs_marl.scoring.sandbox.Limits` (its defaults if None)."""
+    ``limits``: the sandbox's :class:`~gs_marl.sandbox.Limits` (its defaults if None)."""
     config = make_config(preset)
     specs = [r.spec for r in reds]
     if sandbox:
-        from gs_marl.scoring.sandbox import Limits, run_contained
+        from gs_marl.sandbox import Limits, run_contained
 
         # The child's working directory is its scratch folder: path specs travel absolute.
         absolute = {absolute_spec(spec): spec for spec in specs}
@@ -345,7 +346,7 @@ def play_blue(
         protection = result.verdict.protection
         blue_hash = (result.submission or {}).get("content_hash", "")
     else:
-        from gs_marl.scoring.loading import load_submission
+        from gs_marl.submissions.loading import load_submission
 
         try:
             sub = load_submission(blue.spec)

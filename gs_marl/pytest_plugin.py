@@ -148,7 +148,7 @@ def gs_policy_spec(request) -> str:
 
 @pytest.fixture(scope="session")
 def gs_policy(gs_policy_spec):
-    from gs_marl.scoring.loading import load_policy
+    from gs_marl.submissions.loading import load_policy
 
     return load_policy(gs_policy_spec)
 

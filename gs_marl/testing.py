@@ -2,7 +2,7 @@
 
 ``check_policy(spec)`` runs exactly the validation ``gs-marl submit`` runs (the sandbox: load,
 play each track in two contained processes, check every action, the determinism and the
-time and memory limits) and returns the :class:`~gs_marl.scoring.sandbox.Verdict`;
+time and memory limits) and returns the :class:`~gs_marl.sandbox.Verdict`;
 ``assert_policy_valid(spec)`` raises on anything but VALID. ``check_env(config)`` runs the env
 API battery (PettingZoo's ``parallel_api_test`` and ``api_test``, Gymnasium's ``check_env``,
 and a native vector env round) on any configuration.
@@ -31,7 +31,7 @@ def check_policy(spec: str, tracks: Sequence[str] | None = None, limits=None, sa
     """The submit validation of ``spec``: a Verdict (``.ok``, ``.status``, ``.message``,
     ``.track``, ``.case``, ``.step``, ``.check``, ``.protection``). ``tracks`` defaults to
     every track submit scores."""
-    from gs_marl.scoring import sandbox
+    from gs_marl import sandbox
     from gs_marl.scoring.tracks import board_tracks, get_track
 
     chosen = [get_track(t) for t in (tracks if tracks is not None else list(board_tracks()))]
@@ -42,8 +42,8 @@ def check_policy(spec: str, tracks: Sequence[str] | None = None, limits=None, sa
 
 
 def load_task(sub, payload, limits, report):
-    """A :func:`~gs_marl.scoring.sandbox.run_contained` task: nothing beyond the load."""
-    from gs_marl.scoring.sandbox import SandboxResult, Verdict
+    """A :func:`~gs_marl.sandbox.run_contained` task: nothing beyond the load."""
+    from gs_marl.sandbox import SandboxResult, Verdict
 
     meta = sub.metadata()
     if sub.side != "blue":
@@ -59,7 +59,7 @@ def load_task(sub, payload, limits, report):
 
 def load_in_sandbox(spec: str, limits=None):
     """The verdict of loading ``spec`` in a contained child (no play)."""
-    from gs_marl.scoring import sandbox
+    from gs_marl import sandbox
 
     return sandbox.run_contained(
         str(spec), "gs_marl.testing:load_task", None, limits or sandbox.Limits()

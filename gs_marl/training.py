@@ -242,9 +242,9 @@ def write_trained_submission(
 ) -> Path:
     """``OUT/submission``: the run's ``best.pt`` with the baseline's ``policy.py`` and ``code``
     (the files of ``baseline``, its folder, that the policy imports), as a submission
-    directory (:func:`gs_marl.submission.write_submission`, checked by loading and playing the
+    directory (:func:`gs_marl.submissions.writing.write_submission`, checked by loading and playing the
     canonical suite). Its name is ``--name``, else ``TRAINER-PRESET-seedN``."""
-    from gs_marl.submission import write_submission
+    from gs_marl.submissions.writing import write_submission
 
     baseline = Path(baseline)
     out = Path(ns.out)

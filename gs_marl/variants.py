@@ -23,13 +23,11 @@ old configuration (``keep_superseded=True``) or, by default, is retired: making 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import math
 import re
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from gs_marl.config import PRESETS, EngagementConfig, make_config
 
@@ -304,69 +302,47 @@ class VariantRegistry:
         return dict(self._superseded)
 
 
-def _register_envs(env_id: str, config: EngagementConfig) -> None:
-    import gymnasium
+def red_env_id(env_id: str) -> str:
+    """The red env's id beside a blue env id: ``gs_marl/GreedyShooter-Paper-v0`` ->
+    ``gs_marl/GreedyShooterRed-Paper-v0``."""
+    namespace, sep, name = env_id.rpartition("/")
+    if not name.startswith("GreedyShooter-"):
+        raise ValueError(f"not a GreedyShooter id: {env_id!r}")
+    return f"{namespace}{sep}GreedyShooterRed-{name[len('GreedyShooter-') :]}"
 
-    if env_id not in gymnasium.registry:
-        gymnasium.register(
-            id=env_id,
-            entry_point="gs_marl.envs.gymnasium_env:GreedyShooterEnv",
-            vector_entry_point="gs_marl.envs.vector:GreedyShooterVectorEnv",
-            kwargs={"preset": config},
-        )
-    from gs_marl.envs.red import red_env_id
 
-    red_id = red_env_id(env_id)  # the same variant flown from red's side
-    if red_id not in gymnasium.registry:
-        gymnasium.register(
-            id=red_id,
-            entry_point="gs_marl.envs.red:GreedyShooterRedEnv",
-            vector_entry_point="gs_marl.envs.red:GreedyShooterRedVectorEnv",
-            kwargs={"preset": config},
-        )
-    registries = _pettingzoo_registries()
-    if registries is None:
+class EnvRegistrar(Protocol):
+    """What registers a variant's ids with Gymnasium and PettingZoo: :mod:`gs_marl.registration`
+    (this module is data only and imports no env)."""
+
+    def register(self, env_id: str, config: EngagementConfig) -> None: ...
+
+    def retire(self, env_id: str, replacement: str) -> None: ...
+
+
+_registrars: list[EnvRegistrar] = []
+
+
+def add_registrar(registrar: EnvRegistrar) -> None:
+    """Register every variant of the family (and every retired id) with ``registrar`` now,
+    and every variant registered from here on (by a registry with ``register_envs=True``)."""
+    if registrar in _registrars:
         return
-    import pettingzoo
+    _registrars.append(registrar)
+    for env_id, variant in REGISTRY._by_id.items():
+        registrar.register(env_id, variant.config())
+    for old_id, env_id in REGISTRY._retired.items():
+        registrar.retire(old_id, env_id)
 
-    for kind, entry in (
-        ("parallel", "gs_marl.envs.parallel:parallel_env"),
-        ("aec", "gs_marl.envs.parallel:env"),
-    ):
-        if env_id not in registries[kind]:
-            pettingzoo.register(kind, env_id, entry_point=entry, kwargs={"preset": config})
+
+def _register_envs(env_id: str, config: EngagementConfig) -> None:
+    for registrar in _registrars:
+        registrar.register(env_id, config)
 
 
 def _register_retired(env_id: str, replacement: str) -> None:
-    import gymnasium
-
-    kwargs = {"retired_id": env_id, "replacement": replacement}
-    gymnasium.registry.pop(env_id, None)
-    gymnasium.register(id=env_id, entry_point="gs_marl.variants:retired_env", kwargs=kwargs)
-    from gs_marl.envs.red import red_env_id
-
-    red_kwargs = {"retired_id": red_env_id(env_id), "replacement": red_env_id(replacement)}
-    gymnasium.registry.pop(red_kwargs["retired_id"], None)
-    gymnasium.register(
-        id=red_kwargs["retired_id"], entry_point="gs_marl.variants:retired_env", kwargs=red_kwargs
-    )
-    registries = _pettingzoo_registries()
-    if registries is None:
-        return
-    import pettingzoo
-
-    for kind in ("parallel", "aec"):
-        registries[kind].pop(env_id, None)
-        pettingzoo.register(kind, env_id, entry_point="gs_marl.variants:retired_env", kwargs=kwargs)
-
-
-def _pettingzoo_registries() -> dict[str, dict] | None:
-    """PettingZoo's registries, or None before PettingZoo 1.27 (which has none)."""
-    import pettingzoo
-
-    if not hasattr(pettingzoo, "register") or not hasattr(pettingzoo, "parallel_registry"):
-        return None
-    return {"parallel": pettingzoo.parallel_registry, "aec": pettingzoo.aec_registry}
+    for registrar in _registrars:
+        registrar.retire(env_id, replacement)
 
 
 # --------------------------------------------------------------------------- the family
@@ -540,23 +516,6 @@ def table(variants: list[Variant] | None = None, registry: VariantRegistry = REG
         rows.append((registry.id_of(v), diff, v.purpose))
     widths = [max(len(r[i]) for r in rows) for i in range(2)]
     return "\n".join(f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]}".rstrip() for r in rows)
-
-
-def configure_variants(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--json",
-        action="store_true",
-        help="print one JSON object per variant (id, name, version, purpose, "
-        "overrides, config, config_hash) as a list",
-    )
-
-
-def run_variants(args) -> int:
-    if args.json:
-        print(json.dumps([describe(v) for v in list_variants()], indent=2))
-    else:
-        print(table())
-    return 0
 
 
 def _plain(value: Any) -> Any:

@@ -22,7 +22,7 @@ from gs_marl.crossplay import (
 )
 from gs_marl.policies import GreedyShooter
 from gs_marl.rollout import play
-from gs_marl.scoring.sandbox import Limits, isolation_available
+from gs_marl.sandbox import Limits, isolation_available
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = 8

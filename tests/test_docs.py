@@ -66,7 +66,7 @@ def test_site_builds_without_warnings(tmp_path):
         "gs_marl.kernel.step_actions_inplace",
         "gs_marl.envs.parallel.GreedyShooterParallelEnv",
         "gs_marl.rollout.play",
-        "gs_marl.scoring.loading.load_policy",
+        "gs_marl.submissions.loading.load_policy",
         "gs_marl.testing.check_policy",
     ):
         assert f'id="{name}"' in api, f"the API reference has no entry for {name}"

@@ -705,7 +705,7 @@ def test_trainer_runs_as_a_script_with_the_train_commands_options():
 def test_policies_import_the_model_not_the_trainer_and_hash_only_their_files():
     import subprocess
 
-    from gs_marl.scoring.loading import read_manifest
+    from gs_marl.submissions.loading import read_manifest
 
     for name in ("dqn", "dqn_paper"):
         folder = BASELINES / name
@@ -716,7 +716,7 @@ def test_policies_import_the_model_not_the_trainer_and_hash_only_their_files():
         BASELINES / "dqn" / "model.py"
     ).read_bytes()
     code = (
-        "import sys; from gs_marl.scoring.loading import load_submission\n"
+        "import sys; from gs_marl.submissions.loading import load_submission\n"
         "for name in ('dqn', 'dqn_paper'): load_submission('baselines/' + name)\n"
         "files = [getattr(m, '__file__', None) or '' for m in list(sys.modules.values())]\n"
         "print([f for f in files if f.endswith(('dqn.py', 'train.py'))])\n"

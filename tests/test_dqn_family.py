@@ -143,7 +143,7 @@ def test_train_command_writes_the_run(tmp_path):
 
 # ------------------------------------------------------------------ the shipped policy
 def test_shipped_policy_loads_is_batched_deterministic_and_wins_canonical():
-    from gs_marl.scoring.loading import load_submission, read_manifest
+    from gs_marl.submissions.loading import load_submission, read_manifest
 
     folder = BASELINES / "dqn_family"
     manifest = tomllib.loads((folder / "submission.toml").read_text())

@@ -11,10 +11,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gs_marl import rollout, suites
+from gs_marl import rollout, sandbox, suites
 from gs_marl.policies import GreedyShooter
-from gs_marl.scoring import board, evaluate, sandbox
-from gs_marl.scoring.loading import SubmissionError, load_submission, read_manifest
+from gs_marl.scoring import board, evaluate
 from gs_marl.scoring.tracks import (
     CUSTOM,
     HELD_OUT_SEED,
@@ -28,6 +27,7 @@ from gs_marl.scoring.tracks import (
     variant_id,
     with_config,
 )
+from gs_marl.submissions.loading import SubmissionError, load_submission, read_manifest
 from gs_marl.variants import get_variant, list_variants
 
 ROOT = Path(__file__).resolve().parents[1]

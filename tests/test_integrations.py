@@ -36,7 +36,7 @@ def test_core_envs_kernel_and_board_import_and_play_without_torch():
         """
         import gymnasium as gym
         import gs_marl, gs_marl.scoring.board, gs_marl.scoring.commands, gs_marl.scoring.evaluate
-        import gs_marl.submission, gs_marl.training, gs_marl.integrations, gs_marl.envs.red
+        import gs_marl.submissions.writing, gs_marl.training, gs_marl.integrations, gs_marl.envs.red
         from gs_marl import rollout, suites
         env = gym.make_vec("gs_marl/GreedyShooter-v0", num_envs=4, vectorization_mode="vector_entry_point")
         import numpy as np
@@ -146,7 +146,7 @@ def test_sb3_learns_and_the_model_is_a_submission(tmp_path):
 
     from gs_marl import cli
     from gs_marl.scoring import board
-    from gs_marl.submission import check_submission
+    from gs_marl.submissions.writing import check_submission
 
     env = sb3.GreedyShooterSB3VecEnv(num_envs=8, seed=0)
     ppo = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu").learn(512)

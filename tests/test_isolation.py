@@ -15,9 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from gs_marl import suites
-from gs_marl.scoring import isolation, sandbox
-from gs_marl.scoring.sandbox import ERROR, INVALID, VALID, Limits
+from gs_marl import sandbox, suites
+from gs_marl.sandbox import ERROR, INVALID, VALID, Limits, isolation
 from gs_marl.scoring.tracks import csv_track, get_track
 
 ISOLATED = isolation.abi() > 0

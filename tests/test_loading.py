@@ -8,7 +8,7 @@ import pytest
 
 import gs_marl
 from gs_marl.policies import GreedyShooter, RandomPolicy
-from gs_marl.scoring.loading import SubmissionError, hash_directory, load_submission
+from gs_marl.submissions.loading import SubmissionError, hash_directory, load_submission
 
 OBS = np.array([[0.5, 0.0, 0.0], [0.6, 0.1, 1.0]])
 

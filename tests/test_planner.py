@@ -129,7 +129,7 @@ def test_every_sequence_replays_as_a_win_through_the_parallel_env(table, preset)
 
 
 def _shipped_blue_submissions():
-    from gs_marl.scoring.loading import read_manifest
+    from gs_marl.submissions.loading import read_manifest
 
     out = []
     for manifest in sorted((ROOT / "baselines").glob("*/submission.toml")):
@@ -140,7 +140,7 @@ def _shipped_blue_submissions():
 
 
 def test_no_shipped_policy_wins_faster_than_the_planner(table):
-    from gs_marl.scoring.loading import load_policy
+    from gs_marl.submissions.loading import load_policy
 
     dirs = _shipped_blue_submissions()
     if not dirs:

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gs_marl import suites
+from gs_marl import sandbox, suites
 from gs_marl.cli import main
 from gs_marl.policies import LeadPursuit
-from gs_marl.scoring import board, evaluate, sandbox
-from gs_marl.scoring.loading import hash_directory
-from gs_marl.scoring.sandbox import ERROR, INVALID, TIMEOUT, VALID, Limits
+from gs_marl.sandbox import ERROR, INVALID, TIMEOUT, VALID, Limits
+from gs_marl.scoring import board, evaluate
 from gs_marl.scoring.tracks import RED_FIELD, csv_track, get_track, red_field_track, with_config
+from gs_marl.submissions.loading import hash_directory
 
 ROOT = Path(__file__).resolve().parent.parent
 RED_DIR = ROOT / "tests" / "data" / "red_submission"

@@ -9,9 +9,8 @@ import textwrap
 
 import pytest
 
-from gs_marl import suites
-from gs_marl.scoring import sandbox
-from gs_marl.scoring.sandbox import ERROR, INVALID, TIMEOUT, VALID, Limits
+from gs_marl import sandbox, suites
+from gs_marl.sandbox import ERROR, INVALID, TIMEOUT, VALID, Limits
 from gs_marl.scoring.tracks import csv_track
 
 CASES = [1, 25, 41]

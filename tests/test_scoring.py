@@ -8,10 +8,10 @@ import pandas as pd
 import pytest
 
 import gs_marl
-from gs_marl import suites
+from gs_marl import sandbox, suites
 from gs_marl.cli import main
 from gs_marl.policies import GreedyShooter
-from gs_marl.scoring import evaluate, sandbox
+from gs_marl.scoring import evaluate
 from gs_marl.scoring.tracks import TRACKS, csv_track, get_track
 
 OUTCOME = {1: "blue_win", 2: "red_win", 3: "draw"}

@@ -11,7 +11,7 @@ import pytest
 
 from gs_marl import get_variant, import_file, kernel, make_config, rollout, suites
 from gs_marl.cli import main
-from gs_marl.scoring.loading import load_submission
+from gs_marl.submissions.loading import load_submission
 
 ROOT = Path(__file__).resolve().parents[1]
 psro = import_file(ROOT / "baselines" / "selfplay" / "psro.py")

@@ -1,4 +1,4 @@
-"""gs_marl.submission: a written directory loads, plays and is taken by ``gs-marl submit`` as it
+"""gs_marl.submissions.writing: a written directory loads, plays and is taken by ``gs-marl submit`` as it
 is; every trainer of the repository leaves one in OUT/submission."""
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ except ModuleNotFoundError:  # pragma: no cover - 3.10
 
 from gs_marl import cli
 from gs_marl.scoring import board
-from gs_marl.scoring.loading import SubmissionError, load_submission
-from gs_marl.submission import check_submission, to_toml, write_submission
+from gs_marl.submissions.loading import SubmissionError, load_submission
+from gs_marl.submissions.writing import check_submission, to_toml, write_submission
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINES = ROOT / "baselines"

@@ -47,7 +47,7 @@ _TIE = int(Outcome.TIE)
 def make_blue(blue_policy: Any, config: EngagementConfig) -> Any:
     """The blue opponent: a policy object (or per-observation callable), a submission spec
     string (``baselines/dqn``, ``FILE.py[:attr]``, ``package.module:attr``, loaded with
-    :func:`gs_marl.scoring.loading.load_policy` in this process: only specs you trust), or
+    :func:`gs_marl.submissions.loading.load_policy` in this process: only specs you trust), or
     None for ``BrakeAndTurn`` under ``config`` (the strongest scripted blue on the
     canonical suite; gs_marl's package holds no trained network)."""
     if blue_policy is None:
@@ -55,7 +55,7 @@ def make_blue(blue_policy: Any, config: EngagementConfig) -> Any:
 
         return BrakeAndTurn(config=config)
     if isinstance(blue_policy, str):
-        from gs_marl.scoring.loading import load_policy
+        from gs_marl.submissions.loading import load_policy
 
         return load_policy(blue_policy, side="blue")
     return as_policy(blue_policy, "blue")

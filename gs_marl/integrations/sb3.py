@@ -242,9 +242,9 @@ def write_sb3_submission(
     overwrite: bool = False,
 ) -> Path:
     """``directory`` as a ready submission of the trained SB3 ``model`` (its ``weights.zip``
-    and a ``policy.py`` that loads it), checked as :func:`gs_marl.submission.write_submission`
+    and a ``policy.py`` that loads it), checked as :func:`gs_marl.submissions.writing.write_submission`
     checks; ``gs-marl submit DIR`` takes it as it is."""
-    from gs_marl.submission import write_submission
+    from gs_marl.submissions.writing import write_submission
 
     algorithm = type(model).__name__
     with tempfile.TemporaryDirectory() as tmp:

@@ -8,6 +8,6 @@
 ``commands``  the ``evaluate``, ``submit``, ``board`` and ``show`` commands
 """
 
-from gs_marl.scoring.loading import Submission, SubmissionError, load_policy, load_submission
+from gs_marl.submissions.loading import Submission, SubmissionError, load_policy, load_submission
 
 __all__ = ["Submission", "SubmissionError", "load_policy", "load_submission"]

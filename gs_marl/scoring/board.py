@@ -350,7 +350,7 @@ def stale_rows(table: pd.DataFrame) -> pd.Series:
 def changed_rows(table: pd.DataFrame, board_dir: Path) -> pd.Series:
     """True where the row's submission directory (beside the board) no longer has the
     content hash it was scored with. Hashes files only; no submission code runs."""
-    from gs_marl.scoring.loading import MANIFEST, hash_directory
+    from gs_marl.submissions.loading import MANIFEST, hash_directory
 
     current: dict[str, str | None] = {}
     for spec in table["spec"].unique():
@@ -562,7 +562,7 @@ def submissions_section(table: pd.DataFrame, board_dir: Path) -> str:
     directory beside the board (TOML only: no submission code runs)."""
     if table.empty:
         return ""
-    from gs_marl.scoring.loading import SubmissionError, read_manifest
+    from gs_marl.submissions.loading import SubmissionError, read_manifest
 
     notes = read_submission_notes(board_dir)
     first = table.drop_duplicates("submission").sort_values("submission")

@@ -24,7 +24,7 @@ a red plays the canonical suite against every blue submission on the board, and 
 README gets a red table (:func:`gs_marl.scoring.board.red_table`). ``evaluate`` of a red
 directory plays the same games and prints them, writing nothing.
 
-Every policy runs in the sandbox (:mod:`gs_marl.scoring.sandbox`: contained children, the
+Every policy runs in the sandbox (:mod:`gs_marl.sandbox`: contained children, the
 board guarded); ``--no-sandbox`` plays it in this process instead (same checks, the board
 still guarded, but no isolation or memory cap: for debugging). ``--require-isolation``
 refuses to score where the operating system's isolation (Landlock) is unavailable.
@@ -48,8 +48,7 @@ import sys
 import time
 from pathlib import Path
 
-from gs_marl.scoring import sandbox
-from gs_marl.scoring.loading import MANIFEST
+from gs_marl import sandbox
 from gs_marl.scoring.tracks import (
     HEADLINE,
     HELD_OUT,
@@ -62,6 +61,7 @@ from gs_marl.scoring.tracks import (
     red_field_track,
     with_config,
 )
+from gs_marl.submissions.loading import MANIFEST
 
 DEFAULT_BOARD = "leaderboard"
 
@@ -70,7 +70,7 @@ def default_board() -> Path:
     """The repository's ``leaderboard/`` when gs_marl runs from a checkout, else
     ``./leaderboard``."""
     import gs_marl
-    from gs_marl.scoring.loading import repository_of
+    from gs_marl.submissions.loading import repository_of
 
     root = repository_of(Path(gs_marl.__file__).parent)
     if root is not None and (root / DEFAULT_BOARD).is_dir():
@@ -568,7 +568,7 @@ def _distinct(tracks: list) -> list:
 
 def classify_spec(spec: str) -> str | None:
     """None if ``spec`` should be submitted, else the reason to skip it (glob litter)."""
-    from gs_marl.scoring.loading import find_manifest
+    from gs_marl.submissions.loading import find_manifest
 
     path = Path(spec)
     if path.is_dir():
@@ -675,7 +675,7 @@ def run_submit(args) -> int:
 def manifest_side(spec: str) -> str:
     """The side a submission directory's manifest names ("blue" for anything else: a bare
     file or module is a blue, and a bad manifest fails in the sandbox). Reads TOML only."""
-    from gs_marl.scoring.loading import SubmissionError, read_manifest
+    from gs_marl.submissions.loading import SubmissionError, read_manifest
 
     if not Path(spec).is_dir():
         return "blue"
@@ -690,7 +690,7 @@ def red_field_tracks(board_dir: Path) -> tuple[list, str]:
     board's ``canonical`` track whose recorded spec still names a submission (a path
     relative to the board's parent, or package.module:attr); or ``([], why not)``."""
     from gs_marl.scoring import board
-    from gs_marl.scoring.loading import spec_problem
+    from gs_marl.submissions.loading import spec_problem
 
     field = board.blue_field(board.read_results(board_dir))
     tracks = []
@@ -735,7 +735,7 @@ def _note_replacements(existing, accepted) -> None:
 
 def _bare_identity(args) -> dict:
     """``{"name", "authors"}`` from --name and --authors (both or neither), validated."""
-    from gs_marl.scoring.loading import valid_name
+    from gs_marl.submissions.loading import valid_name
 
     if args.name is None and args.authors is None:
         return {}
@@ -751,7 +751,7 @@ def _relative_spec(spec: str, board_dir: Path) -> str:
     """A path spec relative to the board's parent (the repository root), for README links;
     "" for anything outside the repository (the board never records such a path: the row's
     name and content hash identify the submission)."""
-    from gs_marl.scoring.loading import split_spec
+    from gs_marl.submissions.loading import split_spec
 
     path, attr = Path(spec), None
     if not path.exists():

@@ -27,10 +27,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from gs_marl import __version__, kernel, suites
+from gs_marl import kernel, suites
 from gs_marl.kernel import Outcome
 from gs_marl.rollout import Rollout, play
 from gs_marl.scoring.tracks import Track, variant_id
+from gs_marl.version import __version__
 
 OUTCOME_NAMES = {
     int(Outcome.BLUE_WIN): "blue_win",

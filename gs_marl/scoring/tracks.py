@@ -94,7 +94,7 @@ class Track:
     def red_policy(self) -> Any:
         """Red for this track; None is the greedy shooter (``rollout.play``'s default). A red
         submission spec is loaded in this process: the sandbox loads it in its child instead
-        (:func:`gs_marl.scoring.sandbox.play_tracks`)."""
+        (:func:`gs_marl.sandbox.play_tracks`)."""
         if self.red == "greedy":
             return None
         if self.red == "lead-pursuit":
@@ -103,7 +103,7 @@ class Track:
             return LeadPursuitRed(config=self.config())
         if not self.red:
             raise ValueError(f"track {self.name!r}: the submission flies red here (no red of its own)")
-        from gs_marl.scoring.loading import load_policy
+        from gs_marl.submissions.loading import load_policy
 
         return load_policy(self.red, side="red")
 
@@ -230,7 +230,7 @@ def check_red(red: str) -> str:
     """``red`` if it names a red opponent: one of :data:`OPPONENTS` or a submission spec
     (an existing directory or ``.py`` file, or ``package.module:attr``); else a ValueError.
     Nothing is imported here: a spec that does not load fails in the sandbox."""
-    from gs_marl.scoring.loading import spec_problem
+    from gs_marl.submissions.loading import spec_problem
 
     if red in OPPONENTS:
         return red

@@ -9,8 +9,8 @@ cell cost; the only columns that differ between two runs of the same cell).
   ``--seed SEED --out SWEEP/runs/CELL``; the submission directory it leaves (or, for a trainer
   that leaves none, one built from the baseline's ``submission.toml``, ``policy.py`` and
   listed files with the selected ``best.pt`` as its weights) is loaded and played here;
-- ``submission``: scored through :func:`gs_marl.scoring.sandbox.run` (two contained children,
-  every check of ``gs-marl submit``), or :func:`~gs_marl.scoring.sandbox.check_and_score` in
+- ``submission``: scored through :func:`gs_marl.sandbox.run` (two contained children,
+  every check of ``gs-marl submit``), or :func:`~gs_marl.sandbox.check_and_score` in
   this process for ``sandbox = false``; a verdict other than VALID fails the cell;
 - ``factory``: ``FUNCTION(seed=SEED)`` builds the policy, played here.
 """
@@ -152,7 +152,7 @@ def trained_submission(out: Path, baseline: Path) -> Path:
     """The submission directory a training run left in ``out`` (``out`` itself or one folder
     in it holding a ``submission.toml``), else one built in ``out/submission`` from the
     baseline's manifest and listed files, with ``out/best.pt`` as the weights file."""
-    from gs_marl.scoring.loading import MANIFEST
+    from gs_marl.submissions.loading import MANIFEST
 
     for candidate in (out, *sorted(p for p in out.iterdir() if p.is_dir())):
         if (candidate / MANIFEST).is_file():
@@ -200,7 +200,7 @@ def _has_wall_clock(value) -> bool:
 
 def play_directory(directory: Path, track, spec: str) -> pd.DataFrame:
     from gs_marl.scoring import evaluate
-    from gs_marl.scoring.loading import load_submission
+    from gs_marl.submissions.loading import load_submission
 
     sub = load_submission(directory)
     meta = {**sub.metadata(), "spec": spec}
@@ -215,7 +215,7 @@ def play_factory(cell: Cell, track) -> pd.DataFrame:
     from gs_marl import import_file
     from gs_marl.policies.base import as_policy, check_side
     from gs_marl.scoring import evaluate
-    from gs_marl.scoring.loading import hash_files, split_spec
+    from gs_marl.submissions.loading import hash_files, split_spec
 
     head, attr = split_spec(cell.entry.target)
     if not attr:
@@ -241,7 +241,7 @@ def play_factory(cell: Cell, track) -> pd.DataFrame:
 
 # --------------------------------------------------------------------------- submission
 def score_submission(cell: Cell, track, sweep_dir: Path) -> pd.DataFrame:
-    from gs_marl.scoring import sandbox
+    from gs_marl import sandbox
 
     spec = cell.entry.target
     if cell.entry.sandbox:

@@ -49,7 +49,7 @@ try:  # Python 3.11+
 except ModuleNotFoundError:  # pragma: no cover - 3.10
     import tomli as tomllib
 
-from gs_marl import __version__
+from gs_marl.version import __version__
 
 KINDS = ("train", "submission", "factory")
 #: A track drawn per seed: ``fair-N`` is ``suites.fair(N, SEED)``.
@@ -173,7 +173,7 @@ def entry_content_hash(entry: Entry, root: Path) -> str:
     """Hash of the files the entry runs: the baseline's folder (``train``), the submission's
     directory or file (``submission``), the factory's file; "" for a module spec (its
     package version is in the id)."""
-    from gs_marl.scoring.loading import hash_directory, split_spec
+    from gs_marl.submissions.loading import hash_directory, split_spec
 
     if entry.kind == "train":
         from gs_marl.training import baselines_dir

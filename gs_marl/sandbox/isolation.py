@@ -20,7 +20,7 @@ anything of the submission's. The ruleset (:func:`ruleset`) is, in full:
 Landlock (Linux 5.13+) is unprivileged: a process restricts itself and its future children,
 irreversibly. The binding is the three syscalls through :mod:`ctypes` (no dependency).
 Where Landlock is missing (macOS, older kernels, disabled), :func:`abi` is 0 and the
-sandbox falls back to detection (:mod:`gs_marl.scoring.sandbox`: the board is hashed before
+sandbox falls back to detection (:mod:`gs_marl.sandbox`: the board is hashed before
 and checked after). UDP and pathname Unix sockets are outside Landlock's reach.
 """
 
@@ -130,16 +130,14 @@ def describe(version: int | None = None) -> str:
 
 def ruleset(submission_reads: Iterable[str | Path], scratch: str | Path) -> list[Rule]:
     """Every path the child may touch, and how (the table in the module docstring)."""
-    import gs_marl
-
     reads = [
         *submission_reads,
         sys.prefix,
         sys.base_prefix,
         sys.exec_prefix,
         *[p for p in sys.path if p],
-        str(Path(gs_marl.__file__).resolve().parent),
-        *SYSTEM_READS,
+        str(Path(__file__).resolve().parents[1])  # gs_marl itself,
+        * SYSTEM_READS,
         f"/proc/{os.getpid()}",
     ]
     rules, seen = [], set()

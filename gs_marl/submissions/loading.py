@@ -26,6 +26,7 @@ from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
 from gs_marl.policies.base import as_policy, check_side
+from gs_marl.variants import get_variant
 
 try:  # Python 3.11+
     import tomllib
@@ -252,7 +253,7 @@ def _manifest_reads(directory: Path, reads: Any) -> list[Path]:
 
 
 def submission_reads(spec: str | Path) -> list[Path]:
-    """What a submission may read when isolated (:mod:`gs_marl.scoring.isolation`): its
+    """What a submission may read when isolated (:mod:`gs_marl.sandbox.isolation`): its
     directory and the manifest's ``reads``, a file's directory, or an importable module's
     package. Reads TOML only and imports nothing (a module is found, not imported)."""
     text = str(spec)
@@ -392,8 +393,6 @@ def _trained_variant(value: Any, preset: str, manifest: Path | None = None) -> s
     """The id of the variant a submission was trained for: the manifest's ``variant`` (a
     registered variant's name or id); without it the ``preset`` when that names a variant
     (``preset = "paper"``), else reference."""
-    from gs_marl.variants import get_variant
-
     if value is None:
         try:
             return get_variant(preset or "reference").id

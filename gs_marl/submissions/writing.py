@@ -23,8 +23,11 @@ import shutil
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
+from gs_marl import rollout, suites
 from gs_marl.policies.base import check_side
-from gs_marl.scoring.loading import MANIFEST, SubmissionError, load_submission, valid_name
+from gs_marl.policies.scripted import GreedyShooter
+from gs_marl.submissions.loading import MANIFEST, SubmissionError, load_submission, valid_name
+from gs_marl.variants import get_variant
 
 #: The file name the policy's code is written under; the default entry point names it.
 POLICY_FILE = "policy.py"
@@ -61,7 +64,7 @@ def write_submission(
     ``overwrite=True`` (a FileExistsError otherwise). With ``check`` (the default) the
     directory is then loaded as the board loads it and plays the canonical suite under its
     rules (the other side the greedy shooter); a failure raises
-    :class:`~gs_marl.scoring.loading.SubmissionError` and leaves the directory for inspection.
+    :class:`~gs_marl.submissions.loading.SubmissionError` and leaves the directory for inspection.
     """
     if (policy_file is None) == (policy_source is None):
         raise ValueError("give exactly one of policy_file (a path) and policy_source (its text)")
@@ -127,10 +130,7 @@ def check_submission(directory: str | Path):
     """Load the submission in ``directory`` as the board does and play the canonical suite
     with it under its manifest's rules (80 fair starts where a canonical start can fire under
     them); return the :class:`~gs_marl.rollout.Rollout`, or raise
-    :class:`~gs_marl.scoring.loading.SubmissionError` saying what failed."""
-    from gs_marl import rollout, suites
-    from gs_marl.policies.scripted import GreedyShooter
-    from gs_marl.variants import get_variant
+    :class:`~gs_marl.submissions.loading.SubmissionError` saying what failed."""
 
     submission = load_submission(directory)
     config = get_variant(submission.variant).config()

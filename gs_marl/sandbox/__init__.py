@@ -1,0 +1,62 @@
+"""The sandbox: every run of a submission's code happens in a contained child.
+
+``verdicts``    VALID / INVALID / ERROR / TIMEOUT, :class:`Limits`, results as JSON
+``guards``      a policy behind the checks, the guarded load, :class:`BoardGuard`
+``child``       the contained child (reaper, isolation, memory cap, the task)
+``parent``      :func:`run_contained`: the one entry point for "load this spec and do X"
+``isolation``   the Landlock ruleset (reads limited, writes to a scratch folder)
+``validation``  the scoring task: two children, three plays, the replay (:func:`run`)
+"""
+
+from gs_marl.sandbox.guards import BoardGuard, GuardedPolicy, GuardedRed, load_guarded
+from gs_marl.sandbox.parent import (
+    HASH_SEEDS,
+    absolute_spec,
+    child_environment,
+    isolation_available,
+    run_contained,
+)
+from gs_marl.sandbox.validation import check_and_score, play_tracks, run, score_task, verify_by_replay
+from gs_marl.sandbox.verdicts import (
+    ERROR,
+    GRACE_S,
+    INVALID,
+    STARTUP_S,
+    TIMEOUT,
+    VALID,
+    Limits,
+    PolicyFault,
+    SandboxResult,
+    Verdict,
+    result_from_json,
+    result_to_json,
+)
+
+__all__ = [
+    "ERROR",
+    "GRACE_S",
+    "HASH_SEEDS",
+    "INVALID",
+    "STARTUP_S",
+    "TIMEOUT",
+    "VALID",
+    "BoardGuard",
+    "GuardedPolicy",
+    "GuardedRed",
+    "Limits",
+    "PolicyFault",
+    "SandboxResult",
+    "Verdict",
+    "absolute_spec",
+    "check_and_score",
+    "child_environment",
+    "isolation_available",
+    "load_guarded",
+    "play_tracks",
+    "result_from_json",
+    "result_to_json",
+    "run",
+    "run_contained",
+    "score_task",
+    "verify_by_replay",
+]
