@@ -9,10 +9,12 @@ paper's Table 1). A variant is made by overriding fields::
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import hashlib
 import json
 import math
+import operator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -240,3 +242,73 @@ PRESETS: dict[str, EngagementConfig] = {
 def make_config(preset: str | EngagementConfig = "reference", **overrides: Any) -> EngagementConfig:
     """What every env factory calls: ``preset=`` plus any field as a keyword override."""
     return EngagementConfig.preset(preset, **overrides)
+
+
+# --------------------------------------------------------------------------- the --set grammar
+_OPERATORS = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.USub: operator.neg,
+    ast.UAdd: operator.pos,
+}
+
+
+def parse_value(text: str):
+    """A ``--set`` value: a Python literal (number, tuple, string), with ``pi`` and
+    arithmetic allowed (``pi/8``, ``(0.05, 0.1)``); a bare word is a string."""
+    try:
+        tree = ast.parse(text.strip(), mode="eval").body
+    except SyntaxError:
+        return text
+    if isinstance(tree, ast.Name) and tree.id != "pi":
+        return text
+
+    def value(node):
+        if isinstance(node, ast.Constant):
+            return node.value
+        if isinstance(node, ast.Name) and node.id == "pi":
+            return math.pi
+        if isinstance(node, ast.Tuple | ast.List):
+            return tuple(value(e) for e in node.elts)
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](value(node.operand))
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](value(node.left), value(node.right))
+        raise ValueError(f"--set: cannot read {text!r} (a number, a tuple, a string or pi)")
+
+    return value(tree)
+
+
+def parse_assignments(items) -> dict:
+    """``["red_speed=0.12", ...]`` as a dict of field -> value."""
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--set takes FIELD=VALUE, got {item!r}")
+        name = name.strip()
+        if name in out:
+            raise ValueError(f"--set {name} given twice")
+        if name == "name":
+            raise ValueError("--set name: the configuration's name is not a rule; set a field")
+        out[name] = parse_value(text)
+    return out
+
+
+def split_preset(text: str) -> tuple[str, dict]:
+    """``"reference:red_speed=0.12,max_steps=50"`` as ``("reference", {...})``: a preset with
+    field overrides (the same as ``--preset reference --set red_speed=0.12 ...``)."""
+    name, _, rest = text.partition(":")
+    items, depth, current = [], 0, ""
+    for ch in rest:
+        depth += ch in "([" and 1 or (ch in ")]" and -1 or 0)
+        if ch == "," and depth == 0:
+            items.append(current)
+            current = ""
+        else:
+            current += ch
+    if current.strip():
+        items.append(current)
+    return name.strip(), parse_assignments(items)

@@ -27,9 +27,6 @@ recorded actions, and its outcome, steps and trajectory hash must agree.
 
 from __future__ import annotations
 
-import argparse
-import sys
-import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -40,8 +37,34 @@ import numpy as np
 import pandas as pd
 
 from gs_marl import suites
-from gs_marl.config import PRESETS, make_config
+from gs_marl.actions import ActionError
+from gs_marl.config import make_config
+from gs_marl.gametheory import bootstrap_bradley_terry, nash_average
 from gs_marl.kernel import Outcome
+from gs_marl.policies import GreedyShooter, LeadPursuitRed
+from gs_marl.rollout import play
+from gs_marl.sandbox import (
+    INVALID,
+    VALID,
+    GuardedPolicy,
+    GuardedRed,
+    Limits,
+    PolicyFault,
+    SandboxResult,
+    Verdict,
+    load_guarded,
+    run_contained,
+)
+from gs_marl.scoring import evaluate
+from gs_marl.scoring.evaluate import RecordedActions
+from gs_marl.submissions.loading import (
+    SubmissionError,
+    find_manifest,
+    load_submission,
+    read_manifest,
+    split_spec,
+    submission_reads,
+)
 from gs_marl.version import __version__
 
 #: Reds built by name rather than loaded from a spec.
@@ -95,7 +118,6 @@ def directory_players(root: str | Path) -> tuple[list[Player], list[Player]]:
     """``(blues, reds)``: every submission directory directly under ``root`` (the
     baselines, a self-play run's pool of snapshots), by its manifest's side, sorted by
     folder name. A folder without a valid manifest is skipped."""
-    from gs_marl.submissions.loading import SubmissionError, find_manifest, read_manifest
 
     blues, reds = [], []
     root = Path(root)
@@ -123,7 +145,6 @@ def player_from_spec(spec: str, side: str) -> Player:
     directory's manifest name, else the spec's last path part)."""
     if side == "red" and spec in SCRIPTED_REDS:
         return Player(spec, spec, "red")
-    from gs_marl.submissions.loading import SubmissionError, find_manifest, read_manifest
 
     path = Path(spec)
     name = path.name or spec
@@ -139,7 +160,6 @@ def player_from_spec(spec: str, side: str) -> Player:
 
 # --------------------------------------------------------------------------- playing
 def scripted_red(name: str, config) -> Any:
-    from gs_marl.policies import GreedyShooter, LeadPursuitRed
 
     if name == "greedy":
         return GreedyShooter("red", config=config)
@@ -152,7 +172,6 @@ def _red_policy(spec: str, config) -> tuple[Any, str]:
     """(policy, content hash) of a red: scripted by name, or a submission loaded as red."""
     if spec in SCRIPTED_REDS:
         return scripted_red(spec, config), ""
-    from gs_marl.submissions.loading import load_submission
 
     sub = load_submission(spec)
     if sub.side != "red":
@@ -163,7 +182,6 @@ def _red_policy(spec: str, config) -> tuple[Any, str]:
 def absolute_spec(spec: str) -> str:
     """A path spec (a directory, ``FILE.py``, ``FILE.py:attr``) with its path made absolute;
     a scripted red's name or a module spec as it is."""
-    from gs_marl.submissions.loading import split_spec
 
     if spec in SCRIPTED_REDS:
         return spec
@@ -178,7 +196,6 @@ def absolute_spec(spec: str) -> str:
 def game_records(rollout) -> dict[str, list]:
     """A played batch as JSON-compatible lists: outcomes, steps, hashes and both sides'
     actions per game (enough to re-play it)."""
-    from gs_marl.scoring import evaluate
 
     n = rollout.outcome.shape[0]
     return {
@@ -195,7 +212,6 @@ def game_records(rollout) -> dict[str, list]:
 
 
 def _play_pair(blue, red, starts: np.ndarray, config) -> dict[str, list]:
-    from gs_marl.rollout import play
 
     return game_records(play(starts, blue, config, red=red, record=True))
 
@@ -210,17 +226,6 @@ def crossplay_task(sub, payload: dict, limits, report) -> Any:
     {"error": message}}``: a red that cannot be loaded, raises, hangs or plays out of
     contract fails its own pair only; a fault of the blue's is the verdict.
     """
-    from gs_marl.actions import ActionError
-    from gs_marl.sandbox import (
-        INVALID,
-        VALID,
-        GuardedPolicy,
-        GuardedRed,
-        PolicyFault,
-        SandboxResult,
-        Verdict,
-        load_guarded,
-    )
 
     config = make_config(payload["preset"])
     starts = np.asarray(payload["starts"], dtype=np.float64)
@@ -268,7 +273,6 @@ def crossplay_task(sub, payload: dict, limits, report) -> Any:
 def _prepare_crossplay(payload: dict) -> dict:
     """Before isolation (trusted): the kernel compiled, or loaded from numba's cache, by one
     play of the starts against each scripted red, so nothing writes to the cache later."""
-    from gs_marl.rollout import play
 
     config = make_config(payload["preset"])
     starts = np.asarray(payload["starts"], dtype=np.float64)
@@ -285,7 +289,6 @@ def _prepare_crossplay(payload: dict) -> dict:
 
 
 def _crossplay_reads(payload: dict) -> list[Path]:
-    from gs_marl.submissions.loading import submission_reads
 
     return [p for spec in payload["reds"] if spec not in SCRIPTED_REDS for p in submission_reads(spec)]
 
@@ -297,7 +300,6 @@ crossplay_task.reads = _crossplay_reads  # type: ignore[attr-defined]
 def verify_records(records: dict[str, list], starts: np.ndarray, config) -> None:
     """Re-play a pair's games from their recorded actions; a ValueError if any outcome,
     step count or trajectory hash differs from what was reported."""
-    from gs_marl.scoring.evaluate import RecordedActions
 
     blue = RecordedActions.blue_from_rows(records["blue_actions"])
     red = RecordedActions(records["red_actions"], "red", np.float64)
@@ -325,8 +327,6 @@ def play_blue(
     config = make_config(preset)
     specs = [r.spec for r in reds]
     if sandbox:
-        from gs_marl.sandbox import Limits, run_contained
-
         # The child's working directory is its scratch folder: path specs travel absolute.
         absolute = {absolute_spec(spec): spec for spec in specs}
         payload = {
@@ -346,8 +346,6 @@ def play_blue(
         protection = result.verdict.protection
         blue_hash = (result.submission or {}).get("content_hash", "")
     else:
-        from gs_marl.submissions.loading import load_submission
-
         try:
             sub = load_submission(blue.spec)
         except Exception as exc:
@@ -467,7 +465,6 @@ def ratings(
     else the mean at 0), ``nash_rating`` (Nash averaging of blue's score minus 1/2: a
     player's expected advantage against the other side's maximum-entropy equilibrium) and
     ``nash_weight`` (its probability in that equilibrium). Sorted by side, then BT rating."""
-    from gs_marl.gametheory import bootstrap_bradley_terry, nash_average
 
     scores, blues, reds, _ = score_tensor(rows)
     names = blues + reds
@@ -538,124 +535,3 @@ def heatmap(matrix: pd.DataFrame, path: str | Path, title: str = "") -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
-
-
-# --------------------------------------------------------------------------- command
-def configure_crossplay(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--blues", nargs="+", metavar="SPEC", help="blue specs (default: every side = 'blue' baseline)"
-    )
-    p.add_argument(
-        "--reds",
-        nargs="+",
-        metavar="SPEC",
-        help=f"red specs or {', '.join(SCRIPTED_REDS)} (default: those two and every side = 'red' baseline)",
-    )
-    p.add_argument(
-        "--baselines-dir", default="baselines", metavar="DIR", help="where the default players are found"
-    )
-    p.add_argument(
-        "--snapshots",
-        nargs="+",
-        default=[],
-        metavar="DIR",
-        help="also every submission directory under DIR, by side (a self-play run's pool)",
-    )
-    p.add_argument("--out", default="crossplay", metavar="DIR", help="output folder (default ./crossplay)")
-    p.add_argument(
-        "--preset", default="reference", choices=list(PRESETS), help="the rules (default reference)"
-    )
-    p.add_argument(
-        "--cases", type=int, default=None, metavar="N", help="play only the first N canonical cases"
-    )
-    p.add_argument(
-        "--bootstrap",
-        type=int,
-        default=DEFAULT_BOOTSTRAP,
-        metavar="N",
-        help=f"bootstrap resamples of the cases (default {DEFAULT_BOOTSTRAP})",
-    )
-    p.add_argument(
-        "--prior-sd",
-        type=float,
-        default=DEFAULT_PRIOR_SD,
-        metavar="S",
-        help=f"the Bradley-Terry prior's sd in log-odds (default {DEFAULT_PRIOR_SD:g})",
-    )
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="the bootstrap's seed (default 0)")
-    p.add_argument(
-        "--workers", type=int, default=1, metavar="N", help="blues played at once (one child process each)"
-    )
-    p.add_argument("--no-sandbox", action="store_true", help="play in this process (trusted code only)")
-
-
-def run_crossplay(args) -> int:
-    default_blues, default_reds = baseline_players(args.baselines_dir)
-    blues = [player_from_spec(s, "blue") for s in args.blues] if args.blues else default_blues
-    reds = [player_from_spec(s, "red") for s in args.reds] if args.reds else default_reds
-    for folder in args.snapshots:
-        if not Path(folder).is_dir():
-            print(f"gs-marl crossplay: --snapshots {folder}: not a directory", file=sys.stderr)
-            return 2
-        more_blues, more_reds = directory_players(folder)
-        blues, reds = blues + more_blues, reds + more_reds
-    for group, side in ((blues, "blue"), (reds, "red")):
-        names = [p.name for p in group]
-        if not group:
-            print(f"gs-marl crossplay: no {side} players", file=sys.stderr)
-            return 2
-        if len(set(names)) != len(names):
-            print(f"gs-marl crossplay: two {side} players share a name: {names}", file=sys.stderr)
-            return 2
-    n_cases = len(suites.canonical())
-    problems = [
-        f"--cases must be 1..{n_cases}, got {args.cases}"
-        if args.cases is not None and not 1 <= args.cases <= n_cases
-        else "",
-        f"--bootstrap must be at least 1, got {args.bootstrap}" if args.bootstrap < 1 else "",
-        f"--prior-sd must be positive, got {args.prior_sd:g}" if not args.prior_sd > 0 else "",
-        f"--workers must be at least 1, got {args.workers}" if args.workers < 1 else "",
-    ]
-    for problem in filter(None, problems):
-        print(f"gs-marl crossplay: {problem}", file=sys.stderr)
-        return 2
-    start = time.monotonic()
-    from tqdm import tqdm
-
-    with tqdm(total=len(blues), desc="crossplay", unit="blue", file=sys.stderr) as bar:
-        rows, failures = crossplay_rows(
-            blues,
-            reds,
-            args.preset,
-            args.cases,
-            sandbox=not args.no_sandbox,
-            workers=args.workers,
-            progress=lambda blue: bar.update(1),
-        )
-    played = time.monotonic() - start
-    for message in failures:
-        print(f"gs-marl crossplay: not played: {message}", file=sys.stderr)
-    if rows.empty:
-        print("gs-marl crossplay: nothing was played", file=sys.stderr)
-        return 1
-    # A blue that failed against some red leaves a hole in the matrix: keep the complete part.
-    complete = rows.groupby("blue")["red"].nunique() == rows["red"].nunique()
-    rated = rows[rows["blue"].isin(complete[complete].index)]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows.to_csv(out / "crossplay.csv", index=False)
-    table = ratings(rated, prior_sd=args.prior_sd, n_boot=args.bootstrap, seed=args.seed)
-    table.to_csv(out / "ratings.csv", index=False, float_format="%.4f")
-    matrix = win_rate_matrix(rated)
-    order_b = [n for n in table[table.side == "blue"].player if n in matrix.index]
-    order_r = [n for n in table[table.side == "red"].player if n in matrix.columns]
-    cases = rated["case"].nunique()
-    heatmap(
-        matrix.loc[order_b, order_r],
-        out / "win_rate.png",
-        f"blue's score, {cases} canonical cases, {args.preset}",
-    )
-    print(f"{len(blues)} blues x {len(reds)} reds on {cases} cases: {len(rows)} games in {played:.0f} s")
-    print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-    print(f"wrote {out / 'crossplay.csv'}, {out / 'ratings.csv'}, {out / 'win_rate.png'}")
-    return 1 if failures else 0

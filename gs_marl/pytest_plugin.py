@@ -27,6 +27,10 @@ from __future__ import annotations
 
 import pytest
 
+from gs_marl.scoring.tracks import board_tracks, get_track
+from gs_marl.submissions.loading import load_policy
+from gs_marl.testing import check_policy, load_in_sandbox
+
 #: Which acceptance item reports a failed check (Verdict.check); any other is the play's.
 _ITEM_OF_CHECK = {"actions": "actions", "determinism": "determinism"}
 
@@ -53,7 +57,6 @@ def pytest_addoption(parser) -> None:
 
 
 def _tracks(config) -> list[str]:
-    from gs_marl.scoring.tracks import board_tracks
 
     option = config.getoption("--gs-tracks")
     if option == "all":
@@ -73,7 +76,6 @@ class AcceptanceItem(pytest.Item):
         self.spec, self.check, self.track, self.results = spec, check, track, results
 
     def runtest(self) -> None:
-        from gs_marl.testing import load_in_sandbox
 
         if self.check == "load":
             verdict = self.results.setdefault("load", load_in_sandbox(self.spec))
@@ -92,7 +94,6 @@ class AcceptanceItem(pytest.Item):
             pytest.skip(f"not reached: the {owner} check of track {self.track} failed")
 
     def _track_verdict(self):
-        from gs_marl.testing import check_policy
 
         key = ("track", self.track)
         if key not in self.results:
@@ -113,7 +114,6 @@ def pytest_collection_modifyitems(session, config, items) -> None:
     spec = config.getoption("--gs-policy")
     if not spec:
         return
-    from gs_marl.scoring.tracks import get_track
 
     tracks = _tracks(config)
     for name in tracks:
@@ -148,7 +148,6 @@ def gs_policy_spec(request) -> str:
 
 @pytest.fixture(scope="session")
 def gs_policy(gs_policy_spec):
-    from gs_marl.submissions.loading import load_policy
 
     return load_policy(gs_policy_spec)
 
@@ -156,7 +155,6 @@ def gs_policy(gs_policy_spec):
 @pytest.fixture(scope="session")
 def gs_policy_valid(request, gs_policy_spec):
     """The verdict of the submit validation; the test fails unless it is VALID."""
-    from gs_marl.testing import check_policy
 
     verdict = check_policy(gs_policy_spec, _tracks(request.config))
     if not verdict.ok:

@@ -20,15 +20,14 @@ score matrices (:func:`score_matrices`) the report writes, under ``--out``
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from gs_marl import stats
+from gs_marl.sweep.store import read_failures, read_rows
 
 #: marl-eval's layout: environment -> task -> algorithm -> run -> step_k / absolute_metrics.
 MARL_EVAL_ENVIRONMENT = "gs_marl"
@@ -369,7 +368,6 @@ def build_report(
     figures: bool = True,
 ) -> dict[str, Path]:
     """Write the report's files (see the module docstring); return name -> path."""
-    from gs_marl.sweep.store import read_rows
 
     sweep_dir = Path(sweep_dir)
     out = Path(out) if out else sweep_dir / "report"
@@ -391,7 +389,6 @@ def build_report(
     ):
         frame.to_csv(out / name, index=False)
         written[name] = out / name
-    from gs_marl.sweep.store import read_failures
 
     failed = len(read_failures(sweep_dir))
     text = report_markdown(
@@ -406,25 +403,3 @@ def build_report(
         for path in write_figures(matrices, aggregates, improvement, out, reps, seed):
             written[path.name] = path
     return written
-
-
-# --------------------------------------------------------------------------- command
-def configure_report(p: argparse.ArgumentParser) -> None:
-    p.add_argument("sweep_dir", help="a sweep's directory (gs-marl sweep)")
-    p.add_argument("--out", help="where to write the report (default: SWEEP_DIR/report)")
-    p.add_argument("--reps", type=int, default=stats.DEFAULT_REPS, help="bootstrap replicates")
-    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
-    p.add_argument("--no-figures", action="store_true", help="tables and the export only")
-
-
-def run_report(args: argparse.Namespace) -> int:
-    try:
-        written = build_report(
-            args.sweep_dir, args.out, reps=args.reps, seed=args.seed, figures=not args.no_figures
-        )
-    except ValueError as exc:
-        print(f"gs-marl report: {exc}", file=sys.stderr)
-        return 2
-    print(written["report.md"].read_text())
-    print("wrote " + ", ".join(str(p) for p in written.values()))
-    return 0

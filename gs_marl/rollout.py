@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gs_marl import kernel
+from gs_marl import kernel, suites
 from gs_marl.actions import check_blue_actions, check_red_actions, check_red_turns
 from gs_marl.config import EngagementConfig
 from gs_marl.policies.base import as_policy, reset_policy
@@ -61,8 +61,6 @@ def play(
     the games are stepped and judged on the true states. Without noise ``rng`` is unused.
     """
     if hasattr(starts, "columns"):  # a suite table: suites.canonical(), fair(), load_csv()
-        from gs_marl import suites
-
         starts = suites.to_states(suites.validate(starts, config))
     state = kernel.as_states(starts)
     n = state.shape[0]

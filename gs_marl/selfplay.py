@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 
-from gs_marl import training
-
 TRAINER = "selfplay"
 
 
@@ -49,23 +47,3 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override a field of psro.Args (repeatable), e.g. --set oracle_steps=60000",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def configure_selfplay(parser: argparse.ArgumentParser) -> None:
-    add_arguments(parser)
-    parser.add_argument(
-        "--baselines-dir",
-        default=None,
-        help=f"where baselines/selfplay lives (default: ${training.ENV_VAR}, else ./baselines)",
-    )
-
-
-def run_selfplay(args: argparse.Namespace) -> int:
-    import sys
-
-    try:
-        trainer = training.load_trainer(TRAINER, args.baselines_dir)
-    except FileNotFoundError as exc:
-        print(f"gs-marl selfplay: {exc}", file=sys.stderr)
-        return 2
-    return int(trainer.main(args) or 0)

@@ -24,15 +24,24 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from pettingzoo.test import api_test, parallel_api_test
+
+from gs_marl import sandbox
 from gs_marl.config import EngagementConfig, make_config
+from gs_marl.envs.parallel import env as aec_env
+from gs_marl.envs.parallel import parallel_env
+from gs_marl.registration import GYMNASIUM_ID
+from gs_marl.sandbox import SandboxResult, Verdict
+from gs_marl.scoring.tracks import board_tracks, get_track
 
 
 def check_policy(spec: str, tracks: Sequence[str] | None = None, limits=None, sandboxed: bool = True):
     """The submit validation of ``spec``: a Verdict (``.ok``, ``.status``, ``.message``,
     ``.track``, ``.case``, ``.step``, ``.check``, ``.protection``). ``tracks`` defaults to
     every track submit scores."""
-    from gs_marl import sandbox
-    from gs_marl.scoring.tracks import board_tracks, get_track
 
     chosen = [get_track(t) for t in (tracks if tracks is not None else list(board_tracks()))]
     limits = limits or sandbox.Limits()
@@ -43,7 +52,6 @@ def check_policy(spec: str, tracks: Sequence[str] | None = None, limits=None, sa
 
 def load_task(sub, payload, limits, report):
     """A :func:`~gs_marl.sandbox.run_contained` task: nothing beyond the load."""
-    from gs_marl.sandbox import SandboxResult, Verdict
 
     meta = sub.metadata()
     if sub.side != "blue":
@@ -59,7 +67,6 @@ def load_task(sub, payload, limits, report):
 
 def load_in_sandbox(spec: str, limits=None):
     """The verdict of loading ``spec`` in a contained child (no play)."""
-    from gs_marl import sandbox
 
     return sandbox.run_contained(
         str(spec), "gs_marl.testing:load_task", None, limits or sandbox.Limits()
@@ -87,26 +94,19 @@ def check_env(
     ``config`` is a preset name, an :class:`EngagementConfig` or a dict of fields (over the
     reference preset); ``overrides`` are more fields. Raises the failing check's error.
     """
-    import gymnasium as gym
-    import numpy as np
-    from gymnasium.utils.env_checker import check_env as gym_check_env
-    from pettingzoo.test import api_test, parallel_api_test
-
-    import gs_marl
-
     cfg = _config(config, overrides)
     passed = []
-    parallel_api_test(gs_marl.parallel_env(preset=cfg), num_cycles=num_cycles)
+    parallel_api_test(parallel_env(preset=cfg), num_cycles=num_cycles)
     passed.append("pettingzoo.parallel_api_test")
-    api_test(gs_marl.env(preset=cfg), num_cycles=num_cycles)
+    api_test(aec_env(preset=cfg), num_cycles=num_cycles)
     passed.append("pettingzoo.api_test")
-    env = gym.make(gs_marl.GYMNASIUM_ID, preset=cfg)
+    env = gym.make(GYMNASIUM_ID, preset=cfg)
     try:
         gym_check_env(env.unwrapped, skip_render_check=True)
     finally:
         env.close()
     passed.append("gymnasium.check_env")
-    venv = gym.make_vec(gs_marl.GYMNASIUM_ID, num_envs=8, vectorization_mode="vector_entry_point", preset=cfg)
+    venv = gym.make_vec(GYMNASIUM_ID, num_envs=8, vectorization_mode="vector_entry_point", preset=cfg)
     try:
         obs, _ = venv.reset(seed=0)
         assert venv.observation_space.contains(obs), "vector env: reset observation out of space"

@@ -9,9 +9,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from gs_marl import board
 from gs_marl.cli import main
 from gs_marl.policies import GreedyShooter
-from gs_marl.scoring import board, evaluate
+from gs_marl.scoring import evaluate
 from gs_marl.scoring.tracks import get_track
 
 FAST = ["--tracks", "canonical", "--no-figures", "--quiet"]

@@ -11,9 +11,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gs_marl import rollout, sandbox, suites
+from gs_marl import board, rollout, sandbox, suites
 from gs_marl.policies import GreedyShooter
-from gs_marl.scoring import board, evaluate
+from gs_marl.scoring import evaluate
 from gs_marl.scoring.tracks import (
     CUSTOM,
     HELD_OUT_SEED,

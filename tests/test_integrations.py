@@ -35,7 +35,7 @@ def test_core_envs_kernel_and_board_import_and_play_without_torch():
         ["torch", "stable_baselines3", "ray", "torchrl"],
         """
         import gymnasium as gym
-        import gs_marl, gs_marl.scoring.board, gs_marl.scoring.commands, gs_marl.scoring.evaluate
+        import gs_marl, gs_marl.board, gs_marl.cli, gs_marl.scoring.evaluate
         import gs_marl.submissions.writing, gs_marl.training, gs_marl.integrations, gs_marl.envs.red
         from gs_marl import rollout, suites
         env = gym.make_vec("gs_marl/GreedyShooter-v0", num_envs=4, vectorization_mode="vector_entry_point")
@@ -144,8 +144,7 @@ def test_sb3_learns_and_the_model_is_a_submission(tmp_path):
     sb3 = sb3_module()
     from stable_baselines3 import DQN, PPO
 
-    from gs_marl import cli
-    from gs_marl.scoring import board
+    from gs_marl import board, cli
     from gs_marl.submissions.writing import check_submission
 
     env = sb3.GreedyShooterSB3VecEnv(num_envs=8, seed=0)

@@ -329,8 +329,8 @@ def test_evaluate_refuses_a_board_write_and_keeps_the_board(world, monkeypatch, 
 
 
 def test_submit_names_bare_files_and_never_records_outside_paths(tmp_path, monkeypatch, capsys):
+    from gs_marl import board
     from gs_marl.cli import main
-    from gs_marl.scoring import board
 
     repo = tmp_path / "repo"
     board_dir = repo / "leaderboard"

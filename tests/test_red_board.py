@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gs_marl import sandbox, suites
+from gs_marl import board, sandbox, suites
 from gs_marl.cli import main
 from gs_marl.policies import LeadPursuit
 from gs_marl.sandbox import ERROR, INVALID, TIMEOUT, VALID, Limits
-from gs_marl.scoring import board, evaluate
+from gs_marl.scoring import evaluate
 from gs_marl.scoring.tracks import RED_FIELD, csv_track, get_track, red_field_track, with_config
 from gs_marl.submissions.loading import hash_directory
 

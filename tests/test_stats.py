@@ -158,9 +158,10 @@ def test_against_rliable_on_the_same_data():
 def test_the_board_states_whether_adjacent_entries_are_separated(tmp_path):
     import pandas as pd
 
+    from gs_marl import board
     from gs_marl.policies.base import as_policy
     from gs_marl.policies.pursuit import LeadPursuit, PurePursuit
-    from gs_marl.scoring import board, evaluate
+    from gs_marl.scoring import evaluate
     from gs_marl.scoring.tracks import TRACKS
 
     track = TRACKS["canonical"]

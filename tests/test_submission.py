@@ -14,8 +14,7 @@ try:  # Python 3.11+
 except ModuleNotFoundError:  # pragma: no cover - 3.10
     import tomli as tomllib
 
-from gs_marl import cli
-from gs_marl.scoring import board
+from gs_marl import board, cli
 from gs_marl.submissions.loading import SubmissionError, load_submission
 from gs_marl.submissions.writing import check_submission, to_toml, write_submission
 

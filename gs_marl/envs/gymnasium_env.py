@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from gs_marl import kernel, suites
+from gs_marl import kernel, render, suites
 from gs_marl.actions import check_red_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.parallel import (
@@ -53,7 +53,6 @@ class SingleGameEnv(gym.Env):
                 "render() called without a render_mode: pass render_mode='rgb_array' or 'human' to gym.make"
             )
             return None
-        from gs_marl import render
 
         trail = np.array(self._trail) if self._trail else self._game.state.copy()
         kwargs = dict(step=int(self._game.t[0]), outcome=int(self._game.outcome[0]))

@@ -17,13 +17,14 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
-from gs_marl import kernel, suites
+from gs_marl import kernel, render, suites
 from gs_marl.actions import NUM_BLUE_ACTIONS
 from gs_marl.config import EngagementConfig, make_config
 from gs_marl.kernel import Outcome
@@ -538,8 +539,6 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
         """A frame of the game so far. ``mode`` overrides ``render_mode`` (RLlib passes it)."""
         mode = mode or self.render_mode
         if mode is None:
-            import gymnasium
-
             gymnasium.logger.warn(
                 "render() called without a render_mode: pass "
                 "render_mode='rgb_array' or 'human' to the constructor"
@@ -547,7 +546,6 @@ class GreedyShooterParallelEnv(ParallelEnv, EzPickle):
             return None
         if mode not in self.metadata["render_modes"]:
             raise ValueError(f"render mode must be one of {self.metadata['render_modes']}, got {mode!r}")
-        from gs_marl import render
 
         trail = np.array(self._trail) if self._trail else self._game.state.copy()
         if mode == "rgb_array":

@@ -39,6 +39,8 @@ from gs_marl.envs.parallel import (
 from gs_marl.envs.vector import GreedyShooterVectorEnv
 from gs_marl.kernel import Outcome
 from gs_marl.policies.base import as_policy, reset_policy
+from gs_marl.policies.pursuit import BrakeAndTurn
+from gs_marl.submissions.loading import load_policy
 
 _BLUE_WIN, _RED_WIN, _DRAW = int(Outcome.BLUE_WIN), int(Outcome.RED_WIN), int(Outcome.DRAW)
 _TIE = int(Outcome.TIE)
@@ -51,12 +53,8 @@ def make_blue(blue_policy: Any, config: EngagementConfig) -> Any:
     None for ``BrakeAndTurn`` under ``config`` (the strongest scripted blue on the
     canonical suite; gs_marl's package holds no trained network)."""
     if blue_policy is None:
-        from gs_marl.policies.pursuit import BrakeAndTurn
-
         return BrakeAndTurn(config=config)
     if isinstance(blue_policy, str):
-        from gs_marl.submissions.loading import load_policy
-
         return load_policy(blue_policy, side="blue")
     return as_policy(blue_policy, "blue")
 

@@ -26,15 +26,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from gs_marl import kernel, suites
 from gs_marl.actions import check_blue_actions, check_red_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.parallel import observation_space, red_action_space, resolve_config, reward_table
+from gs_marl.envs.red import make_blue
 from gs_marl.integrations import require
 from gs_marl.kernel import Outcome
 from gs_marl.policies.base import as_policy, check_side, reset_policy
 from gs_marl.policies.scripted import GreedyShooter
+from gs_marl.submissions.writing import write_submission
 
 vec_env = require("stable_baselines3.common.vec_env", "gs_marl.integrations.sb3")
 
@@ -70,16 +73,12 @@ class GreedyShooterSB3VecEnv(vec_env.VecEnv):
         self.config = resolve_config(preset, None, overrides)
         n = int(num_envs)
         if side == "blue":
-            from gymnasium import spaces
-
             action_space = spaces.Discrete(10)
             self.opponent = None if opponent is None else as_policy(opponent, "red")
             if self.opponent is None and self.config.observation_noise:
                 # under noise red acts on its noisy observation, outside the kernel
                 self.opponent = GreedyShooter("red", config=self.config)
         else:
-            from gs_marl.envs.red import make_blue
-
             action_space = red_action_space(self.config)
             self.opponent = make_blue(opponent, self.config)
         self.render_mode = None
@@ -244,7 +243,6 @@ def write_sb3_submission(
     """``directory`` as a ready submission of the trained SB3 ``model`` (its ``weights.zip``
     and a ``policy.py`` that loads it), checked as :func:`gs_marl.submissions.writing.write_submission`
     checks; ``gs-marl submit DIR`` takes it as it is."""
-    from gs_marl.submissions.writing import write_submission
 
     algorithm = type(model).__name__
     with tempfile.TemporaryDirectory() as tmp:

@@ -136,8 +136,8 @@ def ruleset(submission_reads: Iterable[str | Path], scratch: str | Path) -> list
         sys.base_prefix,
         sys.exec_prefix,
         *[p for p in sys.path if p],
-        str(Path(__file__).resolve().parents[1])  # gs_marl itself,
-        * SYSTEM_READS,
+        str(Path(__file__).resolve().parents[1]),  # gs_marl itself
+        *SYSTEM_READS,
         f"/proc/{os.getpid()}",
     ]
     rules, seen = [], set()

@@ -31,6 +31,7 @@ from gs_marl import kernel, suites
 from gs_marl.kernel import Outcome
 from gs_marl.rollout import Rollout, play
 from gs_marl.scoring.tracks import Track, variant_id
+from gs_marl.variants import get_variant
 from gs_marl.version import __version__
 
 OUTCOME_NAMES = {
@@ -160,7 +161,6 @@ def rows(
 
 def reference_variant_id() -> str:
     """The id of the ``reference`` variant: what a submission was trained for unless it says."""
-    from gs_marl.variants import get_variant
 
     return get_variant("reference").id
 

@@ -23,6 +23,7 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Patch, Wedge  # noqa: E402
 
 from gs_marl.config import EngagementConfig  # noqa: E402
+from gs_marl.io import atomic_write
 from gs_marl.kernel import Outcome  # noqa: E402
 from gs_marl.scoring import evaluate  # noqa: E402
 from gs_marl.scoring.tracks import TRACKS  # noqa: E402
@@ -281,8 +282,6 @@ def _up_to_date(path: Path, key: str) -> bool:
 
 def _save(fig, path: Path, key: str | None = None) -> Path:
     import io
-
-    from gs_marl.scoring.board import atomic_write
 
     buf = io.BytesIO()
     # No timestamp: identical inputs give identical bytes. The key lets a later board skip it.

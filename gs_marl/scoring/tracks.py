@@ -44,6 +44,9 @@ import pandas as pd
 
 from gs_marl import suites
 from gs_marl.config import EngagementConfig, make_config
+from gs_marl.policies.pursuit import LeadPursuitRed
+from gs_marl.submissions.loading import load_policy, spec_problem
+from gs_marl.variants import REGISTRY, Variant, get_variant, list_variants
 
 FAIR_SEED = 2019
 FAIR_SIZE = 1000
@@ -98,12 +101,9 @@ class Track:
         if self.red == "greedy":
             return None
         if self.red == "lead-pursuit":
-            from gs_marl.policies.pursuit import LeadPursuitRed
-
             return LeadPursuitRed(config=self.config())
         if not self.red:
             raise ValueError(f"track {self.name!r}: the submission flies red here (no red of its own)")
-        from gs_marl.submissions.loading import load_policy
 
         return load_policy(self.red, side="red")
 
@@ -165,7 +165,6 @@ def get_track(name: str) -> Track:
 def held_out_track(variant) -> Track:
     """The ``held-out`` track of one variant (a :class:`~gs_marl.variants.Variant`, its name
     or its id): the variant's fair suite under its rules, greedy-shooter red."""
-    from gs_marl.variants import Variant, get_variant
 
     v = variant if isinstance(variant, Variant) else get_variant(variant)
     return Track(
@@ -184,7 +183,6 @@ def held_out_track(variant) -> Track:
 
 def held_out_tracks() -> dict[str, Track]:
     """``held-out@NAME`` for every registered variant, in registration order."""
-    from gs_marl.variants import list_variants
 
     tracks = (held_out_track(v) for v in list_variants())
     return {t.name: t for t in tracks}
@@ -218,7 +216,6 @@ CUSTOM = "custom"
 def variant_ids_by_hash() -> dict[str, str]:
     """config_hash -> id of every registered variant (kept old versions too; the first
     registered wins a shared hash)."""
-    from gs_marl.variants import REGISTRY
 
     out: dict[str, str] = {}
     for v in REGISTRY.list(include_superseded=True):
@@ -230,7 +227,6 @@ def check_red(red: str) -> str:
     """``red`` if it names a red opponent: one of :data:`OPPONENTS` or a submission spec
     (an existing directory or ``.py`` file, or ``package.module:attr``); else a ValueError.
     Nothing is imported here: a spec that does not load fails in the sandbox."""
-    from gs_marl.submissions.loading import spec_problem
 
     if red in OPPONENTS:
         return red
@@ -294,8 +290,6 @@ def with_config(
         return track
     extra = dict(sorted((overrides or {}).items()))
     if variant:
-        from gs_marl.variants import get_variant
-
         v = get_variant(variant)
         base_preset, base, label = v.preset, dict(v.overrides), v.name
     elif preset:

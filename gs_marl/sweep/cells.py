@@ -29,8 +29,13 @@ from typing import Any
 
 import pandas as pd
 
+from gs_marl import sandbox
+from gs_marl.policies.base import as_policy, check_side
+from gs_marl.scoring import evaluate
 from gs_marl.scoring.evaluate import ROW_COLUMNS
-from gs_marl.sweep.grid import Cell, build_track
+from gs_marl.submissions.loading import MANIFEST, hash_files, import_file, load_submission, split_spec
+from gs_marl.sweep.grid import Cell, build_track, tomllib
+from gs_marl.training import load_trainer
 
 SWEEP_COLUMNS = ("entry", "seed", "cell")
 #: Seconds of wall clock and of CPU (this process and the children it waited for) the cell took.
@@ -126,8 +131,6 @@ def run_trainer(cell: Cell, out: Path) -> None:
     """The entry's trainer with its options and ``--seed --out``, then ``out/submission``."""
     import argparse
 
-    from gs_marl.training import load_trainer
-
     entry = cell.entry
     trainer = load_trainer(entry.target, entry.baselines_dir or None)
     parser = argparse.ArgumentParser(prog=f"gs-marl train {entry.target}")
@@ -152,12 +155,10 @@ def trained_submission(out: Path, baseline: Path) -> Path:
     """The submission directory a training run left in ``out`` (``out`` itself or one folder
     in it holding a ``submission.toml``), else one built in ``out/submission`` from the
     baseline's manifest and listed files, with ``out/best.pt`` as the weights file."""
-    from gs_marl.submissions.loading import MANIFEST
 
     for candidate in (out, *sorted(p for p in out.iterdir() if p.is_dir())):
         if (candidate / MANIFEST).is_file():
             return candidate
-    from gs_marl.sweep.grid import tomllib
 
     manifest = tomllib.loads((baseline / MANIFEST).read_text())
     files = manifest.get("files")
@@ -199,8 +200,6 @@ def _has_wall_clock(value) -> bool:
 
 
 def play_directory(directory: Path, track, spec: str) -> pd.DataFrame:
-    from gs_marl.scoring import evaluate
-    from gs_marl.submissions.loading import load_submission
 
     sub = load_submission(directory)
     meta = {**sub.metadata(), "spec": spec}
@@ -211,11 +210,6 @@ def play_directory(directory: Path, track, spec: str) -> pd.DataFrame:
 # --------------------------------------------------------------------------- factory
 def play_factory(cell: Cell, track) -> pd.DataFrame:
     import importlib
-
-    from gs_marl import import_file
-    from gs_marl.policies.base import as_policy, check_side
-    from gs_marl.scoring import evaluate
-    from gs_marl.submissions.loading import hash_files, split_spec
 
     head, attr = split_spec(cell.entry.target)
     if not attr:
@@ -241,7 +235,6 @@ def play_factory(cell: Cell, track) -> pd.DataFrame:
 
 # --------------------------------------------------------------------------- submission
 def score_submission(cell: Cell, track, sweep_dir: Path) -> pd.DataFrame:
-    from gs_marl import sandbox
 
     spec = cell.entry.target
     if cell.entry.sandbox:

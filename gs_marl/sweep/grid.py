@@ -49,6 +49,10 @@ try:  # Python 3.11+
 except ModuleNotFoundError:  # pragma: no cover - 3.10
     import tomli as tomllib
 
+from gs_marl.scoring.tracks import Track, get_track, with_config
+from gs_marl.submissions.loading import hash_directory, split_spec
+from gs_marl.training import baselines_dir
+from gs_marl.variants import get_variant
 from gs_marl.version import __version__
 
 KINDS = ("train", "submission", "factory")
@@ -173,11 +177,8 @@ def entry_content_hash(entry: Entry, root: Path) -> str:
     """Hash of the files the entry runs: the baseline's folder (``train``), the submission's
     directory or file (``submission``), the factory's file; "" for a module spec (its
     package version is in the id)."""
-    from gs_marl.submissions.loading import hash_directory, split_spec
 
     if entry.kind == "train":
-        from gs_marl.training import baselines_dir
-
         folder = baselines_dir(entry.baselines_dir or None) / entry.target
         if not folder.is_absolute():
             folder = root / folder
@@ -330,7 +331,6 @@ def read_grid(path: str | Path) -> Grid:
 def check_track(name: str) -> None:
     if SEEDED_TRACK.match(name):
         return
-    from gs_marl.scoring.tracks import get_track
 
     try:
         get_track(name)
@@ -341,7 +341,6 @@ def check_track(name: str) -> None:
 def check_variant(name: str) -> None:
     if not name:
         return
-    from gs_marl.variants import get_variant
 
     try:
         get_variant(name)
@@ -352,7 +351,6 @@ def check_variant(name: str) -> None:
 def build_track(name: str, seed: int, variant: str):
     """The :class:`~gs_marl.scoring.tracks.Track` a cell plays: the board track (or the seeded
     ``fair-N``) under ``variant`` (the track's own configuration for "")."""
-    from gs_marl.scoring.tracks import Track, get_track, with_config
 
     match = SEEDED_TRACK.match(name)
     if match:

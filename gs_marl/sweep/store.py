@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from gs_marl.scoring.board import atomic_write
+from gs_marl.io import atomic_write
 from gs_marl.scoring.evaluate import FINAL_COLUMNS
 from gs_marl.sweep.cells import COLUMNS, TIMING_COLUMNS
 

@@ -35,18 +35,22 @@ import io
 import json
 import math
 import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from filelock import FileLock
 
+from gs_marl import suites
+from gs_marl.board import exploitability
+from gs_marl.io import BOARD_LOCK, atomic_write, lock
 from gs_marl.scoring import evaluate
+from gs_marl.scoring import figures as figs
 from gs_marl.scoring.evaluate import ROW_COLUMNS
 from gs_marl.scoring.tracks import (
     CUSTOM,
+    HELD_OUT_SEED,
+    HELD_OUT_SIZE,
     TRACKS,
     Track,
     board_tracks,
@@ -54,6 +58,9 @@ from gs_marl.scoring.tracks import (
     is_held_out,
     variant_ids_by_hash,
 )
+from gs_marl.stats import adjacent_separation
+from gs_marl.submissions.loading import MANIFEST, SubmissionError, hash_directory, read_manifest
+from gs_marl.variants import get_variant
 
 RESULTS = "results.csv"
 README = "README.md"
@@ -63,7 +70,7 @@ VARIANT_CAPTURE = "variant_capture.csv"
 #: with the reason in ``note``, or "not found": no win within the search's budget)
 PLANNED_KINDS = ("certified", "upper bound")
 FIGURES = "figures"
-LOCK = ".results.lock"
+LOCK = BOARD_LOCK
 SUBMISSIONS = "submissions.json"
 FLOAT_FORMAT = "%.10g"  #: final states for reading; the hashes carry exactness
 _INT_COLUMNS = ("case", "steps")
@@ -130,29 +137,6 @@ def results_text(frame: pd.DataFrame) -> str:
     buf = io.StringIO()
     frame.loc[:, list(ROW_COLUMNS)].to_csv(buf, index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     return buf.getvalue()
-
-
-def atomic_write(path: str | Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temp file in the same directory and os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; the board is for everyone
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def lock(board_dir: str | Path, timeout: float = 600) -> FileLock:
-    Path(board_dir).mkdir(parents=True, exist_ok=True)
-    return FileLock(str(Path(board_dir) / LOCK), timeout=timeout)
 
 
 def update(
@@ -331,7 +315,6 @@ def _with_gaps(table: pd.DataFrame, results: pd.DataFrame, optimal: pd.DataFrame
 def stale_rows(table: pd.DataFrame) -> pd.Series:
     """True where a board row was scored on another suite or configuration than the
     track's current definition (re-submit to refresh it)."""
-    from gs_marl import suites
 
     current = {}
     for name in table["track"].unique():
@@ -350,7 +333,6 @@ def stale_rows(table: pd.DataFrame) -> pd.Series:
 def changed_rows(table: pd.DataFrame, board_dir: Path) -> pd.Series:
     """True where the row's submission directory (beside the board) no longer has the
     content hash it was scored with. Hashes files only; no submission code runs."""
-    from gs_marl.submissions.loading import MANIFEST, hash_directory
 
     current: dict[str, str | None] = {}
     for spec in table["spec"].unique():
@@ -375,7 +357,6 @@ def markdown_tables(
     are separated from the next-ranked entry's (exact McNemar on the paired cases)."""
     if table.empty:
         return "_No results yet: `gs-marl submit SPEC`._\n"
-    from gs_marl.stats import adjacent_separation
 
     separation = adjacent_separation(table, results) if results is not None else None
     stale = stale_rows(table)
@@ -472,8 +453,6 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     table = board_table(results, optimal)
     figure_lines = []
     if figures and not results.empty:
-        from gs_marl.scoring import figures as figs
-
         for rel, caption in figs.board_figures(results, board_dir / FIGURES, table):
             figure_lines.append(f"**{caption}**\n\n![{caption}]({FIGURES}/{rel})\n")
     lines = [
@@ -504,7 +483,6 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     reds = red_markdown(results, board_dir)
     if reds:
         lines.append(reds)
-    from gs_marl.exploit import board as exploitability
 
     exploit_section = exploitability.markdown(board_dir)
     if exploit_section:
@@ -562,7 +540,6 @@ def submissions_section(table: pd.DataFrame, board_dir: Path) -> str:
     directory beside the board (TOML only: no submission code runs)."""
     if table.empty:
         return ""
-    from gs_marl.submissions.loading import SubmissionError, read_manifest
 
     notes = read_submission_notes(board_dir)
     first = table.drop_duplicates("submission").sort_values("submission")
@@ -750,7 +727,6 @@ def held_out_view(table: pd.DataFrame, markdown: bool = True) -> pd.DataFrame:
 
 
 def _name_of(vid: str) -> str:
-    from gs_marl.variants import get_variant
 
     if not vid:
         return ""
@@ -817,7 +793,6 @@ def held_out_markdown(
     held = held_out_table(results, capture)
     if held.empty:
         return ""
-    from gs_marl.scoring.tracks import HELD_OUT_SEED, HELD_OUT_SIZE
 
     stale = table[table["track"].map(is_held_out)]
     stale_subs = set(stale.loc[stale_rows(stale), "submission"]) if len(stale) else set()

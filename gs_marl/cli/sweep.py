@@ -10,8 +10,10 @@ from pathlib import Path
 
 from gs_marl.sweep.grid import GridError, grid_from_dict, parse_list, parse_seeds, read_grid
 
+HELP = "run a grid of entries x seeds x variants x tracks, resumable"
 
-def configure_sweep(p: argparse.ArgumentParser) -> None:
+
+def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("sweep_dir", help="the sweep's directory (results, failures, training runs)")
     p.add_argument("--grid", help="a TOML grid (see examples/sweep.toml); default: SWEEP_DIR/grid.json")
     p.add_argument(
@@ -76,7 +78,7 @@ def grid_from_args(args: argparse.Namespace):
     return grid_from_dict(data)
 
 
-def run_sweep(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     from gs_marl.sweep import store
 
     try:

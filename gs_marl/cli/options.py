@@ -1,0 +1,224 @@
+"""Options shared by the scoring commands: the board, the sandbox's limits, the configuration
+(``--variant``, ``--preset``, ``--set``), and the progress bar of a contained score."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from gs_marl import sandbox
+from gs_marl.config import parse_assignments, split_preset
+from gs_marl.scoring.tracks import HEADLINE, csv_track, get_track, with_config
+
+DEFAULT_BOARD = "leaderboard"
+
+
+def default_board() -> Path:
+    """The repository's ``leaderboard/`` when gs_marl runs from a checkout, else
+    ``./leaderboard``."""
+    from gs_marl.submissions.loading import repository_of
+
+    root = repository_of(Path(__file__).resolve().parents[1])
+    if root is not None and (root / DEFAULT_BOARD).is_dir():
+        return root / DEFAULT_BOARD
+    return Path(DEFAULT_BOARD)
+
+
+def add_board(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--board",
+        "--board-dir",
+        dest="board_dir",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="board directory (default: the repository's leaderboard/)",
+    )
+
+
+def board_dir_of(args) -> Path:
+    return Path(args.board_dir) if args.board_dir is not None else default_board()
+
+
+# --------------------------------------------------------------------------- shared options
+def add_limits(p: argparse.ArgumentParser) -> None:
+    d = sandbox.Limits()
+    g = p.add_argument_group("sandbox limits")
+    g.add_argument(
+        "--call-limit",
+        type=float,
+        default=d.call_s,
+        metavar="S",
+        help=f"seconds per act() call on the whole batch (default {d.call_s:g})",
+    )
+    g.add_argument(
+        "--episode-limit",
+        type=float,
+        default=d.episode_s,
+        metavar="S",
+        help=f"seconds in act() per play of a suite (default {d.episode_s:g})",
+    )
+    g.add_argument(
+        "--memory-limit",
+        type=float,
+        default=None,
+        metavar="MIB",
+        help=f"MiB of memory the policy may add (default {d.memory_mb:g}; the sandbox "
+        "only, so not with --no-sandbox)",
+    )
+    g.add_argument(
+        "--no-sandbox",
+        action="store_true",
+        help="play in this process (same checks, no isolation or memory cap; for debugging)",
+    )
+    g.add_argument(
+        "--require-isolation",
+        action="store_true",
+        help="refuse to score unless the sandbox can isolate the submission "
+        "(Landlock); without it, where isolation is unavailable, changes to "
+        "the board are detected and undone",
+    )
+
+
+def limits_of(args) -> sandbox.Limits:
+    if args.memory_limit is not None and getattr(args, "no_sandbox", False):
+        raise ValueError(
+            "--memory-limit has no effect with --no-sandbox (no memory cap in this process): give one of them"
+        )
+    memory = sandbox.Limits().memory_mb if args.memory_limit is None else args.memory_limit
+    return sandbox.Limits(call_s=args.call_limit, episode_s=args.episode_limit, memory_mb=memory)
+
+
+def add_config_options(p: argparse.ArgumentParser, tracks: str = "the track") -> None:
+    g = p.add_argument_group("configuration")
+    which = g.add_mutually_exclusive_group()
+    which.add_argument(
+        "--variant",
+        metavar="ID",
+        help=f"play {tracks} under this variant (id or name; `gs-marl variants` lists them)",
+    )
+    which.add_argument(
+        "--preset",
+        metavar="NAME",
+        help=f"play {tracks} under this preset (reference, paper; for --suite the default is reference)",
+    )
+    g.add_argument(
+        "--set",
+        dest="set_",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override one configuration field (repeatable; VALUE a Python literal, "
+        "pi allowed: --set red_speed=0.12 --set red_turn_limit=pi/8)",
+    )
+
+
+def config_of(args) -> tuple[str | None, str | None, dict]:
+    """(variant, preset, overrides) from --variant, --preset NAME[:FIELD=VALUE,...], --set."""
+    preset, overrides = args.preset, {}
+    if preset is not None:
+        preset, overrides = split_preset(preset)
+    sets = parse_assignments(args.set_)
+    both = sorted(set(overrides) & set(sets))
+    if both:
+        raise ValueError(f"{both[0]} is set both in --preset and by --set: give it once")
+    return args.variant, preset, {**overrides, **sets}
+
+
+def configured(track, args):
+    """``track`` under the command line's --variant / --preset / --set / --red."""
+    variant, preset, overrides = config_of(args)
+    return with_config(
+        track, variant=variant, preset=preset, overrides=overrides, red=getattr(args, "red", None)
+    )
+
+
+def track_of(args):
+    """The track of ``evaluate`` / ``show``: --track or --suite, then the configuration."""
+    if not args.suite:
+        return configured(get_track(args.track or HEADLINE), args)
+    variant, preset, overrides = config_of(args)
+    # a suite brings no configuration of its own: the preset is the track's
+    track = csv_track(args.suite, preset or "reference", args.red or "greedy")
+    return with_config(track, variant=variant, overrides=overrides)
+
+
+def score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False) -> sandbox.SandboxResult:
+    """Run the sandbox (or the in-process path) with a progress bar over the plays."""
+    limits = limits_of(args)
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=2 * len(tracks), desc=short(spec), unit="play", leave=False, file=sys.stderr, disable=None
+        )
+
+    def progress(msg):
+        if bar is None:
+            return
+        if msg[0] == "phase":
+            bar.set_postfix_str("loading" if msg[1] == "load" else msg[1])
+            if msg[1].endswith(" play 2"):
+                bar.update(1)
+        elif msg[0] == "done":
+            bar.update(1)
+
+    board_dir = board_dir_of(args)
+    try:
+        if getattr(args, "no_sandbox", False):
+            result = sandbox.check_and_score(
+                spec, tracks, limits, lambda *m: progress(m), want_rows, board_dir=board_dir
+            )
+        else:
+            isolation = "require" if getattr(args, "require_isolation", False) else "auto"
+            result = sandbox.run(
+                spec, tracks, limits, want_rows, progress, isolation=isolation, board_dir=board_dir
+            )
+    finally:
+        if bar is not None:
+            bar.close()
+    return result
+
+
+def short(spec: str) -> str:
+    return spec if len(spec) <= 32 else "..." + spec[-29:]
+
+
+def verdict_dict(v: sandbox.Verdict) -> dict:
+    return {
+        "status": v.status,
+        "message": v.message,
+        "track": v.track,
+        "case": v.case,
+        "step": v.step,
+        "check": v.check,
+        "protection": v.protection,
+    }
+
+
+def check_isolation(args) -> None:
+    if not getattr(args, "require_isolation", False):
+        return
+    if getattr(args, "no_sandbox", False):
+        raise ValueError("--require-isolation and --no-sandbox contradict each other: give one")
+    if not sandbox.isolation_available():
+        raise ValueError(
+            "--require-isolation: the sandbox cannot isolate a submission here "
+            "(no Landlock: Linux 5.13 or later with Landlock enabled); refusing to "
+            "score"
+        )
+
+
+def plain(value):
+    if hasattr(value, "item"):
+        value = value.item()
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+def fmt(value, digits: int) -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"

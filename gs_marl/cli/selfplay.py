@@ -1,0 +1,28 @@
+"""``gs-marl selfplay``: PSRO self-play, the alias of ``gs-marl train selfplay``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from gs_marl import selfplay, training
+
+HELP = "PSRO self-play: blue and red pools grown by DQN best responses"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    selfplay.add_arguments(parser)
+    parser.add_argument(
+        "--baselines-dir",
+        default=None,
+        help=f"where baselines/selfplay lives (default: ${training.ENV_VAR}, else ./baselines)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        trainer = training.load_trainer(selfplay.TRAINER, args.baselines_dir)
+    except FileNotFoundError as exc:
+        print(f"gs-marl selfplay: {exc}", file=sys.stderr)
+        return 2
+    return int(trainer.main(args) or 0)

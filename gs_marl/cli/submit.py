@@ -1,0 +1,289 @@
+"""``gs-marl submit SPEC [SPEC ...]``: validate, score every track, update the board."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from gs_marl.cli.options import (
+    add_board,
+    add_config_options,
+    add_limits,
+    board_dir_of,
+    check_isolation,
+    limits_of,
+    score,
+)
+from gs_marl.scoring.tracks import (
+    HELD_OUT,
+    RED_FIELD,
+    TRACKS,
+    board_tracks,
+    get_track,
+    red_field_track,
+)
+from gs_marl.submissions.loading import MANIFEST
+
+HELP = "validate a policy, score every track, update the board"
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "specs", nargs="+", metavar="SPEC", help="submission directories (or any SPEC form); several allowed"
+    )
+    p.add_argument("--quiet", action="store_true", help="one line per submission, no progress bars")
+    add_board(p)
+    p.add_argument(
+        "--name",
+        default=None,
+        help="the board name of a bare file or module (required for one; a "
+        "directory's name is its manifest's)",
+    )
+    p.add_argument(
+        "--authors",
+        default=None,
+        metavar="A[,B]",
+        help="the authors of a bare file or module (comma-separated; required for one)",
+    )
+    p.add_argument(
+        "--tracks",
+        nargs="+",
+        choices=list(board_tracks()),
+        default=None,
+        metavar="TRACK",
+        help=f"tracks to score (default all: {', '.join(TRACKS)} and "
+        f"{HELD_OUT}@VARIANT for every variant; under --variant, "
+        "--preset or --set the first four only)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip regenerating the figures")
+    add_config_options(p, "every track")
+    add_limits(p)
+
+
+def _distinct(tracks: list) -> list:
+    """The tracks less any that plays the same games as an earlier one (under --variant or
+    --preset the ``paper`` track is the canonical cases under that configuration too)."""
+    seen, out = {}, []
+    for track in tracks:
+        key = (track.suite, track.red, track.config().config_hash())
+        if key in seen:
+            print(
+                f"note: {track.name} plays the games of {seen[key]}: scored once, as {seen[key]}",
+                file=sys.stderr,
+            )
+            continue
+        seen[key] = track.name
+        out.append(track)
+    return out
+
+
+def classify_spec(spec: str) -> str | None:
+    """None if ``spec`` should be submitted, else the reason to skip it (glob litter)."""
+    from gs_marl.submissions.loading import find_manifest
+
+    path = Path(spec)
+    if path.is_dir():
+        if find_manifest(path) is None and path.name.startswith(("_", ".")):
+            return "not a submission directory"
+        return None
+    if path.is_file() and path.suffix != ".py":
+        return "not a submission (a file other than .py)"
+    return None
+
+
+def run(args) -> int:
+    from gs_marl import board
+
+    try:
+        configured = bool(args.variant or args.preset or args.set_)
+        names = args.tracks or list(board_tracks(configured=configured))
+        tracks = _distinct([configured(get_track(t), args) for t in names])
+        limits_of(args)
+        check_isolation(args)
+        identity = _bare_identity(args)
+    except ValueError as exc:
+        print(f"gs-marl submit: {exc}", file=sys.stderr)
+        return 2
+    board_dir = board_dir_of(args)
+    accepted, failed, notes = [], [], {}
+    bare = [s for s in args.specs if not Path(s).is_dir() and not classify_spec(s)]
+    if bare and not identity:
+        print(
+            f"gs-marl submit: {bare[0]} is a bare file or module (no {MANIFEST}): give "
+            "--name and --authors, or make it a submission directory",
+            file=sys.stderr,
+        )
+        return 2
+    if identity and len(bare) != 1:
+        print(
+            f"gs-marl submit: --name and --authors name one bare file or module; {len(bare)} given",
+            file=sys.stderr,
+        )
+        return 2
+
+    def land() -> None:
+        """Write the accepted rows to the board (and their notes)."""
+        if not accepted:
+            return
+        _note_replacements(board.read_results(board_dir), accepted)
+        if notes:
+            with board.lock(board_dir):
+                board.write_submission_notes(board_dir, notes)
+        board.update(board_dir, accepted, figures=not args.no_figures)
+        print(f"board updated: {board_dir / board.RESULTS} ({len(accepted)} submission(s))")
+        accepted.clear()
+        notes.clear()
+
+    # blues first, and on the board before any red is scored: a red plays the blue field
+    # with this command's blues in it (gs-marl submit baselines/*)
+    sides = {spec: manifest_side(spec) for spec in args.specs}
+    for spec in sorted(args.specs, key=lambda s: sides[s] == "red"):
+        reason = classify_spec(spec)
+        if reason:
+            print(f"skip {spec}: {reason}", file=sys.stderr)
+            continue
+        start = time.perf_counter()
+        red = sides[spec] == "red"
+        if red:
+            land()
+            spec_tracks, problem = red_field_tracks(board_dir)
+            if problem:
+                failed.append(spec)
+                print(f"FAIL {spec}: {problem}", file=sys.stderr)
+                continue
+            if configured or args.tracks:
+                print(
+                    f"note: {spec} is a red: it plays the canonical cases (reference preset) against "
+                    "the blue field; --tracks, --variant, --preset and --set apply to blues only",
+                    file=sys.stderr,
+                )
+        else:
+            spec_tracks = tracks
+        result = score(spec, spec_tracks, args, quiet=args.quiet)
+        if not result.verdict.ok:
+            failed.append(spec)
+            print(f"FAIL {spec}: {result.verdict}", file=sys.stderr)
+            continue
+        rows = result.rows.copy()
+        if red:
+            rows["track"] = RED_FIELD
+        rows["spec"] = _relative_spec(spec, board_dir)
+        rows["protection"] = result.verdict.protection
+        meta = dict(result.submission or {})
+        if meta.get("kind") != "directory":
+            meta.update(identity)
+            rows["submission"] = meta["name"]
+        accepted.append(rows)
+        if meta.get("kind") != "directory" or not rows["spec"].iloc[0]:
+            notes[meta["name"]] = meta  # no manifest beside the board to read them from
+        print(_line(spec, result, rows, time.perf_counter() - start))
+    land()
+    if failed:
+        print(f"{len(failed)} submission(s) failed: {', '.join(failed)}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def manifest_side(spec: str) -> str:
+    """The side a submission directory's manifest names ("blue" for anything else: a bare
+    file or module is a blue, and a bad manifest fails in the sandbox). Reads TOML only."""
+    from gs_marl.submissions.loading import SubmissionError, read_manifest
+
+    if not Path(spec).is_dir():
+        return "blue"
+    try:
+        return read_manifest(spec)["side"]
+    except SubmissionError:
+        return "blue"
+
+
+def red_field_tracks(board_dir: Path) -> tuple[list, str]:
+    """``(tracks, "")``: one :func:`~gs_marl.scoring.tracks.red_field_track` per blue on the
+    board's ``canonical`` track whose recorded spec still names a submission (a path
+    relative to the board's parent, or package.module:attr); or ``([], why not)``."""
+    from gs_marl import board
+    from gs_marl.submissions.loading import spec_problem
+
+    field = board.blue_field(board.read_results(board_dir))
+    tracks = []
+    for name, spec in zip(field["submission"], field["spec"]):
+        local = board_dir.parent / str(spec)
+        resolved = str(local) if spec and local.exists() else str(spec)
+        if not spec or spec_problem(resolved):
+            print(
+                f"note: blue {name} left out of the red field: its spec {spec!r} does not load here",
+                file=sys.stderr,
+            )
+            continue
+        tracks.append(red_field_track(name, resolved))
+    if not tracks:
+        return [], f"no blue submission on the canonical track of {board_dir} to play against"
+    return tracks, ""
+
+
+def _note_replacements(existing, accepted) -> None:
+    """Say so when a name's board rows came from another spec or other content."""
+    if existing.empty:
+        return
+    before = existing.groupby("submission").first()
+    for rows in accepted:
+        name = rows["submission"].iloc[0]
+        if name not in before.index:
+            continue
+        old = before.loc[name]
+        if old["spec"] != rows["spec"].iloc[0]:
+            print(
+                f"note: {name} ({rows['spec'].iloc[0]}) replaces the board rows of {old['spec']}, "
+                "which used the same name",
+                file=sys.stderr,
+            )
+        elif old["submission_hash"] != rows["submission_hash"].iloc[0]:
+            print(
+                f"note: {name}: new content {rows['submission_hash'].iloc[0]} replaces "
+                f"{old['submission_hash']}",
+                file=sys.stderr,
+            )
+
+
+def _bare_identity(args) -> dict:
+    """``{"name", "authors"}`` from --name and --authors (both or neither), validated."""
+    from gs_marl.submissions.loading import valid_name
+
+    if args.name is None and args.authors is None:
+        return {}
+    if not args.name or not args.authors:
+        raise ValueError("--name and --authors go together: give both")
+    authors = [a.strip() for a in args.authors.split(",") if a.strip()]
+    if not authors:
+        raise ValueError("--authors: give at least one name")
+    return {"name": valid_name(args.name), "authors": authors}
+
+
+def _relative_spec(spec: str, board_dir: Path) -> str:
+    """A path spec relative to the board's parent (the repository root), for README links;
+    "" for anything outside the repository (the board never records such a path: the row's
+    name and content hash identify the submission)."""
+    from gs_marl.submissions.loading import split_spec
+
+    path, attr = Path(spec), None
+    if not path.exists():
+        head, attr = split_spec(spec)
+        path = Path(head)
+        if not path.exists():
+            return spec  # package.module:attr
+    suffix = f":{attr}" if attr else ""
+    try:
+        return path.resolve().relative_to(board_dir.resolve().parent).as_posix() + suffix
+    except ValueError:
+        return ""
+
+
+def _line(spec: str, result, rows, seconds: float) -> str:
+    parts = []
+    if rows["side"].iloc[0] == "red":
+        for name, g in rows.groupby("blue", sort=False):
+            parts.append(f"vs {name} {int(g['outcome'].eq('red_win').sum())}/{len(g)}")
+    for name, g in rows[rows["side"] != "red"].groupby("track", sort=False):
+        parts.append(f"{name} {int(g['outcome'].eq('blue_win').sum())}/{len(g)}")
+    return f"ok   {rows['submission'].iloc[0]} ({spec}): {', '.join(parts)}  [{seconds:.1f} s]"
