@@ -232,7 +232,7 @@ def test_the_architecture_page_draws_the_same_layers():
         (name, ", ".join(f"`{u}`" for unit in units for u in unit.split()), holds)
         for name, holds, units in reversed(LAYERS)
     ]
-    assert [(n, m.strip(), h.strip()) for n, m, h in rows] == expected, (
+    assert [(n, m.strip(), h.strip()) for n, m, h in rows if n != "layer"] == expected, (
         "docs/architecture.md's layer table differs from tests/test_layers.py's LAYERS; "
         "its rows, top first:\n" + "\n".join(f"| {n} | {m} | {h} |" for n, m, h in expected)
     )
