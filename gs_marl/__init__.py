@@ -27,6 +27,10 @@ and ``__version__``.
 """
 
 import importlib
+import importlib.abc
+import importlib.util
+import sys
+import warnings
 
 from gs_marl.config import PRESETS, EngagementConfig, make_config
 from gs_marl.registration import GYMNASIUM_ID, PETTINGZOO_ID
@@ -68,3 +72,36 @@ def __getattr__(name: str):
 
 def __dir__() -> list[str]:
     return sorted({*globals(), *_ON_FIRST_USE})
+
+
+#: Modules that moved in 0.1.0's restructuring (CHANGELOG.md): the old path still imports the
+#: new module, with a DeprecationWarning, for one release.
+MOVED_MODULES = {
+    "gs_marl.submission": "gs_marl.submissions.writing",
+    "gs_marl.scoring.loading": "gs_marl.submissions.loading",
+    "gs_marl.scoring.sandbox": "gs_marl.sandbox",
+    "gs_marl.scoring.isolation": "gs_marl.sandbox.isolation",
+    "gs_marl.scoring.board": "gs_marl.board",
+    "gs_marl.scoring.commands": "gs_marl.cli",
+    "gs_marl.exploit.board": "gs_marl.board.exploitability",
+    "gs_marl.sweep.command": "gs_marl.cli.sweep",
+}
+
+
+class _MovedModule(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname not in MOVED_MODULES:
+            return None
+        return importlib.util.spec_from_loader(fullname, self)
+
+    def create_module(self, spec):
+        new = MOVED_MODULES[spec.name]
+        warnings.warn(f"{spec.name} moved to {new}", DeprecationWarning, stacklevel=2)
+        return importlib.import_module(new)
+
+    def exec_module(self, module) -> None:
+        pass
+
+
+if not any(isinstance(f, _MovedModule) for f in sys.meta_path):
+    sys.meta_path.append(_MovedModule())

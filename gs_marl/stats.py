@@ -30,7 +30,6 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 
 import numpy as np
-from scipy import stats as scipy_stats
 
 #: Replicates of the bootstrap by default (rliable's default is 50,000; the estimates here
 #: are vectorised, so 10,000 takes well under a second for a grid of a few seeds and tracks).
@@ -39,9 +38,18 @@ CONFIDENCE = 0.95
 
 
 # --------------------------------------------------------------------------- aggregates
+
+
+def _scipy_stats():
+    """scipy.stats, imported when a statistic needs it (it takes a second to import)."""
+    from scipy import stats
+
+    return stats
+
+
 def iqm(scores) -> float:
     """Interquartile mean: the 25% trimmed mean of every score of the matrix."""
-    return float(scipy_stats.trim_mean(np.asarray(scores, dtype=np.float64), 0.25, axis=None))
+    return float(_scipy_stats().trim_mean(np.asarray(scores, dtype=np.float64), 0.25, axis=None))
 
 
 def aggregate_mean(scores) -> float:
@@ -71,7 +79,7 @@ def _batched(name: str, replicates: np.ndarray) -> np.ndarray:
     """An aggregate of every replicate ``replicates[rep, run, task]`` at once."""
     reps = replicates.shape[0]
     if name == "IQM":
-        return scipy_stats.trim_mean(replicates.reshape(reps, -1), 0.25, axis=1)
+        return _scipy_stats().trim_mean(replicates.reshape(reps, -1), 0.25, axis=1)
     if name == "mean":
         return replicates.mean(axis=1).mean(axis=1)
     if name == "median":
@@ -182,7 +190,7 @@ def mcnemar_exact(a_won, b_won) -> dict[str, float]:
     a_only = int(np.sum(a & ~b))
     b_only = int(np.sum(~a & b))
     discordant = a_only + b_only
-    p = 1.0 if discordant == 0 else float(scipy_stats.binomtest(a_only, discordant, 0.5).pvalue)
+    p = 1.0 if discordant == 0 else float(_scipy_stats().binomtest(a_only, discordant, 0.5).pvalue)
     return {
         "n": int(a.size),
         "a_wins": int(a.sum()),

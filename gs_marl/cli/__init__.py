@@ -46,19 +46,23 @@ COMMANDS: dict[str, ModuleType] = {
 }
 
 
-def parser() -> argparse.ArgumentParser:
-    """The whole command line: every command's options."""
+def parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line, with the options of ``command`` (a name of :data:`COMMANDS`; every
+    command's options where None). ``main`` configures only the command it runs, so that
+    ``gs-marl --help`` imports no library."""
     top = argparse.ArgumentParser(prog="gs-marl", description="gs-marl: the greedy-shooter benchmark suite")
     top.add_argument("--version", action="store_true", help="print the version and exit")
     sub = top.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in COMMANDS.items():
-        module.configure(sub.add_parser(name, help=module.HELP, description=module.HELP))
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        if command in (None, name):
+            module.configure(p)
     return top
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    top = parser()
+    top = parser(argv[0] if argv and argv[0] in COMMANDS else "")
     args = top.parse_args(argv)
     if args.version:
         print(__version__)

@@ -7,26 +7,14 @@ import sys
 import time
 from pathlib import Path
 
-from gs_marl import suites
-from gs_marl.config import PRESETS
-from gs_marl.crossplay import (
-    DEFAULT_BOOTSTRAP,
-    DEFAULT_PRIOR_SD,
-    SCRIPTED_REDS,
-    baseline_players,
-    crossplay_rows,
-    directory_players,
-    heatmap,
-    player_from_spec,
-    ratings,
-    win_rate_matrix,
-)
-
 HELP = "every blue against every red: tidy rows, win-rate heatmap, ratings"
 
 
 # --------------------------------------------------------------------------- command
 def configure(p: argparse.ArgumentParser) -> None:
+    from gs_marl.config import PRESETS
+    from gs_marl.crossplay import DEFAULT_BOOTSTRAP, DEFAULT_PRIOR_SD, SCRIPTED_REDS
+
     p.add_argument(
         "--blues", nargs="+", metavar="SPEC", help="blue specs (default: every side = 'blue' baseline)"
     )
@@ -75,6 +63,17 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    from gs_marl import suites
+    from gs_marl.crossplay import (
+        baseline_players,
+        crossplay_rows,
+        directory_players,
+        heatmap,
+        player_from_spec,
+        ratings,
+        win_rate_matrix,
+    )
+
     default_blues, default_reds = baseline_players(args.baselines_dir)
     blues = [player_from_spec(s, "blue") for s in args.blues] if args.blues else default_blues
     reds = [player_from_spec(s, "red") for s in args.reds] if args.reds else default_reds

@@ -6,31 +6,13 @@ import argparse
 import json
 import sys
 
-from gs_marl.cli.options import (
-    add_board,
-    add_config_options,
-    add_limits,
-    board_dir_of,
-    check_isolation,
-    fmt,
-    limits_of,
-    plain,
-    score,
-    track_of,
-    verdict_dict,
-)
-from gs_marl.cli.submit import manifest_side, red_field_tracks
-from gs_marl.scoring.tracks import (
-    HEADLINE,
-    OPPONENTS,
-    RED_FIELD,
-    board_tracks,
-)
-
 HELP = "score a policy on a track or a CSV suite"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
+    from gs_marl.cli.options import add_board, add_config_options, add_limits
+    from gs_marl.scoring.tracks import HEADLINE, OPPONENTS, board_tracks
+
     p.add_argument(
         "spec", metavar="SPEC", help="package.module:attr, FILE.py[:attr], or a submission directory"
     )
@@ -58,6 +40,8 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    from gs_marl.cli.options import check_isolation, fmt, limits_of, plain, score, track_of, verdict_dict
+    from gs_marl.cli.submit import manifest_side
     from gs_marl.scoring import evaluate
 
     try:
@@ -145,6 +129,10 @@ def run(args) -> int:
 def _evaluate_red(args) -> int:
     """``evaluate`` of a red submission: its games against the board's blue field, as
     ``submit`` would score them, printed and not written."""
+    from gs_marl.cli.options import board_dir_of, fmt, plain, score, verdict_dict
+    from gs_marl.cli.submit import red_field_tracks
+    from gs_marl.scoring.tracks import RED_FIELD
+
     board_dir = board_dir_of(args)
     tracks, problem = red_field_tracks(board_dir)
     if problem:

@@ -7,10 +7,10 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from gs_marl import sandbox
-from gs_marl.config import parse_assignments, split_preset
-from gs_marl.scoring.tracks import HEADLINE, csv_track, get_track, with_config
+if TYPE_CHECKING:
+    from gs_marl import sandbox
 
 DEFAULT_BOARD = "leaderboard"
 
@@ -44,6 +44,8 @@ def board_dir_of(args) -> Path:
 
 # --------------------------------------------------------------------------- shared options
 def add_limits(p: argparse.ArgumentParser) -> None:
+    from gs_marl import sandbox
+
     d = sandbox.Limits()
     g = p.add_argument_group("sandbox limits")
     g.add_argument(
@@ -83,6 +85,8 @@ def add_limits(p: argparse.ArgumentParser) -> None:
 
 
 def limits_of(args) -> sandbox.Limits:
+    from gs_marl import sandbox
+
     if args.memory_limit is not None and getattr(args, "no_sandbox", False):
         raise ValueError(
             "--memory-limit has no effect with --no-sandbox (no memory cap in this process): give one of them"
@@ -117,6 +121,8 @@ def add_config_options(p: argparse.ArgumentParser, tracks: str = "the track") ->
 
 def config_of(args) -> tuple[str | None, str | None, dict]:
     """(variant, preset, overrides) from --variant, --preset NAME[:FIELD=VALUE,...], --set."""
+    from gs_marl.config import parse_assignments, split_preset
+
     preset, overrides = args.preset, {}
     if preset is not None:
         preset, overrides = split_preset(preset)
@@ -127,8 +133,10 @@ def config_of(args) -> tuple[str | None, str | None, dict]:
     return args.variant, preset, {**overrides, **sets}
 
 
-def configured(track, args):
+def track_under_options(track, args):
     """``track`` under the command line's --variant / --preset / --set / --red."""
+    from gs_marl.scoring.tracks import with_config
+
     variant, preset, overrides = config_of(args)
     return with_config(
         track, variant=variant, preset=preset, overrides=overrides, red=getattr(args, "red", None)
@@ -137,8 +145,10 @@ def configured(track, args):
 
 def track_of(args):
     """The track of ``evaluate`` / ``show``: --track or --suite, then the configuration."""
+    from gs_marl.scoring.tracks import HEADLINE, csv_track, get_track, with_config
+
     if not args.suite:
-        return configured(get_track(args.track or HEADLINE), args)
+        return track_under_options(get_track(args.track or HEADLINE), args)
     variant, preset, overrides = config_of(args)
     # a suite brings no configuration of its own: the preset is the track's
     track = csv_track(args.suite, preset or "reference", args.red or "greedy")
@@ -147,6 +157,8 @@ def track_of(args):
 
 def score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False) -> sandbox.SandboxResult:
     """Run the sandbox (or the in-process path) with a progress bar over the plays."""
+    from gs_marl import sandbox
+
     limits = limits_of(args)
     bar = None
     if not quiet:
@@ -200,6 +212,8 @@ def verdict_dict(v: sandbox.Verdict) -> dict:
 
 
 def check_isolation(args) -> None:
+    from gs_marl import sandbox
+
     if not getattr(args, "require_isolation", False):
         return
     if getattr(args, "no_sandbox", False):

@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from gs_marl import stats
-from gs_marl.report import build_report
-
 HELP = "a sweep's rows as tables and figures: IQM, intervals, paired tests"
 
 
 # --------------------------------------------------------------------------- command
 def configure(p: argparse.ArgumentParser) -> None:
+    from gs_marl import stats
+
     p.add_argument("sweep_dir", help="a sweep's directory (gs-marl sweep)")
     p.add_argument("--out", help="where to write the report (default: SWEEP_DIR/report)")
     p.add_argument("--reps", type=int, default=stats.DEFAULT_REPS, help="bootstrap replicates")
@@ -21,6 +20,8 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gs_marl.report import build_report
+
     try:
         written = build_report(
             args.sweep_dir, args.out, reps=args.reps, seed=args.seed, figures=not args.no_figures

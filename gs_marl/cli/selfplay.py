@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from gs_marl import selfplay, training
-
 HELP = "PSRO self-play: blue and red pools grown by DQN best responses"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    from gs_marl import selfplay, training
+
     selfplay.add_arguments(parser)
     parser.add_argument(
         "--baselines-dir",
@@ -20,6 +20,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gs_marl import selfplay, training
+
     try:
         trainer = training.load_trainer(selfplay.TRAINER, args.baselines_dir)
     except FileNotFoundError as exc:

@@ -6,25 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from gs_marl.cli.options import (
-    add_board,
-    add_config_options,
-    add_limits,
-    check_isolation,
-    limits_of,
-    score,
-    track_of,
-)
-from gs_marl.scoring.tracks import (
-    HEADLINE,
-    OPPONENTS,
-    board_tracks,
-)
-
 HELP = "draw one engagement to a PNG"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
+    from gs_marl.cli.options import add_board, add_config_options, add_limits
+    from gs_marl.scoring.tracks import HEADLINE, OPPONENTS, board_tracks
+
     p.add_argument("spec", metavar="SPEC", nargs="?", help="the policy (not with --record)")
     p.add_argument("--case", type=int, default=None, metavar="N", help="case number (required with SPEC)")
     p.add_argument(
@@ -55,6 +43,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     """Score the track in the sandbox, then re-play the case from its recorded actions."""
+    from gs_marl.cli.options import check_isolation, limits_of, score, track_of
     from gs_marl.scoring import evaluate, figures
 
     if args.record is not None or args.spec is None or args.case is None:

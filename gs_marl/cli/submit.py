@@ -7,29 +7,13 @@ import sys
 import time
 from pathlib import Path
 
-from gs_marl.cli.options import (
-    add_board,
-    add_config_options,
-    add_limits,
-    board_dir_of,
-    check_isolation,
-    limits_of,
-    score,
-)
-from gs_marl.scoring.tracks import (
-    HELD_OUT,
-    RED_FIELD,
-    TRACKS,
-    board_tracks,
-    get_track,
-    red_field_track,
-)
-from gs_marl.submissions.loading import MANIFEST
-
 HELP = "validate a policy, score every track, update the board"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
+    from gs_marl.cli.options import add_board, add_config_options, add_limits
+    from gs_marl.scoring.tracks import HELD_OUT, TRACKS, board_tracks
+
     p.add_argument(
         "specs", nargs="+", metavar="SPEC", help="submission directories (or any SPEC form); several allowed"
     )
@@ -95,11 +79,14 @@ def classify_spec(spec: str) -> str | None:
 
 def run(args) -> int:
     from gs_marl import board
+    from gs_marl.cli.options import board_dir_of, check_isolation, limits_of, score, track_under_options
+    from gs_marl.scoring.tracks import RED_FIELD, board_tracks, get_track
+    from gs_marl.submissions.loading import MANIFEST
 
     try:
         configured = bool(args.variant or args.preset or args.set_)
         names = args.tracks or list(board_tracks(configured=configured))
-        tracks = _distinct([configured(get_track(t), args) for t in names])
+        tracks = _distinct([track_under_options(get_track(t), args) for t in names])
         limits_of(args)
         check_isolation(args)
         identity = _bare_identity(args)
@@ -203,6 +190,7 @@ def red_field_tracks(board_dir: Path) -> tuple[list, str]:
     board's ``canonical`` track whose recorded spec still names a submission (a path
     relative to the board's parent, or package.module:attr); or ``([], why not)``."""
     from gs_marl import board
+    from gs_marl.scoring.tracks import red_field_track
     from gs_marl.submissions.loading import spec_problem
 
     field = board.blue_field(board.read_results(board_dir))

@@ -8,8 +8,6 @@ import shlex
 import sys
 from pathlib import Path
 
-from gs_marl.sweep.grid import GridError, grid_from_dict, parse_list, parse_seeds, read_grid
-
 HELP = "run a grid of entries x seeds x variants x tracks, resumable"
 
 
@@ -47,6 +45,8 @@ def configure(p: argparse.ArgumentParser) -> None:
 def grid_from_args(args: argparse.Namespace):
     """The grid: --grid's file (or SWEEP_DIR/grid.json), its entries joined by those given
     here, its seeds, variants, tracks and retries replaced by those given here."""
+    from gs_marl.sweep.grid import GridError, grid_from_dict, parse_list, parse_seeds, read_grid
+
     data: dict = {}
     path = Path(args.grid) if args.grid else Path(args.sweep_dir) / "grid.json"
     given = args.train or args.submission or args.factory
@@ -80,6 +80,7 @@ def grid_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from gs_marl.sweep import store
+    from gs_marl.sweep.grid import GridError
 
     try:
         grid = grid_from_args(args)

@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from gs_marl import training
-
 HELP = "train a baseline (e.g. `gs-marl train dqn --seed 0`)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    from gs_marl import training
+
     parser.add_argument("name", help="baseline to train: the folder baselines/NAME holding train.py")
     parser.add_argument(
         "--baselines-dir",
@@ -27,6 +27,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     # The trainer's options follow NAME and argparse hands them over unparsed, so
     # --baselines-dir may be among them (`gs-marl train dqn --baselines-dir DIR ...`).
+    from gs_marl import training
+
     rest, where = _pop_option(list(args.trainer_args), "--baselines-dir")
     where = where or args.baselines_dir
     try:

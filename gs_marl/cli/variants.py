@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from gs_marl.variants import describe, list_variants, table
-
 HELP = "list the registered variants (ids, what differs, purpose)"
 
 
@@ -20,6 +18,8 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    from gs_marl.variants import describe, list_variants, table
+
     if args.json:
         print(json.dumps([describe(v) for v in list_variants()], indent=2))
     else:
