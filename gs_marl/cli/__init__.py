@@ -15,6 +15,7 @@ from types import ModuleType
 
 from gs_marl.cli import (
     board,
+    certify,
     crossplay,
     evaluate,
     exploit,
@@ -43,6 +44,7 @@ COMMANDS: dict[str, ModuleType] = {
     "exploit": exploit,
     "crossplay": crossplay,
     "selfplay": selfplay,
+    "certify": certify,
 }
 
 
