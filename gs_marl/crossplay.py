@@ -41,7 +41,8 @@ from gs_marl.actions import ActionError
 from gs_marl.config import make_config
 from gs_marl.gametheory import bootstrap_bradley_terry, nash_average
 from gs_marl.kernel import Outcome
-from gs_marl.policies import GreedyShooter, LeadPursuitRed
+from gs_marl.policies.pursuit import SCRIPTED_REDS, scripted_red
+from gs_marl.policies.scripted import Straight
 from gs_marl.rollout import play
 from gs_marl.sandbox import (
     INVALID,
@@ -55,32 +56,25 @@ from gs_marl.sandbox import (
     load_guarded,
     run_contained,
 )
+from gs_marl.sandbox import absolute_spec as sandbox_absolute_spec
 from gs_marl.scoring import evaluate
-from gs_marl.scoring.evaluate import RecordedActions
+from gs_marl.scoring.evaluate import OUTCOME_NAMES, RecordedActions
 from gs_marl.submissions.loading import (
     SubmissionError,
     find_manifest,
     load_submission,
     read_manifest,
-    split_spec,
     submission_reads,
 )
 from gs_marl.version import __version__
 
 #: Reds built by name rather than loaded from a spec.
-SCRIPTED_REDS = ("greedy", "lead-pursuit")
 #: Blue's score per outcome: a draw (or a tie under ties="draw") is half a win.
 BLUE_SCORE = {
     int(Outcome.BLUE_WIN): 1.0,
     int(Outcome.RED_WIN): 0.0,
     int(Outcome.DRAW): 0.5,
     int(Outcome.TIE): 0.5,
-}
-OUTCOME_NAMES = {
-    int(Outcome.BLUE_WIN): "blue_win",
-    int(Outcome.RED_WIN): "red_win",
-    int(Outcome.DRAW): "draw",
-    int(Outcome.TIE): "tie",
 }
 #: The Gaussian prior (standard deviation, log-odds) of the Bradley-Terry fit. Blues that
 #: win all 80 cases against a red leave the maximum-likelihood fit unbounded; under this
@@ -159,15 +153,6 @@ def player_from_spec(spec: str, side: str) -> Player:
 
 
 # --------------------------------------------------------------------------- playing
-def scripted_red(name: str, config) -> Any:
-
-    if name == "greedy":
-        return GreedyShooter("red", config=config)
-    if name == "lead-pursuit":
-        return LeadPursuitRed(config=config)
-    raise ValueError(f"unknown scripted red {name!r} (known: {', '.join(SCRIPTED_REDS)})")
-
-
 def _red_policy(spec: str, config) -> tuple[Any, str]:
     """(policy, content hash) of a red: scripted by name, or a submission loaded as red."""
     if spec in SCRIPTED_REDS:
@@ -180,17 +165,9 @@ def _red_policy(spec: str, config) -> tuple[Any, str]:
 
 
 def absolute_spec(spec: str) -> str:
-    """A path spec (a directory, ``FILE.py``, ``FILE.py:attr``) with its path made absolute;
-    a scripted red's name or a module spec as it is."""
-
-    if spec in SCRIPTED_REDS:
-        return spec
-    if Path(spec).exists():
-        return str(Path(spec).resolve())
-    head, attr = split_spec(spec)
-    if attr and Path(head).exists():
-        return f"{Path(head).resolve()}:{attr}"
-    return spec
+    """A path spec made absolute (:func:`gs_marl.sandbox.absolute_spec`); a scripted red's
+    name as it is."""
+    return spec if spec in SCRIPTED_REDS else sandbox_absolute_spec(spec)
 
 
 def game_records(rollout) -> dict[str, list]:
@@ -276,12 +253,6 @@ def _prepare_crossplay(payload: dict) -> dict:
 
     config = make_config(payload["preset"])
     starts = np.asarray(payload["starts"], dtype=np.float64)
-
-    class Straight:
-        side = "blue"
-
-        def act(self, obs):
-            return np.full(np.asarray(obs).shape[0], 1, np.int64)
 
     for name in SCRIPTED_REDS:
         play(starts, Straight(), config, red=scripted_red(name, config), record=True)

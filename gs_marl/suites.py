@@ -189,3 +189,30 @@ def _count(name: str, n) -> int:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= 0:
         raise ValueError(f"{name} must be a positive integer, got {n!r}")
     return int(n)
+
+
+#: The canonical suite's case numbers.
+CANONICAL_CASES = range(1, 81)
+
+
+def parse_cases(text: str) -> list[int]:
+    """``"1-10,15,41-45"`` as the sorted case numbers, each within 1..80."""
+    out: set[int] = set()
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        first, sep, last = part.partition("-")
+        try:
+            lo = int(first)
+            hi = int(last) if sep else lo
+        except ValueError:
+            raise ValueError(f"--cases: cannot read {part!r} (cases like 1-80 or 1,5,41-45)") from None
+        if lo > hi or lo < CANONICAL_CASES[0] or hi > CANONICAL_CASES[-1]:
+            raise ValueError(
+                f"--cases: {part!r} is not a range within {CANONICAL_CASES[0]}..{CANONICAL_CASES[-1]}"
+            )
+        out.update(range(lo, hi + 1))
+    if not out:
+        raise ValueError("--cases: no case given")
+    return sorted(out)

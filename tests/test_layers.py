@@ -24,7 +24,7 @@ LAYERS: list[tuple[str, str, list[str]]] = [
     (
         "core",
         "the rules and their data: configuration, kernel, suites, variants (data only), the action "
-        "contract, atomic writes and locks, statistics, game theory, frames",
+        "contract, atomic writes and locks, the search grid, statistics, game theory, frames",
         [
             "gs_marl.version",
             "gs_marl.config",
@@ -33,6 +33,7 @@ LAYERS: list[tuple[str, str, list[str]]] = [
             "gs_marl.variants",
             "gs_marl.actions",
             "gs_marl.io",
+            "gs_marl.grid",
             "gs_marl.stats",
             "gs_marl.gametheory",
             "gs_marl.render",

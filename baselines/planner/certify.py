@@ -35,6 +35,7 @@ import numpy as np
 
 from gs_marl import kernel
 from gs_marl.config import EngagementConfig, make_config
+from gs_marl.suites import parse_cases
 
 HERE = Path(__file__).resolve().parent
 
@@ -901,15 +902,6 @@ def _load_table(table):
 @functools.lru_cache(maxsize=4)
 def _load_table_file(path: str) -> planner.LeafTable:
     return planner.LeafTable.load(path)
-
-
-def parse_cases(text: str) -> list[int]:
-    """Case numbers from a ``--cases`` value such as ``"1-10,45"``."""
-    cases = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        cases += list(range(int(a), int(b or a) + 1))
-    return cases
 
 
 # --------------------------------------------------------------------------- command line

@@ -41,6 +41,7 @@ import numpy as np
 
 from gs_marl import kernel
 from gs_marl.config import EngagementConfig, make_config
+from gs_marl.grid import cell_bit, claim
 
 #: Default de-duplication grid of the BFS: relative position (m) and relative heading (rad).
 DEFAULT_CELL = 0.01
@@ -333,19 +334,10 @@ def _bfs_layer(
                     > left
                 ):
                     continue
-            ix = int(math.floor(nBO[m, 0] * inv_cell)) + half_n
-            iy = int(math.floor(nBO[m, 1] * inv_cell)) + half_n
-            ih = int(math.floor(nBO[m, 2] * inv_cell_h))
-            if ih >= n_h:
-                ih = n_h - 1
-            if ix < 0 or iy < 0 or ix >= 2 * half_n or iy >= 2 * half_n:
-                continue  # beyond the grid: farther than any win within max_depth needs
-            bit = (ix * 2 * half_n + iy) * n_h + ih
-            word = bit >> 6
-            b = np.uint64(1) << np.uint64(bit & 63)
-            if seen[word] & b:
+            bit = cell_bit(nBO[m, 0], nBO[m, 1], nBO[m, 2], inv_cell, inv_cell_h, half_n, n_h)
+            # beyond the grid (-1): farther than any win within max_depth needs
+            if bit < 0 or not claim(seen, bit):
                 continue
-            seen[word] |= b
             parent[m] = i
             act[m] = a
             m += 1

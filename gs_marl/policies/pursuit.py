@@ -26,7 +26,7 @@ import numpy as np
 
 from gs_marl import kernel
 from gs_marl.config import EngagementConfig
-from gs_marl.policies.scripted import _config
+from gs_marl.policies.scripted import GreedyShooter, _config
 
 SPEEDS = ("slow", "fast")
 
@@ -330,3 +330,16 @@ class LeadPursuitRed:
             f"LeadPursuitRed(horizon={self.horizon!r}, blue_speed={self.blue_speed!r},"
             f" config={self.config.name!r})"
         )
+
+
+#: The scripted reds, by the name a track or a crossplay table gives them.
+SCRIPTED_REDS = ("greedy", "lead-pursuit")
+
+
+def scripted_red(name: str, config: EngagementConfig):
+    """The scripted red called ``name`` (one of :data:`SCRIPTED_REDS`) under ``config``."""
+    if name == "greedy":
+        return GreedyShooter("red", config=config)
+    if name == "lead-pursuit":
+        return LeadPursuitRed(config=config)
+    raise ValueError(f"unknown scripted red {name!r} (known: {', '.join(SCRIPTED_REDS)})")

@@ -93,3 +93,13 @@ class RandomPolicy:
 
     def __repr__(self) -> str:
         return f"RandomPolicy(side={self.side!r}, seed={self.seed})"
+
+
+class Straight:
+    """Blue flying straight at its slow speed (action 1): a fixed policy that warms the kernel
+    up (compiles it, or loads it from numba's cache) before a sandbox isolates itself."""
+
+    side = "blue"
+
+    def act(self, obs):
+        return np.full(np.asarray(obs).shape[0], 1, np.int64)

@@ -56,6 +56,7 @@ import pandas as pd
 
 from gs_marl import suites as suites_module
 from gs_marl.actions import ActionError
+from gs_marl.policies.scripted import Straight
 from gs_marl.rollout import play
 from gs_marl.sandbox.guards import BoardGuard, GuardedPolicy, GuardedRed, load_guarded
 from gs_marl.sandbox.parent import HASH_SEEDS, absolute_spec, run_contained
@@ -252,7 +253,7 @@ def _prepare_score(payload: dict) -> dict:
         starts = suites_module.to_states(suite)
         # a red that is a submission must not run before isolation: the greedy shooter warms up
         red = track.red_policy() if track.red_is_scripted else None
-        play(starts, _Straight(), track.config(), red=red, rng=track.noise_seed)
+        play(starts, Straight(), track.config(), red=red, rng=track.noise_seed)
     return {"tracks": tracks, "suites": loaded, "want_rows": payload["want_rows"], "plays": payload["plays"]}
 
 
@@ -271,15 +272,6 @@ def _score_reads(payload: dict) -> list[Path]:
 
 score_task.prepare = _prepare_score  # type: ignore[attr-defined]
 score_task.reads = _score_reads  # type: ignore[attr-defined]
-
-
-class _Straight:
-    """Blue flying straight at its slow speed (the kernel's warm-up)."""
-
-    side = "blue"
-
-    def act(self, obs):
-        return np.full(np.asarray(obs).shape[0], 1, np.int64)
 
 
 def run(

@@ -44,7 +44,7 @@ import pandas as pd
 
 from gs_marl import suites
 from gs_marl.config import EngagementConfig, make_config
-from gs_marl.policies.pursuit import LeadPursuitRed
+from gs_marl.policies.pursuit import SCRIPTED_REDS, scripted_red
 from gs_marl.submissions.loading import load_policy, spec_problem
 from gs_marl.variants import REGISTRY, Variant, get_variant, list_variants
 
@@ -56,7 +56,7 @@ HELD_OUT_SIZE = 200
 #: The held-out suites' draw and their observation noise (the noisy variant's) share it.
 HELD_OUT_SEED = 2020
 #: Red opponents by name: "greedy" is the spec's greedy shooter (``rollout.play``'s default).
-OPPONENTS = ("greedy", "lead-pursuit")
+OPPONENTS = SCRIPTED_REDS
 #: The board's track name for a red submission's games against the blue submissions.
 RED_FIELD = "red-field"
 
@@ -100,8 +100,8 @@ class Track:
         (:func:`gs_marl.sandbox.play_tracks`)."""
         if self.red == "greedy":
             return None
-        if self.red == "lead-pursuit":
-            return LeadPursuitRed(config=self.config())
+        if self.red in SCRIPTED_REDS:
+            return scripted_red(self.red, self.config())
         if not self.red:
             raise ValueError(f"track {self.name!r}: the submission flies red here (no red of its own)")
 

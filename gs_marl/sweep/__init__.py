@@ -6,20 +6,8 @@ See docs/sweeps.md. :mod:`~gs_marl.sweep.grid` defines and reads grids,
 directory and :mod:`~gs_marl.sweep.backends` the workers and the loop.
 """
 
-from gs_marl.sweep.backends import run_grid as run
+from gs_marl.sweep.backends import run_grid
 from gs_marl.sweep.grid import Cell, Entry, Grid, GridError, read_grid
-from gs_marl.sweep.store import read_rows as read
+from gs_marl.sweep.store import read_rows
 
-__all__ = ["Cell", "Entry", "Grid", "GridError", "read_grid", "run_grid", "read_rows"]
-
-
-def run_grid(*args, **kwargs):
-    """:func:`gs_marl.sweep.backends.run_grid` (imported when called)."""
-
-    return run(*args, **kwargs)
-
-
-def read_rows(*args, **kwargs):
-    """:func:`gs_marl.sweep.store.read_rows` (imported when called)."""
-
-    return read(*args, **kwargs)
+__all__ = ["Cell", "Entry", "Grid", "GridError", "read_grid", "read_rows", "run_grid"]
