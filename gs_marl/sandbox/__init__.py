@@ -8,6 +8,7 @@
 ``validation``  the scoring task: two children, three plays, the replay (:func:`run`)
 """
 
+from gs_marl.sandbox.child import child_main
 from gs_marl.sandbox.guards import BoardGuard, GuardedPolicy, GuardedRed, load_guarded
 from gs_marl.sandbox.parent import (
     HASH_SEEDS,
@@ -50,6 +51,7 @@ __all__ = [
     "absolute_spec",
     "check_and_score",
     "child_environment",
+    "child_main",
     "isolation_available",
     "load_guarded",
     "play_tracks",
