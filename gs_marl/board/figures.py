@@ -43,10 +43,18 @@ HEATMAP_MAX_CASES = 100
 TRAJECTORY_SUBMISSIONS = 6
 
 
-def outcome_heatmap(results: pd.DataFrame, track: str, order: list[str], path: Path) -> Path:
-    """Submissions (rows, board order) x cases (columns), coloured by outcome."""
+#: Colours of the game values of the canonical cases (``game_values.csv``) on its heatmap.
+VALUE_COLOURS = {"lost": "#5a0f12", "safe": "#2e8b57", "open": "#f0f0f0"}
+
+
+def outcome_heatmap(
+    results: pd.DataFrame, track: str, order: list[str], path: Path, values: pd.DataFrame | None = None
+) -> Path:
+    """Submissions (rows, board order) x cases (columns), coloured by outcome; with the
+    canonical cases' game ``values``, a strip of them above."""
     rows = results[results["track"] == track]
-    key = figure_key("heatmap", track, order, rows[["submission", "case", "outcome"]])
+    parts = ("heatmap", track, order, rows[["submission", "case", "outcome"]])
+    key = figure_key(*parts) if values is None else figure_key(*parts, values[["case", "value"]])
     if up_to_date(path, key):
         return path
     cases = np.sort(rows["case"].unique())
@@ -56,7 +64,31 @@ def outcome_heatmap(results: pd.DataFrame, track: str, order: list[str], path: P
         sub = rows[rows["submission"] == name]
         for case, outcome in zip(sub["case"], sub["outcome"]):
             grid[i, index[case]] = OUTCOME_CODES[outcome]
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.12 * len(cases) + 2.5), 0.38 * len(order) + 1.3))
+    size = (max(6.0, 0.12 * len(cases) + 2.5), 0.38 * len(order) + 1.3)
+    if values is None:
+        fig, ax = plt.subplots(figsize=size)
+    else:
+        fig, (top, ax) = plt.subplots(
+            2,
+            1,
+            figsize=(size[0], size[1] + 0.5),
+            sharex=True,
+            gridspec_kw={"height_ratios": [1, len(order)]},
+        )
+        names = list(VALUE_COLOURS)
+        by_case = dict(zip(values["case"].astype(int), values["value"]))
+        strip = np.array([[names.index(by_case.get(int(c), "open")) for c in cases]])
+        top.imshow(strip, cmap=ListedColormap(list(VALUE_COLOURS.values())), vmin=0, vmax=2, aspect="auto")
+        top.set_yticks([0], ["game value"])
+        top.tick_params(axis="x", length=0)
+        top.legend(
+            handles=[Patch(color=c, label=v) for v, c in VALUE_COLOURS.items()],
+            loc="lower left",
+            bbox_to_anchor=(0.0, 1.0),
+            ncol=3,
+            frameon=False,
+            fontsize=8,
+        )
     ax.imshow(
         np.ma.masked_invalid(grid),
         cmap=ListedColormap([BLUE, RED, DRAW]),
@@ -129,7 +161,9 @@ def trajectory_grid(
     return save_figure(fig, path, key)
 
 
-def board_figures(results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame):
+def board_figures(
+    results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame, values: pd.DataFrame | None = None
+):
     """Draw every board figure; return ``(path relative to figure_dir, caption)`` pairs."""
     figure_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
@@ -142,7 +176,9 @@ def board_figures(results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame):
             (
                 name,
                 f"Outcome per case on {track} (rows in board order)",
-                lambda t=track, o=order, n=name: outcome_heatmap(results, t, o, figure_dir / n),
+                lambda t=track, o=order, n=name: outcome_heatmap(
+                    results, t, o, figure_dir / n, values if t == "canonical" else None
+                ),
             )
         )
     if "canonical" in set(results["track"]):

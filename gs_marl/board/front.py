@@ -51,7 +51,9 @@ def value_counts(values: pd.DataFrame | None) -> dict:
     return {v: int((values["value"] == v).sum()) for v in ("lost", "safe", "open")}
 
 
-def _lost_cases(row) -> set[int] | None:
+def lost_cases(row) -> set[int] | None:
+    """The cases a track row lost (its ``lost_cases``; all of them when it lost every case;
+    None for an older row that did not record which)."""
     text = str(getattr(row, "lost_cases", "") or "").strip()
     if text:
         return {int(c) for c in text.split()}
@@ -75,7 +77,7 @@ def table(results: pd.DataFrame, exploit: pd.DataFrame, values: pd.DataFrame | N
         mine = canon[canon["submission"] == r.name]
         wins = int((mine["outcome"] == "blue_win").sum()) if len(mine) else None
         measured = str(r.not_replayed).strip() == ""
-        cases = _lost_cases(r)
+        cases = lost_cases(r)
         split = {
             v: (len(cases & by_value[v]) if cases is not None and by_value else None)
             for v in ("lost", "safe", "open")

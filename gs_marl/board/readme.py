@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from gs_marl.board import exploitability
+from gs_marl.board import exploitability, front
 from gs_marl.board import figures as figs
 from gs_marl.board.store import (
     FIGURES,
@@ -192,7 +192,8 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     table = board_table(results, optimal)
     figure_lines = []
     if figures and not results.empty:
-        for rel, caption in figs.board_figures(results, board_dir / FIGURES, table):
+        values = front.game_values(board_dir)
+        for rel, caption in figs.board_figures(results, board_dir / FIGURES, table, values):
             figure_lines.append(f"**{caption}**\n\n![{caption}]({FIGURES}/{rel})\n")
     lines = [
         "# gs-marl leaderboard",
@@ -223,7 +224,9 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     if reds:
         lines.append(reds)
 
-    exploit_section = exploitability.markdown(board_dir)
+    if figures and not results.empty:
+        exploitability.front_figure(board_dir, results, board_dir / FIGURES)
+    exploit_section = exploitability.markdown(board_dir, results)
     if exploit_section:
         lines.append(exploit_section)
     lines.append(submissions_section(_with_red_entries(table, results), board_dir))
