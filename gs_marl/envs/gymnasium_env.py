@@ -41,7 +41,21 @@ _TIE = int(Outcome.TIE)
 class SingleGameEnv(gym.Env):
     """What the one-game envs (blue's :class:`GreedyShooterEnv`, red's
     ``gs_marl.envs.red.GreedyShooterRedEnv``) share: the world state and the drawing of the
-    game kept in ``self._game``, with the poses so far in ``self._trail``."""
+    game kept in ``self._game``, with the poses so far in ``self._trail``, and the reset
+    (a start, the scripted side's policy ``self.opponent`` reset)."""
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        start = start_states(options, self.config)  # raises before anything changes
+        super().reset(seed=seed)
+        if start is None:
+            start = suites.training_starts(self.np_random, 1, self.config)
+        self._game.start(start)
+        reset_policy(self.opponent)
+        if self.render_mode is not None:
+            self._trail = [self._game.state[0].copy()]
+            if self.render_mode == "human":
+                self.render()
+        return self._observe(), {"outcome": 0, "step": 0}
 
     def state(self) -> np.ndarray:
         """The world 6-vector ``(xb, yb, hb, xr, yr, hr)``."""
@@ -192,18 +206,9 @@ class GreedyShooterEnv(SingleGameEnv):
         self._viewer = None
         self._frames = None
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        start = start_states(options, self.config)  # raises before anything changes
-        super().reset(seed=seed)
-        if start is None:
-            start = suites.training_starts(self.np_random, 1, self.config)
-        self._game.start(start)
-        reset_policy(self.red_policy)
-        if self.render_mode is not None:
-            self._trail = [self._game.state[0].copy()]
-            if self.render_mode == "human":
-                self.render()
-        return self._observe(), {"outcome": 0, "step": 0}
+    @property
+    def opponent(self):
+        return self.red_policy
 
     def _observe(self) -> np.ndarray:
         """Blue's observation to return; under noise also keeps red's noisy one for red."""

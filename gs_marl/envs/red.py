@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
-from gs_marl import kernel, suites
+from gs_marl import kernel
 from gs_marl.actions import check_blue_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.gymnasium_env import SingleGameEnv
@@ -33,7 +33,6 @@ from gs_marl.envs.parallel import (
     red_action_space,
     resolve_config,
     reward_table,
-    start_states,
     state_space,
 )
 from gs_marl.envs.vector import GreedyShooterVectorEnv
@@ -41,6 +40,7 @@ from gs_marl.kernel import Outcome
 from gs_marl.policies.base import as_policy, reset_policy
 from gs_marl.policies.pursuit import BrakeAndTurn
 from gs_marl.submissions.loading import load_policy
+from gs_marl.variants import red_env_id as red_env_id  # the red id beside a blue id
 
 _BLUE_WIN, _RED_WIN, _DRAW = int(Outcome.BLUE_WIN), int(Outcome.RED_WIN), int(Outcome.DRAW)
 _TIE = int(Outcome.TIE)
@@ -173,18 +173,9 @@ class GreedyShooterRedEnv(SingleGameEnv):
         self._viewer = None
         self._frames = None
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        start = start_states(options, self.config)  # raises before anything changes
-        super().reset(seed=seed)
-        if start is None:
-            start = suites.training_starts(self.np_random, 1, self.config)
-        self._game.start(start)
-        reset_policy(self.blue_policy)
-        if self.render_mode is not None:
-            self._trail = [self._game.state[0].copy()]
-            if self.render_mode == "human":
-                self.render()
-        return self._observe(), {"outcome": 0, "step": 0}
+    @property
+    def opponent(self):
+        return self.blue_policy
 
     def _observe(self) -> np.ndarray:
         """Red's observation to return; keeps blue's (noisy, under noise) for blue."""
@@ -308,23 +299,7 @@ class GreedyShooterRedVectorEnv(GreedyShooterVectorEnv):
         n = self.num_envs
         red = self._check_red(actions)
         blue = check_blue_actions(self.blue_policy.act(self._blue_seen), n)
-        kernel.step_actions_inplace(
-            self.state, self.t, self.outcome, blue, self.config, red, self.blue_obs, self.red_obs
-        )
-        done_before = self._prev_done
-        if done_before.any():
-            idx = np.flatnonzero(done_before)
-            starts, blue_obs, red_obs = self._draw_starts(idx.size)
-            self.state[idx] = starts
-            self.t[idx] = 0
-            self.outcome[idx] = Outcome.NONE
-            self.blue_obs[idx] = blue_obs
-            self.red_obs[idx] = red_obs
-        outcome = self.outcome
-        rewards = self._reward_by_outcome[outcome]
-        truncated = outcome == Outcome.DRAW
-        terminated = (outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN) | (outcome == Outcome.TIE)
-        self._prev_done = outcome != Outcome.NONE
+        rewards, terminated, truncated = self._advance(blue, red)
         return self._seen_red_obs(), rewards, terminated, truncated, self._info()
 
     def _check_red(self, actions) -> np.ndarray:
@@ -357,12 +332,3 @@ class GreedyShooterRedVectorEnv(GreedyShooterVectorEnv):
             i = int(bad[0])
             raise ValueError(f"turn must be in [-{limit!r}, {limit!r}] in game {i}, got {r[i]!r}")
         return np.ascontiguousarray(np.where(live, r, 0.0))
-
-
-def red_env_id(env_id: str) -> str:
-    """The red env's id beside a blue env id: ``gs_marl/GreedyShooter-Paper-v0`` ->
-    ``gs_marl/GreedyShooterRed-Paper-v0``."""
-    namespace, sep, name = env_id.rpartition("/")
-    if not name.startswith("GreedyShooter-"):
-        raise ValueError(f"not a GreedyShooter id: {env_id!r}")
-    return f"{namespace}{sep}GreedyShooterRed-{name[len('GreedyShooter-') :]}"

@@ -191,10 +191,15 @@ class GreedyShooterVectorEnv(VectorEnv):
         if self._red_player is not None:
             seen = self._red_seen if self._noisy else self.red_obs.copy()
             turns = check_red_actions(self._red_player.act(seen), n, self.config)
-        # Games that ended last step are frozen in the kernel (outcome != NONE): step the
-        # rest, then restart those (NEXT_STEP autoreset).
+        rewards, terminated, truncated = self._advance(a, turns)
+        return self._seen_blue_obs(), rewards, terminated, truncated, self._info()
+
+    def _advance(self, blue: np.ndarray, red: np.ndarray | None):
+        """One kernel step of every game; the games that ended last step are frozen in the
+        kernel (outcome != NONE) and restart now (NEXT_STEP autoreset). Returns the rewards
+        (of the side this env's agent flies), terminated and truncated."""
         kernel.step_actions_inplace(
-            self.state, self.t, self.outcome, a, self.config, turns, self.blue_obs, self.red_obs
+            self.state, self.t, self.outcome, blue, self.config, red, self.blue_obs, self.red_obs
         )
         done_before = self._prev_done
         if done_before.any():
@@ -210,7 +215,7 @@ class GreedyShooterVectorEnv(VectorEnv):
         truncated = outcome == Outcome.DRAW
         terminated = (outcome == Outcome.BLUE_WIN) | (outcome == Outcome.RED_WIN) | (outcome == Outcome.TIE)
         self._prev_done = outcome != Outcome.NONE
-        return self._seen_blue_obs(), rewards, terminated, truncated, self._info()
+        return rewards, terminated, truncated
 
     def _draw_starts(self, k: int):
         """k starts from the training distribution, with their observations.
