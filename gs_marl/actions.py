@@ -141,3 +141,78 @@ def check_red_actions(actions, n: int, config: EngagementConfig) -> np.ndarray:
     if bad.size:
         raise ValueError(f"red action out of range 0..{count - 1}: {a[bad[0]]!r} (game {bad[0]})")
     return np.ascontiguousarray(a, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------- what act() returned
+def returned_blue(out: Any, n: int) -> np.ndarray:
+    """What a blue ``act()`` returned for ``n`` observations, strictly (the sandbox's guard: no
+    reshaping, no casting): int64 ``(n,)``, or an :class:`ActionError` saying what it returned
+    (``"returned action 10, outside 0..9"``) and, where one game is to blame, which."""
+    a = _returned_array(out, n)
+    if a.dtype.kind == "f":
+        nan = np.flatnonzero(~np.isfinite(a))
+        if nan.size:
+            i = int(nan[0])
+            raise ActionError(f"returned {a[i].item()!r}, not a finite action", i, a[i].item())
+    if a.dtype.kind not in "iu":
+        first = 0
+        if a.dtype.kind == "f":
+            fractional = np.flatnonzero(a != np.round(a))
+            first = int(fractional[0]) if fractional.size else 0
+        value = a[first].item() if a.size else None
+        raise ActionError(
+            f"returned dtype {a.dtype} (first value {value!r}); blue's actions must be integers in 0..9",
+            first if a.size else None,
+            value,
+        )
+    bad = np.flatnonzero((a < 0) | (a >= NUM_BLUE_ACTIONS))
+    if bad.size:
+        i = int(bad[0])
+        raise ActionError(f"returned action {a[i].item()!r}, outside 0..9", i, a[i].item())
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def returned_red(out: Any, n: int, config: EngagementConfig) -> np.ndarray:
+    """What a red ``act()`` returned, strictly, against red's contract under ``config``: int64
+    indices of a discrete form, or float64 turns within ``[-red_turn_limit, red_turn_limit]``;
+    else an :class:`ActionError` like :func:`returned_blue`'s."""
+    a = _returned_array(out, n)
+    value = a[0].item() if a.size else None
+    count = config.red_action_count
+    if count is not None:
+        if a.dtype.kind not in "iu":
+            raise ActionError(
+                f"returned dtype {a.dtype} (first value {value!r}); red's actions must be integers "
+                f"in 0..{count - 1} (red_actions={config.red_actions!r})",
+                0 if a.size else None,
+                value,
+            )
+        bad = np.flatnonzero((a < 0) | (a >= count))
+        if bad.size:
+            i = int(bad[0])
+            raise ActionError(f"returned action {a[i].item()!r}, outside 0..{count - 1}", i, a[i].item())
+        return np.ascontiguousarray(a, dtype=np.int64)
+    if a.dtype.kind not in "fiu":
+        raise ActionError(
+            f"returned dtype {a.dtype} (first value {value!r}); red's turns must be real numbers",
+            0 if a.size else None,
+            value,
+        )
+    r = a.astype(np.float64)
+    limit = config.red_turn_limit
+    bad = np.flatnonzero(~(np.abs(r) <= limit))  # NaN and infinity included
+    if bad.size:
+        i = int(bad[0])
+        what = "not a finite turn" if not np.isfinite(r[i]) else f"outside [-{limit:.6g}, {limit:.6g}]"
+        raise ActionError(f"returned turn {r[i].item()!r}, {what}", i, r[i].item())
+    return np.ascontiguousarray(r)
+
+
+def _returned_array(out: Any, n: int) -> np.ndarray:
+    try:
+        a = np.asarray(out)
+    except Exception as exc:
+        raise ActionError(f"returned {type(out).__name__}, not an array: {exc}") from None
+    if a.shape != (n,):
+        raise ActionError(f"returned shape {a.shape}, expected ({n},) for {n} observations")
+    return a

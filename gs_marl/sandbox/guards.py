@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from gs_marl import io
-from gs_marl.actions import ActionError
+from gs_marl.actions import ActionError, returned_blue, returned_red
 from gs_marl.sandbox.verdicts import (
     ERROR,
     INVALID,
@@ -97,40 +97,9 @@ class GuardedPolicy:
 
     def _check(self, out: Any, n: int) -> np.ndarray:
         try:
-            a = np.asarray(out)
-        except Exception as exc:
-            self._fault(INVALID, f"act() returned {type(out).__name__}, not an array: {exc}", check="actions")
-        if a.shape != (n,):
-            self._fault(
-                INVALID,
-                f"act() returned shape {a.shape}, expected ({n},) for {n} observations",
-                check="actions",
-            )
-        if a.dtype.kind == "f":
-            nan = np.flatnonzero(~np.isfinite(a))
-            if nan.size:
-                i = int(nan[0])
-                self._fault(
-                    INVALID, f"act() returned {a[i].item()!r}, not a finite action", i, check="actions"
-                )
-        if a.dtype.kind not in "iu":
-            first = 0
-            if a.dtype.kind == "f":
-                fractional = np.flatnonzero(a != np.round(a))
-                first = int(fractional[0]) if fractional.size else 0
-            value = a[first].item() if a.size else None
-            self._fault(
-                INVALID,
-                f"act() returned dtype {a.dtype} (first value {value!r}); "
-                "blue's actions must be integers in 0..9",
-                first if a.size else None,
-                check="actions",
-            )
-        bad = np.flatnonzero((a < 0) | (a > 9))
-        if bad.size:
-            i = int(bad[0])
-            self._fault(INVALID, f"act() returned action {a[i].item()!r}, outside 0..9", i, check="actions")
-        return np.ascontiguousarray(a, dtype=np.int64)
+            return returned_blue(out, n)
+        except ActionError as exc:
+            self._fault(INVALID, f"act() {exc}", exc.game, check="actions")
 
     def _fault(self, status: str, message: str, game: int | None = None, check: str = ""):
         case = int(self.cases[game]) if game is not None and game < len(self.cases) else None
@@ -151,52 +120,9 @@ class GuardedRed(GuardedPolicy):
 
     def _check(self, out: Any, n: int) -> np.ndarray:
         try:
-            a = np.asarray(out)
-        except Exception as exc:
-            self._fault(INVALID, f"act() returned {type(out).__name__}, not an array: {exc}", check="actions")
-        if a.shape != (n,):
-            self._fault(
-                INVALID,
-                f"act() returned shape {a.shape}, expected ({n},) for {n} observations",
-                check="actions",
-            )
-        count = self.config.red_action_count
-        if count is not None:
-            if a.dtype.kind not in "iu":
-                value = a[0].item() if a.size else None
-                self._fault(
-                    INVALID,
-                    f"act() returned dtype {a.dtype} (first value {value!r}); red's actions "
-                    f"must be integers in 0..{count - 1} (red_actions={self.config.red_actions!r})",
-                    0 if a.size else None,
-                    check="actions",
-                )
-            bad = np.flatnonzero((a < 0) | (a >= count))
-            if bad.size:
-                i = int(bad[0])
-                self._fault(
-                    INVALID,
-                    f"act() returned action {a[i].item()!r}, outside 0..{count - 1}",
-                    i,
-                    check="actions",
-                )
-            return np.ascontiguousarray(a, dtype=np.int64)
-        if a.dtype.kind not in "fiu":
-            value = a[0].item() if a.size else None
-            self._fault(
-                INVALID,
-                f"act() returned dtype {a.dtype} (first value {value!r}); red's turns must be real numbers",
-                0 if a.size else None,
-                check="actions",
-            )
-        r = a.astype(np.float64)
-        limit = self.config.red_turn_limit
-        bad = np.flatnonzero(~(np.abs(r) <= limit))  # NaN and infinity included
-        if bad.size:
-            i = int(bad[0])
-            what = "not a finite turn" if not np.isfinite(r[i]) else f"outside [-{limit:.6g}, {limit:.6g}]"
-            self._fault(INVALID, f"act() returned turn {r[i].item()!r}, {what}", i, check="actions")
-        return np.ascontiguousarray(r)
+            return returned_red(out, n, self.config)
+        except ActionError as exc:
+            self._fault(INVALID, f"act() {exc}", exc.game, check="actions")
 
 
 def _on_alarm(signum, frame):
