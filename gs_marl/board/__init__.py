@@ -34,6 +34,8 @@ tables; :func:`red_table` summarises them for the README's red table.
 ``exploitability``  the exploitability track (``exploitability.csv``)
 """
 
+# The imports below are the package's public names.
+# ruff: noqa: F401
 from gs_marl.board import exploitability
 from gs_marl.board.readme import (
     generate,
@@ -78,45 +80,3 @@ from gs_marl.board.tables import (
     terminal_tables,
 )
 from gs_marl.io import atomic_write, lock
-
-__all__ = [
-    "FIGURES",
-    "FLOAT_FORMAT",
-    "HELD_OUT_TITLE",
-    "LOCK",
-    "OPTIMAL",
-    "PLANNED_KINDS",
-    "README",
-    "RESULTS",
-    "SUBMISSIONS",
-    "VARIANT_CAPTURE",
-    "atomic_write",
-    "blue_field",
-    "blue_rows",
-    "board_table",
-    "changed_rows",
-    "exploitability",
-    "generate",
-    "held_out_markdown",
-    "held_out_table",
-    "held_out_view",
-    "lock",
-    "markdown_tables",
-    "merge",
-    "planner_summary",
-    "read_optimal",
-    "read_results",
-    "read_submission_notes",
-    "read_variant_capture",
-    "red_markdown",
-    "red_rows",
-    "red_table",
-    "results_text",
-    "stale_rows",
-    "submissions_section",
-    "terminal_tables",
-    "track_for",
-    "update",
-    "with_variant_columns",
-    "write_submission_notes",
-]

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 
+from gs_marl.cli.options import add_board, board_dir_of
+
 HELP = "regenerate the leaderboard README and figures"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    from gs_marl.cli.options import add_board
 
     add_board(p)
     p.add_argument("--print", dest="print_", action="store_true", help="print the tables")
@@ -17,7 +18,6 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     from gs_marl import board
-    from gs_marl.cli.options import board_dir_of
 
     board_dir = board_dir_of(args)
     with board.lock(board_dir):

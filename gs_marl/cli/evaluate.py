@@ -3,33 +3,32 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
+
+from gs_marl.cli.options import (
+    add_board,
+    add_limits,
+    add_track_options,
+    fmt,
+    plain,
+    score,
+    score_request,
+    track_of,
+    verdict_dict,
+)
+from gs_marl.cli.submit import manifest_side, red_field_tracks
 
 HELP = "score a policy on a track or a CSV suite"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    from gs_marl.cli.options import add_board, add_config_options, add_limits
-    from gs_marl.scoring.tracks import HEADLINE, OPPONENTS, board_tracks
 
     p.add_argument(
         "spec", metavar="SPEC", help="package.module:attr, FILE.py[:attr], or a submission directory"
     )
-    which = p.add_mutually_exclusive_group()
-    which.add_argument(
-        "--track", default=None, choices=list(board_tracks()), help=f"track to score (default {HEADLINE})"
-    )
-    which.add_argument("--suite", metavar="FILE.csv", help="score a custom suite from a CSV file")
-    add_config_options(p)
-    p.add_argument(
-        "--red",
-        default=None,
-        metavar="RED",
-        help=f"red opponent: {', '.join(OPPONENTS)}, or a red submission spec (a directory "
-        'whose manifest says side = "red", FILE.py[:attr], package.module:attr), loaded '
-        "in the sandbox beside blue (default: the track's; greedy for --suite)",
-    )
+    add_track_options(p, "track to score", "score a custom suite from a CSV file")
     p.add_argument(
         "--json",
         action="store_true",
@@ -40,21 +39,18 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from gs_marl.cli.options import check_isolation, fmt, limits_of, plain, score, track_of, verdict_dict
-    from gs_marl.cli.submit import manifest_side
     from gs_marl.scoring import evaluate
 
     try:
         track = track_of(args)
         track.load_suite()
-        limits_of(args)
-        check_isolation(args)
+        request = score_request(args, args.spec, [track])
     except (OSError, ValueError) as exc:
         print(f"gs-marl evaluate: {exc}", file=sys.stderr)
         return 2
     if manifest_side(args.spec) == "red":
-        return _evaluate_red(args)
-    result = score(args.spec, [track], args, quiet=args.json)
+        return _evaluate_red(args, request)
+    result = score(request, quiet=args.json)
     if not result.verdict.ok:
         if args.json:
             print(
@@ -126,14 +122,12 @@ def run(args) -> int:
     return 0
 
 
-def _evaluate_red(args) -> int:
+def _evaluate_red(args, request) -> int:
     """``evaluate`` of a red submission: its games against the board's blue field, as
     ``submit`` would score them, printed and not written."""
-    from gs_marl.cli.options import board_dir_of, fmt, plain, score, verdict_dict
-    from gs_marl.cli.submit import red_field_tracks
     from gs_marl.scoring.tracks import RED_FIELD
 
-    board_dir = board_dir_of(args)
+    board_dir = request.board_dir
     tracks, problem = red_field_tracks(board_dir)
     if problem:
         print(f"gs-marl evaluate: {args.spec} is a red submission: {problem}", file=sys.stderr)
@@ -144,7 +138,7 @@ def _evaluate_red(args) -> int:
             "the board's blue field; --track, --suite, --variant, --preset, --set and --red do not apply",
             file=sys.stderr,
         )
-    result = score(args.spec, tracks, args, quiet=args.json)
+    result = score(dataclasses.replace(request, tracks=tuple(tracks)), quiet=args.json)
     if not result.verdict.ok:
         if args.json:
             print(

@@ -95,6 +95,27 @@ def limits_of(args) -> sandbox.Limits:
     return sandbox.Limits(call_s=args.call_limit, episode_s=args.episode_limit, memory_mb=memory)
 
 
+def add_track_options(p: argparse.ArgumentParser, track_help: str, suite_help: str) -> None:
+    """``--track`` or ``--suite``, the configuration and ``--red``: the games of ``evaluate``
+    and ``show``."""
+    from gs_marl.scoring.tracks import HEADLINE, OPPONENTS, board_tracks
+
+    which = p.add_mutually_exclusive_group()
+    which.add_argument(
+        "--track", default=None, choices=list(board_tracks()), help=f"{track_help} (default {HEADLINE})"
+    )
+    which.add_argument("--suite", metavar="FILE.csv", help=suite_help)
+    add_config_options(p)
+    p.add_argument(
+        "--red",
+        default=None,
+        metavar="RED",
+        help=f"red opponent: {', '.join(OPPONENTS)}, or a red submission spec (a directory "
+        'whose manifest says side = "red", FILE.py[:attr], package.module:attr), loaded '
+        "in the sandbox beside blue (default: the track's; greedy for --suite)",
+    )
+
+
 def add_config_options(p: argparse.ArgumentParser, tracks: str = "the track") -> None:
     g = p.add_argument_group("configuration")
     which = g.add_mutually_exclusive_group()
@@ -155,17 +176,35 @@ def track_of(args):
     return with_config(track, variant=variant, overrides=overrides)
 
 
-def score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False) -> sandbox.SandboxResult:
-    """Run the sandbox (or the in-process path) with a progress bar over the plays."""
+def score_request(args, spec: str, tracks, want_rows: bool = True) -> sandbox.ScoreRequest:
+    """The options of a scoring command parsed once: what :func:`gs_marl.sandbox.score` takes
+    (a ValueError names an option that contradicts another)."""
     from gs_marl import sandbox
 
     limits = limits_of(args)
+    check_isolation(args)
+    if getattr(args, "no_sandbox", False):
+        isolation = "in-process"
+    else:
+        isolation = "require" if getattr(args, "require_isolation", False) else "auto"
+    return sandbox.ScoreRequest(spec, tuple(tracks), limits, isolation, board_dir_of(args), want_rows)
+
+
+def score(request: sandbox.ScoreRequest, quiet: bool = False) -> sandbox.SandboxResult:
+    """:func:`gs_marl.sandbox.score` with a progress bar over the plays."""
+    from gs_marl import sandbox
+
     bar = None
     if not quiet:
         from tqdm import tqdm
 
         bar = tqdm(
-            total=2 * len(tracks), desc=short(spec), unit="play", leave=False, file=sys.stderr, disable=None
+            total=2 * len(request.tracks),
+            desc=short(request.spec),
+            unit="play",
+            leave=False,
+            file=sys.stderr,
+            disable=None,
         )
 
     def progress(msg):
@@ -178,21 +217,11 @@ def score(spec: str, tracks, args, want_rows: bool = True, quiet: bool = False) 
         elif msg[0] == "done":
             bar.update(1)
 
-    board_dir = board_dir_of(args)
     try:
-        if getattr(args, "no_sandbox", False):
-            result = sandbox.check_and_score(
-                spec, tracks, limits, lambda *m: progress(m), want_rows, board_dir=board_dir
-            )
-        else:
-            isolation = "require" if getattr(args, "require_isolation", False) else "auto"
-            result = sandbox.run(
-                spec, tracks, limits, want_rows, progress, isolation=isolation, board_dir=board_dir
-            )
+        return sandbox.score(request, progress)
     finally:
         if bar is not None:
             bar.close()
-    return result
 
 
 def short(spec: str) -> str:

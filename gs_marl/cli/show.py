@@ -6,12 +6,19 @@ import argparse
 import sys
 from pathlib import Path
 
+from gs_marl.cli.options import (
+    add_board,
+    add_limits,
+    add_track_options,
+    score,
+    score_request,
+    track_of,
+)
+
 HELP = "draw one engagement to a PNG"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    from gs_marl.cli.options import add_board, add_config_options, add_limits
-    from gs_marl.scoring.tracks import HEADLINE, OPPONENTS, board_tracks
 
     p.add_argument("spec", metavar="SPEC", nargs="?", help="the policy (not with --record)")
     p.add_argument("--case", type=int, default=None, metavar="N", help="case number (required with SPEC)")
@@ -22,20 +29,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="draw a line saved by `gs-marl exploit --out`",
     )
-    which = p.add_mutually_exclusive_group()
-    which.add_argument(
-        "--track", default=None, choices=list(board_tracks()), help=f"track of the case (default {HEADLINE})"
-    )
-    which.add_argument("--suite", metavar="FILE.csv", help="a custom suite from a CSV file")
-    add_config_options(p)
-    p.add_argument(
-        "--red",
-        default=None,
-        metavar="RED",
-        help=f"red opponent: {', '.join(OPPONENTS)}, or a red submission spec (a directory "
-        'whose manifest says side = "red", FILE.py[:attr], package.module:attr), loaded '
-        "in the sandbox beside blue (default: the track's; greedy for --suite)",
-    )
+    add_track_options(p, "track of the case", "a custom suite from a CSV file")
     p.add_argument("--out", required=True, metavar="FILE.png")
     add_board(p)
     add_limits(p)
@@ -43,7 +37,6 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     """Score the track in the sandbox, then re-play the case from its recorded actions."""
-    from gs_marl.cli.options import check_isolation, limits_of, score, track_of
     from gs_marl.scoring import evaluate, figures
 
     if args.record is not None or args.spec is None or args.case is None:
@@ -51,8 +44,7 @@ def run(args) -> int:
     try:
         track = track_of(args)
         suite = track.load_suite()
-        limits_of(args)
-        check_isolation(args)
+        request = score_request(args, args.spec, [track])
     except (OSError, ValueError) as exc:
         print(f"gs-marl show: {exc}", file=sys.stderr)
         return 2
@@ -63,7 +55,7 @@ def run(args) -> int:
             file=sys.stderr,
         )
         return 2
-    result = score(args.spec, [track], args)
+    result = score(request)
     if not result.verdict.ok:
         print(f"{args.spec}: {result.verdict}", file=sys.stderr)
         return 1

@@ -3,15 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
+
+from gs_marl.cli.options import (
+    add_board,
+    add_config_options,
+    add_limits,
+    score,
+    score_request,
+    track_under_options,
+)
 
 HELP = "validate a policy, score every track, update the board"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    from gs_marl.cli.options import add_board, add_config_options, add_limits
     from gs_marl.scoring.tracks import HELD_OUT, TRACKS, board_tracks
 
     p.add_argument(
@@ -79,7 +88,6 @@ def classify_spec(spec: str) -> str | None:
 
 def run(args) -> int:
     from gs_marl import board
-    from gs_marl.cli.options import board_dir_of, check_isolation, limits_of, score, track_under_options
     from gs_marl.scoring.tracks import RED_FIELD, board_tracks, get_track
     from gs_marl.submissions.loading import MANIFEST
 
@@ -87,13 +95,12 @@ def run(args) -> int:
         configured = bool(args.variant or args.preset or args.set_)
         names = args.tracks or list(board_tracks(configured=configured))
         tracks = _distinct([track_under_options(get_track(t), args) for t in names])
-        limits_of(args)
-        check_isolation(args)
+        request = score_request(args, "", tracks)
         identity = _bare_identity(args)
     except ValueError as exc:
         print(f"gs-marl submit: {exc}", file=sys.stderr)
         return 2
-    board_dir = board_dir_of(args)
+    board_dir = request.board_dir
     accepted, failed, notes = [], [], {}
     bare = [s for s in args.specs if not Path(s).is_dir() and not classify_spec(s)]
     if bare and not identity:
@@ -148,7 +155,7 @@ def run(args) -> int:
                 )
         else:
             spec_tracks = tracks
-        result = score(spec, spec_tracks, args, quiet=args.quiet)
+        result = score(dataclasses.replace(request, spec=spec, tracks=tuple(spec_tracks)), quiet=args.quiet)
         if not result.verdict.ok:
             failed.append(spec)
             print(f"FAIL {spec}: {result.verdict}", file=sys.stderr)

@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
+from gs_marl.cli.options import add_board, board_dir_of
+
 HELP = "remove a submission's entry from the board"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    from gs_marl.cli.options import add_board
 
     p.add_argument("name", metavar="NAME", help="the submission's board name")
     add_board(p)
@@ -20,7 +21,6 @@ def run(args) -> int:
     """Remove every row of NAME from results.csv (atomically, under the lock), then
     regenerate the README and figures."""
     from gs_marl import board
-    from gs_marl.cli.options import board_dir_of
 
     board_dir = board_dir_of(args)
     if not (board_dir / board.RESULTS).is_file():

@@ -8,6 +8,8 @@
 ``validation``  the scoring task: two children, three plays, the replay (:func:`run`)
 """
 
+# The imports below are the package's public names.
+# ruff: noqa: F401
 from gs_marl.sandbox.child import child_main
 from gs_marl.sandbox.guards import BoardGuard, GuardedPolicy, GuardedRed, load_guarded
 from gs_marl.sandbox.parent import (
@@ -17,7 +19,15 @@ from gs_marl.sandbox.parent import (
     isolation_available,
     run_contained,
 )
-from gs_marl.sandbox.validation import check_and_score, play_tracks, run, score_task, verify_by_replay
+from gs_marl.sandbox.validation import (
+    ScoreRequest,
+    check_and_score,
+    play_tracks,
+    run,
+    score,
+    score_task,
+    verify_by_replay,
+)
 from gs_marl.sandbox.verdicts import (
     ERROR,
     GRACE_S,
@@ -32,33 +42,3 @@ from gs_marl.sandbox.verdicts import (
     result_from_json,
     result_to_json,
 )
-
-__all__ = [
-    "ERROR",
-    "GRACE_S",
-    "HASH_SEEDS",
-    "INVALID",
-    "STARTUP_S",
-    "TIMEOUT",
-    "VALID",
-    "BoardGuard",
-    "GuardedPolicy",
-    "GuardedRed",
-    "Limits",
-    "PolicyFault",
-    "SandboxResult",
-    "Verdict",
-    "absolute_spec",
-    "check_and_score",
-    "child_environment",
-    "child_main",
-    "isolation_available",
-    "load_guarded",
-    "play_tracks",
-    "result_from_json",
-    "result_to_json",
-    "run",
-    "run_contained",
-    "score_task",
-    "verify_by_replay",
-]

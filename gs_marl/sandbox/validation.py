@@ -76,6 +76,43 @@ from gs_marl.submissions.loading import submission_reads
 
 
 # --------------------------------------------------------------------------- the plays
+@dataclasses.dataclass(frozen=True)
+class ScoreRequest:
+    """What to score and how: the one input of :func:`score` (a command's options, parsed once).
+
+    ``isolation``: ``"auto"`` or ``"require"`` (:func:`run`'s, in two contained children), or
+    ``"in-process"`` (:func:`check_and_score`: the same checks in this process, for debugging).
+    ``board_dir``: the board guarded during the run."""
+
+    spec: str
+    tracks: tuple
+    limits: Limits = Limits()
+    isolation: str = "auto"
+    board_dir: Path | None = None
+    want_rows: bool = True
+
+
+def score(request: ScoreRequest, progress: Callable[[tuple], None] | None = None) -> SandboxResult:
+    """Validate and score ``request.spec`` on its tracks; never raises for the policy's faults.
+    ``progress`` receives the (first) child's ``("phase", name, limit)`` and ``("done", track,
+    n)`` messages."""
+    tracks = list(request.tracks)
+    if request.isolation == "in-process":
+        report = (lambda *msg: progress(msg)) if progress is not None else (lambda *msg: None)
+        return check_and_score(
+            request.spec, tracks, request.limits, report, request.want_rows, board_dir=request.board_dir
+        )
+    return run(
+        request.spec,
+        tracks,
+        request.limits,
+        request.want_rows,
+        progress,
+        isolation=request.isolation,
+        board_dir=request.board_dir,
+    )
+
+
 def play_tracks(
     sub,
     tracks: Sequence,
@@ -132,40 +169,18 @@ def play_tracks(
             elif not track.red_is_scripted:
                 red_sub = opponent(track.red, "red", track.name)
                 red_meta = red_sub.metadata()
+            other = blue_sub if sub.side == "red" else (None if red_meta is None else red_sub)
             results, act_times = [], []
             for attempt in range(1, plays + 1):
                 report("phase", f"{track.name} play {attempt}", limits.episode_s)
-                if sub.side == "red":
-                    who = f"blue opponent {blue_sub.name}: "
-                    blue = GuardedPolicy(blue_sub.policy, cases, limits, track.name, who)
-                    guard = red = GuardedRed(sub.policy, cases, limits, track.name, config)
-                else:
-                    guard = blue = GuardedPolicy(sub.policy, cases, limits, track.name)
-                    red = None
-                    if red_meta is not None:
-                        who = f"red opponent {red_meta['name']}: "
-                        red = GuardedRed(red_sub.policy, cases, limits, track.name, config, who)
+                blue, red, guard = _guarded_pair(sub, other, track, cases, limits, config)
                 _, rollout = evaluate.play_track(blue, track, suite, red=red)
                 results.append((rollout, evaluate.trajectory_hashes(rollout)))
                 act_times.append(guard.act_seconds)
+            verdict = _nondeterminism(results, track, cases)
+            if verdict is not None:
+                return SandboxResult(verdict, submission=meta)
             first, h1 = results[0]
-            for second, h2 in results[1:]:
-                if h1 != h2:
-                    i = next(k for k in range(len(h1)) if h1[k] != h2[k])
-                    step = _divergence(first, second, i)
-                    return SandboxResult(
-                        Verdict(
-                            INVALID,
-                            "nondeterministic: two plays of the suite in one process gave "
-                            f"different trajectories (first difference after step {step}); seed any "
-                            "randomness in reset()",
-                            track.name,
-                            int(cases[i]),
-                            step,
-                            check="determinism",
-                        ),
-                        submission=meta,
-                    )
             if want_rows:
                 frames.append(evaluate.rows(suite, first, track, meta, h1, red=red_meta, blue=blue_meta))
             hashes[track.name] = h1
@@ -200,6 +215,42 @@ def play_tracks(
         hashes=hashes,
         actions=actions,
     )
+
+
+def _guarded_pair(sub, other, track, cases, limits: Limits, config):
+    """``(blue, red, guard)`` for one play: the submission and its opponent ``other`` (a loaded
+    submission, or None for a scripted red) behind guards; ``guard`` is the submission's."""
+    if sub.side == "red":
+        who = f"blue opponent {other.name}: "
+        blue = GuardedPolicy(other.policy, cases, limits, track.name, who)
+        guard = red = GuardedRed(sub.policy, cases, limits, track.name, config)
+        return blue, red, guard
+    guard = blue = GuardedPolicy(sub.policy, cases, limits, track.name)
+    red = None
+    if other is not None:
+        who = f"red opponent {other.metadata()['name']}: "
+        red = GuardedRed(other.policy, cases, limits, track.name, config, who)
+    return blue, red, guard
+
+
+def _nondeterminism(results, track, cases) -> Verdict | None:
+    """INVALID where two plays of ``results`` (``(rollout, hashes)`` each) differ, else None."""
+    first, h1 = results[0]
+    for second, h2 in results[1:]:
+        if h1 != h2:
+            i = next(k for k in range(len(h1)) if h1[k] != h2[k])
+            step = _divergence(first, second, i)
+            return Verdict(
+                INVALID,
+                "nondeterministic: two plays of the suite in one process gave "
+                f"different trajectories (first difference after step {step}); seed any "
+                "randomness in reset()",
+                track.name,
+                int(cases[i]),
+                step,
+                check="determinism",
+            )
+    return None
 
 
 def check_and_score(
