@@ -44,6 +44,22 @@ class SingleGameEnv(gym.Env):
     game kept in ``self._game``, with the poses so far in ``self._trail``, and the reset
     (a start, the scripted side's policy ``self.opponent`` reset)."""
 
+    def _setup(self, preset, render_mode, max_cycles, overrides) -> None:
+        """What both constructors do first: the configuration, the render mode, the spaces
+        of the observations and the state, an idle game and nothing drawn yet."""
+        self.config = resolve_config(preset, max_cycles, overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.observation_space = observation_space(self.config)
+        self.state_space = state_space(self.config)
+        self._game = Game(self.config)
+        self._trail: list[np.ndarray] = []
+        self._viewer = None
+        self._frames = None
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         start = start_states(options, self.config)  # raises before anything changes
         super().reset(seed=seed)
@@ -183,15 +199,8 @@ class GreedyShooterEnv(SingleGameEnv):
         max_cycles: int | None = None,
         **overrides: Any,
     ) -> None:
-        self.config = resolve_config(preset, max_cycles, overrides)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
-        self.render_mode = render_mode
+        self._setup(preset, render_mode, max_cycles, overrides)
         self.action_space = spaces.Discrete(NUM_BLUE_ACTIONS)
-        self.observation_space = observation_space(self.config)
-        self.state_space = state_space(self.config)
         # red_policy=None is the greedy shooter, computed inside the kernel's fused step
         # (the same pursuit rule GreedyShooter.act calls, bit for bit).
         # (Under observation noise red acts on its noisy observation: GreedyShooter.act.)
@@ -200,11 +209,7 @@ class GreedyShooterEnv(SingleGameEnv):
         self.red_policy = (
             GreedyShooter("red", config=self.config) if red_policy is None else as_policy(red_policy, "red")
         )
-        self._game = Game(self.config)
         self._blue_rewards = {o: r[0] for o, r in reward_table(self.config).items()}
-        self._trail: list[np.ndarray] = []
-        self._viewer = None
-        self._frames = None
 
     @property
     def opponent(self):

@@ -27,13 +27,9 @@ from gs_marl.actions import check_blue_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.gymnasium_env import SingleGameEnv
 from gs_marl.envs.parallel import (
-    Game,
-    observation_space,
     red_action,
     red_action_space,
-    resolve_config,
     reward_table,
-    state_space,
 )
 from gs_marl.envs.vector import GreedyShooterVectorEnv
 from gs_marl.kernel import Outcome
@@ -155,23 +151,12 @@ class GreedyShooterRedEnv(SingleGameEnv):
         max_cycles: int | None = None,
         **overrides: Any,
     ) -> None:
-        self.config = resolve_config(preset, max_cycles, overrides)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
-        self.render_mode = render_mode
+        self._setup(preset, render_mode, max_cycles, overrides)
         self.action_space = red_action_space(self.config)
-        self.observation_space = observation_space(self.config)
-        self.state_space = state_space(self.config)
         self.blue_policy = make_blue(blue_policy, self.config)
         self._noisy = self.config.observation_noise
-        self._game = Game(self.config)
         self._red_rewards = {o: r[1] for o, r in reward_table(self.config).items()}
         self._blue_seen = self._game.blue_obs
-        self._trail: list[np.ndarray] = []
-        self._viewer = None
-        self._frames = None
 
     @property
     def opponent(self):
