@@ -97,10 +97,7 @@ OPTIONAL = {
 }
 
 #: Modules whose function-level first-party imports belong to work in flight, with the reason.
-PENDING: dict[str, str] = {
-    "gs_marl.exploit.unavoidable": "its owner moves the import of parse_cases to the top",
-    "gs_marl.certify.command": "the certify command, to become gs_marl/cli/certify.py's library half",
-}
+PENDING: dict[str, str] = {}
 
 
 def module_name(path: Path) -> str:

@@ -14,6 +14,10 @@ from dataclasses import asdict
 from pathlib import Path
 
 from gs_marl import suites
+from gs_marl.certify import certificate as certmod
+from gs_marl.certify.abstraction import Grid, build
+from gs_marl.certify.check import CheckFailed, check
+from gs_marl.certify.values import TableError, check_rows, read, table
 from gs_marl.config import make_config
 
 CERTIFICATE = Path("baselines") / "robust" / "certificate_reference.npz"
@@ -103,12 +107,9 @@ def configure_certify(p: argparse.ArgumentParser) -> None:
 
 
 def run_certify(args) -> int:
-    from gs_marl.certify import certificate as certmod
 
     config = make_config(args.preset)
     if args.action == "build":
-        from gs_marl.certify.abstraction import Grid, build
-
         grid = Grid(
             n_theta=args.n_theta, n_phi=args.n_phi, leaf=args.leaf, depth=args.depth, red_split=args.red_split
         )
@@ -130,8 +131,6 @@ def run_certify(args) -> int:
         )
         return 0
     if args.action == "check":
-        from gs_marl.certify.check import CheckFailed, check
-
         suite = suites.canonical()
         keep = suite["case"].isin(args.cases).to_numpy()
         try:
@@ -150,15 +149,12 @@ def run_certify(args) -> int:
                 print(f"  case {c}: not certified: {v}")
         return 0
     if args.action == "table":
-        from gs_marl.certify.values import table
-
         df = table(config, args.certificate, args.losses)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         df.to_csv(args.out, index=False)
         counts = df["value"].value_counts().to_dict()
         print(f"wrote {args.out}: " + ", ".join(f"{counts.get(v, 0)} {v}" for v in ("lost", "safe", "open")))
         return 0
-    from gs_marl.certify.values import TableError, check_rows, read
 
     try:
         out = check_rows(read(args.table), config, args.cases)
