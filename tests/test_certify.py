@@ -268,3 +268,52 @@ def test_a_table_row_that_disagrees_with_its_certificate_is_refused(small_cert, 
     not_safe = pd.DataFrame([{**row, "certificate": f"{path}@{small_cert.digest}"}])
     with pytest.raises(values.TableError, match=f"case {unsafe}: row says safe, the checker says"):
         values.check_rows(not_safe, SHORT)
+
+
+class _RandomTurns:
+    """A red that turns anywhere in [-R, R], the extremes half the time (fixed seed)."""
+
+    side = "red"
+
+    def __init__(self, limit, seed):
+        self.limit, self.rng = limit, np.random.default_rng(seed)
+
+    def reset(self):
+        pass
+
+    def act(self, obs):
+        n = len(obs)
+        turns = self.rng.uniform(-self.limit, self.limit, n)
+        extreme = self.rng.uniform(size=n) < 0.5
+        turns[extreme] = self.rng.choice([-self.limit, self.limit], int(extreme.sum()))
+        return turns
+
+
+def test_the_robust_blue_is_never_fired_on_from_its_safe_starts():
+    """Property: from every canonical start the shipped table calls safe, the shipped robust
+    blue is never fired on by the greedy shooter, lead pursuit, selfplay_red or random turns."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    import gs_marl
+    from gs_marl.policies.pursuit import scripted_red
+    from gs_marl.rollout import play
+
+    root = Path(__file__).resolve().parents[1]
+    values = pd.read_csv(root / "leaderboard" / "game_values.csv")
+    safe = values.loc[values["value"] == "safe", "case"].to_numpy()
+    starts = suites.to_states(suites.canonical())[safe - 1]
+    blue = gs_marl.load_policy(root / "baselines" / "robust")
+    reds = {
+        "greedy": scripted_red("greedy", REF),
+        "lead-pursuit": scripted_red("lead-pursuit", REF),
+        "random turns": _RandomTurns(REF.red_turn_limit, seed=3),
+    }
+    try:
+        reds["selfplay_red"] = gs_marl.load_policy(root / "baselines" / "selfplay_red")
+    except ImportError:  # the torch extra is not installed
+        pass
+    for name, red in reds.items():
+        outcome = play(starts, blue, REF, red=red).outcome
+        assert not np.any(outcome == kernel.Outcome.RED_WIN), name
