@@ -1,4 +1,5 @@
-# Quick start:  make leaderboard   (set up, score the baselines on every track, print the board)
+# Quick start:  make leaderboard   (set up, check every stored row by replay, score what changed,
+#                                  print the board; make leaderboard-full scores everything)
 #               make test          (set up, run the test suite, the docs' examples, the docs build)
 #               make docs          (set up, build the site into docs/_build/html)
 #               make test-integrations  (a second venv with the SB3, RLlib and TorchRL extras:
@@ -14,18 +15,30 @@ SUBMISSIONS = $(patsubst %/submission.toml,%,$(wildcard baselines/*/submission.t
 INTEGRATIONS_VENV ?= .venv-integrations
 INTEGRATIONS_BIN = $(INTEGRATIONS_VENV)/bin
 
-.PHONY: setup leaderboard test test-integrations docs paper-figures bench clean
+.PHONY: setup leaderboard leaderboard-full test test-integrations docs paper-figures bench clean
 
 setup: $(VENV)/.installed
 
-$(VENV)/.installed: pyproject.toml constraints.txt
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+# What the main job needs: the package and torch (the learned baselines), nothing else.
+$(VENV)/.installed-run: pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[torch]"
+	touch $@
+
+# make test and make docs: the dev extra (test and docs tools) on top.
+$(VENV)/.installed: $(VENV)/.installed-run
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $@
 
-leaderboard: setup
-	$(BIN)/gs-marl submit $(SUBMISSIONS) --quiet
+# The main job: every stored row re-played and checked; only an entry whose content, suite,
+# configuration or package version changed is scored again (docs/leaderboard.md).
+leaderboard: $(VENV)/.installed-run
+	$(BIN)/gs-marl submit $(SUBMISSIONS) --quiet --only-changed --replace
+	$(BIN)/gs-marl board --print
+
+# Every baseline scored again on every track.
+leaderboard-full: $(VENV)/.installed-run
+	$(BIN)/gs-marl submit $(SUBMISSIONS) --quiet --replace
 	$(BIN)/gs-marl board --print
 
 test: setup

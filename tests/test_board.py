@@ -78,12 +78,17 @@ def test_failed_submission_changes_nothing_and_resubmit_is_idempotent(tmp_path, 
     assert protection == "detected only" or protection.startswith("isolated (Landlock ABI ")
     assert (board_dir / "README.md").read_text().count("| 1 | [good]") == 1
 
-    # new content under the same name replaces that name's rows (one name, one row per track)
+    # new content under the same name is another policy: refused, unless --replace
     (good / "policy.py").write_text(textwrap.dedent(SLOW))
     board.generate(board_dir, figures=False)
-    assert "[good](../good) (changed since scored: re-submit)" in (board_dir / "README.md").read_text()
+    before = snapshot(board_dir)
+    assert "[good](../good) (changed since scored: re-submit)" in before["README.md"].decode()
     capsys.readouterr()
-    assert main(["submit", str(good), "--board-dir", str(board_dir), *FAST]) == 0
+    assert main(["submit", str(good), "--board-dir", str(board_dir), *FAST]) == 1
+    err = capsys.readouterr().err
+    assert "is another policy" in err and "--replace" in err
+    assert snapshot(board_dir) == before
+    assert main(["submit", str(good), "--board-dir", str(board_dir), *FAST, "--replace"]) == 0
     assert "new content" in capsys.readouterr().err
     after = board.read_results(board_dir)
     assert len(after) == 80 and after["submission_hash"].iloc[0] != results["submission_hash"].iloc[0]

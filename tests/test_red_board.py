@@ -333,3 +333,26 @@ def test_evaluate_of_a_red_plays_the_field_and_writes_nothing(shared_field, caps
     assert payload["side"] == "red" and payload["n"] == 80
     assert payload["per_blue"]["lead_pursuit"]["red_wins"] == int(scripted["outcome"].eq("red_win").sum())
     assert board_bytes(board_dir) == before
+
+
+def test_only_changed_keeps_a_current_red_and_scores_it_when_the_field_changes(field, monkeypatch, capsys):
+    from gs_marl.cli import submit as submit_cli
+
+    root, board_dir = field
+    assert submit(board_dir, root / "red") == 0
+    before = board_bytes(board_dir)
+    scored = []
+    real_score = submit_cli.score
+    monkeypatch.setattr(submit_cli, "score", lambda *a, **k: scored.append(1) or real_score(*a, **k))
+    again = ["submit", str(root / "red"), "--board-dir", str(board_dir), "--quiet", "--no-figures"]
+    capsys.readouterr()
+    assert main([*again, "--only-changed"]) == 0
+    assert "current test_lead_pursuit_red" in capsys.readouterr().out and not scored
+    assert board_bytes(board_dir) == before
+    # a blue of the field is replaced by other content: the red plays the field again
+    (root / "brake_and_turn" / "notes.txt").write_text("new content")
+    blue = ["submit", str(root / "brake_and_turn"), "--board-dir", str(board_dir), "--tracks", "canonical"]
+    assert main([*blue, "--quiet", "--no-figures", "--replace"]) == 0
+    assert main([*again, "--only-changed"]) == 0
+    assert "blue brake_and_turn has new content" in capsys.readouterr().err and len(scored) == 2
+    assert not board.red_table(board.read_results(board_dir))["field_changed"].any()

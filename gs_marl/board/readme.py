@@ -39,6 +39,7 @@ from gs_marl.board.tables import (
     stale_rows,
     track_names,
 )
+from gs_marl.board.verify import mixed_entries
 from gs_marl.io import atomic_write, lock
 from gs_marl.scoring.tracks import (
     HELD_OUT_SEED,
@@ -51,9 +52,18 @@ from gs_marl.submissions.loading import SubmissionError, read_manifest
 
 
 def update(
-    board_dir: str | Path, new_rows: pd.DataFrame | Iterable[pd.DataFrame], figures: bool = True
+    board_dir: str | Path,
+    new_rows: pd.DataFrame | Iterable[pd.DataFrame],
+    figures: bool = True,
+    replace: Iterable[str] = (),
 ) -> pd.DataFrame:
-    """Merge rows into the board under its lock, write atomically, regenerate the README."""
+    """Merge rows into the board under its lock, write atomically, regenerate the README.
+
+    ``replace`` names entries whose every row (on every track) goes before the merge: a
+    replacement. Raises ValueError, writing nothing, if the merge would leave an entry of
+    ``new_rows`` with rows of two content hashes (a new policy under a taken name, not
+    replacing it).
+    """
     if not isinstance(new_rows, pd.DataFrame):
         parts = [f for f in new_rows if f is not None and len(f)]
         if not parts:
@@ -61,7 +71,14 @@ def update(
         new_rows = pd.concat(parts, ignore_index=True)
     board_dir = Path(board_dir)
     with lock(board_dir):
-        merged = merge(read_results(board_dir), new_rows)
+        merged = merge(read_results(board_dir), new_rows, replace)
+        mixed = {n: h for n, h in mixed_entries(merged).items() if n in set(new_rows["submission"])}
+        if mixed:
+            name, hashes = next(iter(mixed.items()))
+            raise ValueError(
+                f"{name}: its rows would carry two content hashes ({', '.join(hashes)}); "
+                "one entry is one policy: replace it whole (gs-marl submit --replace) or use another name"
+            )
         text = results_text(merged)
         path = board_dir / RESULTS
         if not path.is_file() or path.read_text() != text:

@@ -74,9 +74,11 @@ def with_variant_columns(frame: pd.DataFrame) -> pd.DataFrame:
     return frame
 
 
-def merge(existing: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
-    """``existing`` with every (submission, track) present in ``new`` replaced by ``new``'s rows."""
+def merge(existing: pd.DataFrame, new: pd.DataFrame, replace: Iterable[str] = ()) -> pd.DataFrame:
+    """``existing`` with every (submission, track) present in ``new`` replaced by ``new``'s
+    rows, and every row of an entry named in ``replace`` dropped first (all its tracks)."""
     new = new.loc[:, list(ROW_COLUMNS)]
+    existing = existing[~existing["submission"].isin(set(replace))]
     keys = set(zip(new["submission"], new["track"]))
     keep = [(s, t) not in keys for s, t in zip(existing["submission"], existing["track"])]
     frames = [f for f in (existing.loc[keep], new) if len(f)]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from gs_marl.cli.options import add_board, board_dir_of
 
@@ -18,10 +19,21 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     from gs_marl import board
+    from gs_marl.board.verify import mixed_entries
 
     board_dir = board_dir_of(args)
     with board.lock(board_dir):
         results = board.read_results(board_dir)
+        mixed = mixed_entries(results)
+        if mixed:
+            name, hashes = next(iter(mixed.items()))
+            print(
+                f"gs-marl board: {board_dir / board.RESULTS}: entry {name} has rows of "
+                f"{len(hashes)} content hashes ({', '.join(hashes)}): one entry is one policy; "
+                f"re-submit it with --replace (or gs-marl withdraw {name})",
+                file=sys.stderr,
+            )
+            return 1
         path = board.generate(board_dir, results, figures=not args.no_figures)
     if args.print_:
         print(

@@ -51,6 +51,19 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--preset or --set the first four only)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip regenerating the figures")
+    p.add_argument(
+        "--only-changed",
+        action="store_true",
+        help="score only what changed: a submission directory whose rows on a track carry "
+        "the stamps scoring would write (version, suite, configuration, content hash, spec) "
+        "and replay from their recorded actions is not scored again (make leaderboard)",
+    )
+    p.add_argument(
+        "--replace",
+        action="store_true",
+        help="let a submission replace an entry of the same name with other content: every "
+        "track's rows of the old entry go (without it such a submission is refused)",
+    )
     add_config_options(p, "every track")
     add_limits(p)
 
@@ -101,7 +114,7 @@ def run(args) -> int:
         print(f"gs-marl submit: {exc}", file=sys.stderr)
         return 2
     board_dir = request.board_dir
-    accepted, failed, notes = [], [], {}
+    accepted, failed, notes, replaced = [], [], {}, []
     bare = [s for s in args.specs if not Path(s).is_dir() and not classify_spec(s)]
     if bare and not identity:
         print(
@@ -125,9 +138,10 @@ def run(args) -> int:
         if notes:
             with board.lock(board_dir):
                 board.write_submission_notes(board_dir, notes)
-        board.update(board_dir, accepted, figures=not args.no_figures)
+        board.update(board_dir, accepted, figures=not args.no_figures, replace=replaced)
         print(f"board updated: {board_dir / board.RESULTS} ({len(accepted)} submission(s))")
         accepted.clear()
+        replaced.clear()
         notes.clear()
 
     # blues first, and on the board before any red is scored: a red plays the blue field
@@ -155,6 +169,14 @@ def run(args) -> int:
                 )
         else:
             spec_tracks = tracks
+        if Path(spec).is_dir():
+            spec_tracks, problem = _what_to_score(spec, red, spec_tracks, board_dir, args)
+            if problem:
+                failed.append(spec)
+                print(f"FAIL {spec}: {problem}", file=sys.stderr)
+                continue
+            if not spec_tracks:
+                continue
         result = score(dataclasses.replace(request, spec=spec, tracks=tuple(spec_tracks)), quiet=args.quiet)
         if not result.verdict.ok:
             failed.append(spec)
@@ -169,7 +191,14 @@ def run(args) -> int:
         if meta.get("kind") != "directory":
             meta.update(identity)
             rows["submission"] = meta["name"]
+        taken = _taken_by_other_content(_results(board_dir), rows, args.replace)
+        if taken:
+            failed.append(spec)
+            print(f"FAIL {spec}: {taken}", file=sys.stderr)
+            continue
         accepted.append(rows)
+        if args.replace:
+            replaced.append(rows["submission"].iloc[0])
         if meta.get("kind") != "directory" or not rows["spec"].iloc[0]:
             notes[meta["name"]] = meta  # no manifest beside the board to read them from
         print(_line(spec, result, rows, time.perf_counter() - start))
@@ -177,6 +206,74 @@ def run(args) -> int:
     if failed:
         print(f"{len(failed)} submission(s) failed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def _what_to_score(spec: str, red: bool, tracks: list, board_dir: Path, args) -> tuple[list, str]:
+    """The tracks of a submission directory to score, and a reason to refuse it ("" for
+    none): under --only-changed only the tracks whose stored rows are not current or do not
+    replay (:mod:`gs_marl.board.verify`); a new policy under a taken name is refused here,
+    before it is scored, unless --replace."""
+    from gs_marl.board import verify
+    from gs_marl.scoring.tracks import RED_FIELD
+    from gs_marl.submissions.loading import SubmissionError
+
+    try:
+        ident = verify.identity(spec, _relative_spec(spec, board_dir))
+    except SubmissionError:
+        return tracks, ""  # scored as usual: the sandbox gives the verdict
+    results = _results(board_dir)
+    held = set(results.loc[results["submission"] == ident.name, "submission_hash"])
+    if held and held != {ident.content_hash} and not args.replace:
+        return [], _taken_message(ident.name, held, ident.content_hash)
+    if not args.only_changed:
+        return tracks, ""
+    start = time.perf_counter()
+    if red:
+        field = [t.name.removeprefix(f"{RED_FIELD}/blue=") for t in tracks]
+        problem = verify.red_problem(results, ident, field)
+        problems = {t.name: problem for t in tracks}
+    else:
+        problems = verify.blue_problems(results, ident, tracks)
+    stale = [t for t in tracks if problems[t.name]]
+    seconds = time.perf_counter() - start
+    if not stale:
+        print(f"current {ident.name} ({spec}): {len(tracks)} track(s) verified by replay  [{seconds:.1f} s]")
+    for t in stale[:1] if red else stale:
+        where = "red-field" if red else t.name
+        print(f"note: {ident.name} {where}: {problems[t.name]}: scored again", file=sys.stderr)
+    return stale, ""
+
+
+def _results(board_dir: Path):
+    """The board's rows, read again only when results.csv changed (several specs per command)."""
+    path = board_dir / "results.csv"
+    stat = path.stat() if path.is_file() else None
+    key = (str(path), stat.st_mtime_ns if stat else 0, stat.st_size if stat else 0)
+    if _RESULTS_CACHE.get("key") != key:
+        from gs_marl import board
+
+        _RESULTS_CACHE.update(key=key, rows=board.read_results(board_dir))
+    return _RESULTS_CACHE["rows"]
+
+
+_RESULTS_CACHE: dict = {}
+
+
+def _taken_message(name: str, held: set, content_hash: str) -> str:
+    return (
+        f"the board's entry {name} is another policy (content {', '.join(sorted(held))}; this one "
+        f"is {content_hash}); one entry is one policy: give --replace to replace every track's "
+        "rows of it, or choose another name"
+    )
+
+
+def _taken_by_other_content(results, rows, replace: bool) -> str:
+    """The refusal for scored rows whose name the board holds with other content ("" if none)."""
+    name, content = rows["submission"].iloc[0], rows["submission_hash"].iloc[0]
+    held = set(results.loc[results["submission"] == name, "submission_hash"])
+    if replace or not held or held == {content}:
+        return ""
+    return _taken_message(name, held, content)
 
 
 def manifest_side(spec: str) -> str:

@@ -410,26 +410,7 @@ def verify_by_replay(result: SandboxResult, tracks: Sequence) -> None:
     play is INVALID."""
     rows = result.rows
     for track in tracks:
-        mine = rows[rows["track"] == track.name]
-        suite = track.load_suite()
-        if list(mine["case"]) != list(suite["case"]):
-            problem = "its rows do not list the track's cases"
-        else:
-            red = None
-            if not track.red_is_scripted:
-                red = evaluate.RecordedActions.red_from_rows(list(mine["red_actions"]), track.config())
-            blue = evaluate.RecordedActions.blue_from_rows(list(mine["blue_actions"]))
-            _, rollout = evaluate.play_track(blue, track, suite, red=red)
-            hashes = evaluate.trajectory_hashes(rollout)
-            outcomes = [evaluate.OUTCOME_NAMES[int(o)] for o in rollout.outcome]
-            bad = [
-                k
-                for k in range(len(hashes))
-                if hashes[k] != mine["trajectory_hash"].iloc[k]
-                or outcomes[k] != mine["outcome"].iloc[k]
-                or int(rollout.steps[k]) != int(mine["steps"].iloc[k])
-            ]
-            problem = f"case {int(suite['case'].iloc[bad[0]])} does not replay" if bad else ""
+        problem = evaluate.replay_problem(rows[rows["track"] == track.name], track)
         if problem:
             result.verdict = Verdict(
                 INVALID,

@@ -272,6 +272,33 @@ def replay_row(row: pd.Series | dict, track: Track, suite: pd.DataFrame | None =
     return play(start, RecordedActions([actions], "blue"), config, red=red, record=True, rng=track.noise_seed)
 
 
+def replay_problem(rows: pd.DataFrame, track: Track, suite: pd.DataFrame | None = None) -> str:
+    """Re-play a track's rows of one submission as the batch they were scored in (every case
+    of the suite, in order) from their recorded actions, no submission code running: ``""``
+    if every row's outcome, steps and trajectory hash come back, else what does not
+    (``"case 7 does not replay"``, or that the rows do not list the track's cases)."""
+    suite = track.load_suite() if suite is None else suite
+    if list(rows["case"]) != list(suite["case"]):
+        return "its rows do not list the track's cases"
+    red = None
+    if not track.red_is_scripted:
+        red = RecordedActions.red_from_rows(list(rows["red_actions"]), track.config())
+    blue = RecordedActions.blue_from_rows(list(rows["blue_actions"]))
+    _, rollout = play_track(blue, track, suite, red=red)
+    hashes = trajectory_hashes(rollout)
+    recorded = rows["trajectory_hash"].tolist()
+    outcomes = rows["outcome"].tolist()
+    steps = rows["steps"].astype(np.int64).tolist()
+    for k, digest in enumerate(hashes):
+        if (
+            digest != recorded[k]
+            or OUTCOME_NAMES[int(rollout.outcome[k])] != outcomes[k]
+            or int(rollout.steps[k]) != steps[k]
+        ):
+            return f"case {int(suite['case'].iloc[k])} does not replay"
+    return ""
+
+
 class RecordedActions:
     """One side replaying recorded actions, every game of a batch: ``per_game[i]`` is game
     i's sequence. Past a game's end (it is over, its actions are ignored) each step returns a
