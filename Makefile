@@ -19,9 +19,14 @@ INTEGRATIONS_BIN = $(INTEGRATIONS_VENV)/bin
 
 setup: $(VENV)/.installed
 
-# What the main job needs: the package and torch (the learned baselines), nothing else.
-$(VENV)/.installed-run: pyproject.toml constraints.txt
+# The package alone (no torch): what the main job needs while no learned entry is scored.
+$(VENV)/.installed-core: pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e .
+	touch $@
+
+# Torch on top, for the learned baselines.
+$(VENV)/.installed-run: $(VENV)/.installed-core
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[torch]"
 	touch $@
 
@@ -31,9 +36,13 @@ $(VENV)/.installed: $(VENV)/.installed-run
 	touch $@
 
 # The main job: every stored row re-played and checked; only an entry whose content, suite,
-# configuration or package version changed is scored again (docs/leaderboard.md).
-leaderboard: $(VENV)/.installed-run
-	$(BIN)/gs-marl submit $(SUBMISSIONS) --quiet --only-changed --replace
+# configuration or package version changed is scored again (docs/leaderboard.md). Torch is
+# installed only if scoring needs it (a learned entry changed and failed without it).
+LEADERBOARD_SUBMIT = $(BIN)/gs-marl submit $(SUBMISSIONS) --quiet --only-changed --replace
+leaderboard: $(VENV)/.installed-core
+	$(LEADERBOARD_SUBMIT) || { test -f $(VENV)/.installed-run && exit 1; \
+	  echo "make leaderboard: installing the torch extra and scoring again"; \
+	  $(MAKE) $(VENV)/.installed-run && $(LEADERBOARD_SUBMIT); }
 	$(BIN)/gs-marl board --print
 
 # Every baseline scored again on every track.
