@@ -75,7 +75,7 @@ def test_failed_submission_changes_nothing_and_resubmit_is_idempotent(tmp_path, 
     assert len(results) == 80 and set(results["submission"]) == {"good"}
     # every row says what contained the run that scored it
     (protection,) = set(results["protection"])
-    assert protection == "detected only" or protection.startswith("isolated (Landlock ABI ")
+    assert protection.startswith(("detected only", "isolated (Landlock ABI "))
     assert (board_dir / "README.md").read_text().count("| 1 | [good]") == 1
 
     # new content under the same name replaces that name's rows (one name, one row per track)

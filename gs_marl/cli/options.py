@@ -79,7 +79,7 @@ def add_limits(p: argparse.ArgumentParser) -> None:
         "--require-isolation",
         action="store_true",
         help="refuse to score unless the sandbox can isolate the submission "
-        "(Landlock); without it, where isolation is unavailable, changes to "
+        "(Landlock and the seccomp network filter); without it, where isolation is unavailable, changes to "
         "the board are detected and undone",
     )
 
@@ -250,8 +250,8 @@ def check_isolation(args) -> None:
     if not sandbox.isolation_available():
         raise ValueError(
             "--require-isolation: the sandbox cannot isolate a submission here "
-            "(no Landlock: Linux 5.13 or later with Landlock enabled); refusing to "
-            "score"
+            "(it needs Landlock, Linux 5.13 or later with Landlock enabled, and a seccomp "
+            "filter, Linux on x86_64 or aarch64); refusing to score"
         )
 
 

@@ -1,7 +1,9 @@
 """The contained child: reads the request (pickled by the trusted parent) on stdin, becomes the
 reaper of its descendants, runs the task's ``prepare``, applies the Landlock ruleset of
-:mod:`gs_marl.sandbox.isolation`, caps its memory, loads the spec under the guard and runs the
-task, reporting JSON lines on its original stdout.
+:mod:`gs_marl.sandbox.isolation` and the seccomp filter of :mod:`gs_marl.sandbox.network`,
+caps its memory, loads the spec under the guard and runs the task, reporting JSON lines on
+its original stdout. The parent is reached over those two pipes only (stdin, stdout): the
+child needs no socket, and the filter refuses every one.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from gs_marl.sandbox import isolation
+from gs_marl.sandbox import isolation, network
 from gs_marl.sandbox.guards import load_guarded
 from gs_marl.sandbox.verdicts import ERROR, INVALID, Limits, SandboxResult, Verdict, result_to_json
 from gs_marl.submissions.loading import SubmissionError, submission_reads
@@ -56,30 +58,9 @@ def _contained_task(request: dict, send: Callable[..., None]) -> SandboxResult:
     prepare = getattr(task, "prepare", None)
     prepared = prepare(request["payload"]) if prepare is not None else request["payload"]
     _read_only_numba_cache(scratch)
-    protection = "detected only"
-    if request["isolate"]:
-        try:
-            reads = submission_reads(request["spec"])
-            # A task that loads further specs in the child (an opponent) names what they read.
-            task_reads = getattr(task, "reads", None)
-            if task_reads is not None:
-                reads = [*reads, *task_reads(request["payload"])]
-        except SubmissionError as exc:
-            return SandboxResult(Verdict(ERROR, f"cannot load: {exc}", check="load", protection=protection))
-        version = isolation.abi()
-        try:
-            isolation.restrict(isolation.ruleset(reads, scratch), version)
-            protection = isolation.describe(version)
-        except OSError as exc:
-            if request["isolate"] == "require":
-                return SandboxResult(
-                    Verdict(
-                        ERROR,
-                        f"isolation required but unavailable: {exc}",
-                        check="isolation",
-                        protection=protection,
-                    )
-                )
+    protection, refusal = _isolate(request, task, scratch)
+    if refusal is not None:
+        return SandboxResult(refusal)
     _cap_memory(limits.memory_mb)
     send("phase", "load", limits.load_s)
     try:
@@ -99,6 +80,42 @@ def _contained_task(request: dict, send: Callable[..., None]) -> SandboxResult:
         )
     result.verdict.protection = protection
     return result
+
+
+def _isolate(request: dict, task, scratch: str) -> tuple[str, Verdict | None]:
+    """Apply the Landlock ruleset, then the seccomp filter (:mod:`gs_marl.sandbox.network`);
+    ``(protection, None)``, or ``(protection, verdict)`` where ``request["isolate"]`` is
+    ``"require"`` and a layer is missing (the run stops there)."""
+    if not request["isolate"]:
+        return "detected only", None
+    required = request["isolate"] == "require"
+    try:
+        reads = submission_reads(request["spec"])
+        # A task that loads further specs in the child (an opponent) names what they read.
+        task_reads = getattr(task, "reads", None)
+        if task_reads is not None:
+            reads = [*reads, *task_reads(request["payload"])]
+    except SubmissionError as exc:
+        return "detected only", Verdict(
+            ERROR, f"cannot load: {exc}", check="load", protection="detected only"
+        )
+    version, missing = isolation.abi(), []
+    try:
+        isolation.restrict(isolation.ruleset(reads, scratch), version)
+    except OSError as exc:
+        version = 0
+        missing.append(str(exc))
+    try:
+        network.restrict()
+        net = True
+    except OSError as exc:
+        net = False
+        missing.append(f"seccomp filter: {exc}")
+    protection = isolation.describe(version, net)
+    if required and missing:
+        message = f"isolation required but unavailable: {'; '.join(missing)}"
+        return protection, Verdict(ERROR, message, check="isolation", protection=protection)
+    return protection, None
 
 
 def _become_reaper() -> None:

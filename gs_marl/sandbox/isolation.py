@@ -16,6 +16,7 @@ anything of the submission's. The ruleset (:func:`ruleset`) is, in full:
 | executing any file (``execve``: a shell, a binary written to scratch) | denied |
 | TCP ``connect`` and ``bind`` (Landlock ABI 4 and later) | denied |
 | abstract Unix sockets and signals to processes outside the sandbox (ABI 6 and later) | denied |
+| creating any socket (UDP, pathname Unix, raw, ...), ``connect``, ``bind`` | denied by the seccomp filter of :mod:`gs_marl.sandbox.network` |
 
 Landlock (Linux 5.13+) is unprivileged: a process restricts itself and its future children,
 irreversibly. The binding is the three syscalls through :mod:`ctypes` (no dependency).
@@ -32,6 +33,8 @@ import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+
+from gs_marl.sandbox import network
 
 # Syscall numbers: the same on every architecture (allocated after the unified table).
 _CREATE_RULESET, _ADD_RULE, _RESTRICT_SELF = 444, 445, 446
@@ -121,11 +124,19 @@ def abi() -> int:
     return max(int(version), 0)
 
 
-def describe(version: int | None = None) -> str:
-    """The protection a sandbox child gets here: ``isolated (Landlock ABI N)`` or
-    ``detected only``."""
+def describe(version: int | None = None, net: bool | None = None) -> str:
+    """The protection a sandbox child gets here: ``isolated (Landlock ABI N, seccomp net)``
+    (both layers), ``isolated (Landlock ABI N)`` (no seccomp filter: UDP and pathname Unix
+    sockets open), ``detected only (seccomp net)`` (no Landlock) or ``detected only``.
+    ``net``: whether the seccomp filter applies (default: whether it can be installed here)."""
     version = abi() if version is None else version
-    return f"isolated (Landlock ABI {version})" if version > 0 else "detected only"
+    net = network.available() if net is None else net
+    layers = [f"Landlock ABI {version}"] if version > 0 else []
+    if net:
+        layers.append(network.LABEL)
+    if version > 0:
+        return f"isolated ({', '.join(layers)})"
+    return f"detected only ({network.LABEL})" if net else "detected only"
 
 
 def ruleset(submission_reads: Iterable[str | Path], scratch: str | Path) -> list[Rule]:

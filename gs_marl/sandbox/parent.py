@@ -22,7 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from gs_marl.sandbox import isolation
+from gs_marl.sandbox import isolation, network
 from gs_marl.sandbox.verdicts import (
     ERROR,
     STARTUP_S,
@@ -71,7 +71,8 @@ def child_environment(scratch: str, hash_seed: int) -> dict[str, str]:
 
 
 def isolation_available() -> bool:
-    return isolation.abi() > 0
+    """Whether a child here gets both layers: Landlock and the seccomp network filter."""
+    return isolation.abi() > 0 and network.available()
 
 
 def run_contained(
@@ -93,8 +94,8 @@ def run_contained(
     ``function.prepare(payload)`` run before isolation (it reads what the submission may
     not) and an optional ``function.reads(payload)``, the paths the ruleset lets it read
     besides the submission's (the opponents it loads after isolation). ``isolation``:
-    ``"auto"`` (Landlock where available, else detection only), ``"require"`` (an ERROR
-    verdict where unavailable) or ``"off"``. Never raises for the policy's faults.
+    ``"auto"`` (Landlock and the seccomp network filter where available, else detection
+    only), ``"require"`` (an ERROR verdict where either is unavailable) or ``"off"``. Never raises for the policy's faults.
     """
     start = time.monotonic()
     scratch = tempfile.mkdtemp(prefix="gs-marl-sandbox-")
