@@ -1,8 +1,10 @@
 """The leaderboard: ``results.csv`` is the source of truth; README and figures derive from it.
 
-Writing goes through :func:`update`: under a file lock, the new rows replace any earlier rows
-of the same (submission, track), the CSV is rewritten atomically (temp file, then
-``os.replace``) in a fixed row order, and the README and figures are regenerated. So two
+Writing goes through :func:`update` (:mod:`gs_marl.board.commit`): the new rows replace any
+earlier rows of the same (submission, track), the CSV is rewritten atomically (temp file,
+then ``os.replace``) in a fixed row order, and the README and figures are regenerated; the
+work is done without the board's lock, which is held only to check that the board is still
+the one the work read and to write (short critical sections). So two
 submissions at once both land, a failed submission (which never reaches :func:`update`)
 changes nothing, and submitting identical content again leaves the file byte-identical.
 A submission re-submitted under the same name with new content replaces its old rows:
@@ -30,20 +32,23 @@ tables; :func:`red_table` summarises them for the README's red table.
 
 ``store``           ``results.csv`` and the files beside it, read and written
 ``tables``          the tables derived from the rows
-``readme``          the README, and :func:`update`, the one writer of ``results.csv``
+``readme``          the README and figures rendered from the rows
+``commit``          :func:`commit`, the one writer of ``results.csv``: :func:`update`, :func:`withdraw`
 ``exploitability``  the exploitability track (``exploitability.csv``)
 """
 
 # The imports below are the package's public names.
 # ruff: noqa: F401
 from gs_marl.board import exploitability
+from gs_marl.board.commit import FIGURE_LOCK, Committed, commit, state, update, withdraw
 from gs_marl.board.readme import (
+    draw_figures,
     generate,
     held_out_markdown,
     markdown_tables,
+    readme_text,
     red_markdown,
     submissions_section,
-    update,
 )
 from gs_marl.board.store import (
     FIGURES,

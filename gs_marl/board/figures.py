@@ -161,11 +161,11 @@ def trajectory_grid(
     return save_figure(fig, path, key)
 
 
-def board_figures(
+def figure_jobs(
     results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame, values: pd.DataFrame | None = None
-):
-    """Draw every board figure; return ``(path relative to figure_dir, caption)`` pairs."""
-    figure_dir.mkdir(parents=True, exist_ok=True)
+) -> list[tuple[str, str, object]]:
+    """The board's figures as ``(file name, caption, draw)`` without drawing any: what the
+    README lists is known before a figure is drawn (:func:`gs_marl.board.readme.readme_text`)."""
     jobs = []
     for track in [t for t in TRACKS if t in set(results["track"])]:
         if results.loc[results["track"] == track, "case"].nunique() > HEATMAP_MAX_CASES:
@@ -183,7 +183,10 @@ def board_figures(
         )
     if "canonical" in set(results["track"]):
         order = list(table.loc[table["track"] == "canonical", "submission"])
+        canonical = results[(results["track"] == "canonical") & results["case"].isin(PAPER_CASES)]
         for submission in order[:TRAJECTORY_SUBMISSIONS]:
+            if not (canonical["submission"] == submission).any():
+                continue  # no paper case on the track: trajectory_grid draws nothing
             name = f"trajectories_{slug(submission)}_canonical.png"
             jobs.append(
                 (
@@ -192,6 +195,15 @@ def board_figures(
                     lambda s=submission, n=name: trajectory_grid(results, s, "canonical", figure_dir / n),
                 )
             )
+    return jobs
+
+
+def board_figures(
+    results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame, values: pd.DataFrame | None = None
+):
+    """Draw every board figure; return ``(path relative to figure_dir, caption)`` pairs."""
+    figure_dir.mkdir(parents=True, exist_ok=True)
+    jobs = figure_jobs(results, figure_dir, table, values)
     out = []
     for name, caption, draw in tqdm(
         jobs, desc="figures", unit="fig", leave=False, file=sys.stderr, disable=None
@@ -202,5 +214,5 @@ def board_figures(
     drawn = {name for name, _ in out}
     for old in list(figure_dir.glob("heatmap_*.png")) + list(figure_dir.glob("trajectories_*.png")):
         if old.name not in drawn:
-            old.unlink()
+            old.unlink(missing_ok=True)
     return out

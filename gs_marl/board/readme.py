@@ -1,12 +1,12 @@
 """The board's README (Markdown tables, links, the submissions' section, the held-out and red
-sections, figures) and :func:`update`, the one writer of ``results.csv``: under the board's
-lock, merged, written atomically, the README regenerated.
+sections, figures): :func:`readme_text` renders it, :func:`draw_figures` draws the figures,
+:func:`generate` does both and writes. The one writer of ``results.csv`` is
+:func:`gs_marl.board.commit.commit`.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
 from pathlib import Path
 
 import pandas as pd
@@ -17,14 +17,11 @@ from gs_marl.board.store import (
     FIGURES,
     OPTIMAL,
     README,
-    RESULTS,
     VARIANT_CAPTURE,
-    merge,
     read_optimal,
     read_results,
     read_submission_notes,
     read_variant_capture,
-    results_text,
 )
 from gs_marl.board.tables import (
     HELD_OUT_TITLE,
@@ -39,7 +36,7 @@ from gs_marl.board.tables import (
     stale_rows,
     track_names,
 )
-from gs_marl.io import atomic_write, lock
+from gs_marl.io import atomic_write
 from gs_marl.scoring.tracks import (
     HELD_OUT_SEED,
     HELD_OUT_SIZE,
@@ -48,26 +45,6 @@ from gs_marl.scoring.tracks import (
 )
 from gs_marl.stats import adjacent_separation
 from gs_marl.submissions.loading import SubmissionError, read_manifest
-
-
-def update(
-    board_dir: str | Path, new_rows: pd.DataFrame | Iterable[pd.DataFrame], figures: bool = True
-) -> pd.DataFrame:
-    """Merge rows into the board under its lock, write atomically, regenerate the README."""
-    if not isinstance(new_rows, pd.DataFrame):
-        parts = [f for f in new_rows if f is not None and len(f)]
-        if not parts:
-            return read_results(board_dir)
-        new_rows = pd.concat(parts, ignore_index=True)
-    board_dir = Path(board_dir)
-    with lock(board_dir):
-        merged = merge(read_results(board_dir), new_rows)
-        text = results_text(merged)
-        path = board_dir / RESULTS
-        if not path.is_file() or path.read_text() != text:
-            atomic_write(path, text)
-        generate(board_dir, merged, figures=figures)
-    return merged
 
 
 def red_markdown(results: pd.DataFrame, board_dir: Path) -> str:
@@ -185,7 +162,34 @@ def _link(r, board_dir: Path) -> str:
 
 
 def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures: bool = True) -> Path:
-    """Write ``README.md`` (and the figures) from the results; returns the README's path."""
+    """Write ``README.md`` (and draw the figures) from the results; returns the README's path.
+    The caller holds the board's lock or accepts a race (:func:`gs_marl.board.commit.commit`
+    is the writer that holds it briefly)."""
+    board_dir = Path(board_dir)
+    results = read_results(board_dir) if results is None else results
+    text = readme_text(board_dir, results, figures)
+    if figures:
+        draw_figures(board_dir, results)
+    path = board_dir / README
+    if not path.is_file() or path.read_text() != text:
+        atomic_write(path, text)
+    return path
+
+
+def draw_figures(board_dir: str | Path, results: pd.DataFrame) -> None:
+    """Draw the board's figures into ``figures/`` (each written atomically, skipped where its
+    key says it is up to date), the ones the board no longer shows removed."""
+    board_dir = Path(board_dir)
+    if results.empty:
+        return
+    table = board_table(results, read_optimal(board_dir))
+    figs.board_figures(results, board_dir / FIGURES, table, front.game_values(board_dir))
+    exploitability.front_figure(board_dir, results, board_dir / FIGURES)
+
+
+def readme_text(board_dir: str | Path, results: pd.DataFrame | None = None, figures: bool = True) -> str:
+    """The README that ``results`` (and the files beside them) give, drawing nothing: the
+    figures it lists are those :func:`draw_figures` draws."""
     board_dir = Path(board_dir)
     results = read_results(board_dir) if results is None else results
     optimal = read_optimal(board_dir)
@@ -193,7 +197,7 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     figure_lines = []
     if figures and not results.empty:
         values = front.game_values(board_dir)
-        for rel, caption in figs.board_figures(results, board_dir / FIGURES, table, values):
+        for rel, caption, _ in figs.figure_jobs(results, board_dir / FIGURES, table, values):
             figure_lines.append(f"**{caption}**\n\n![{caption}]({FIGURES}/{rel})\n")
     lines = [
         "# gs-marl leaderboard",
@@ -223,20 +227,13 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     reds = red_markdown(results, board_dir)
     if reds:
         lines.append(reds)
-
-    if figures and not results.empty:
-        exploitability.front_figure(board_dir, results, board_dir / FIGURES)
     exploit_section = exploitability.markdown(board_dir, results)
     if exploit_section:
         lines.append(exploit_section)
     lines.append(submissions_section(_with_red_entries(table, results), board_dir))
     if figure_lines:
         lines += ["## Figures", ""] + figure_lines
-    path = board_dir / README
-    text = "\n".join(lines).rstrip() + "\n"
-    if not path.is_file() or path.read_text() != text:
-        atomic_write(path, text)
-    return path
+    return "\n".join(lines).rstrip() + "\n"
 
 
 def _with_red_entries(table: pd.DataFrame, results: pd.DataFrame) -> pd.DataFrame:

@@ -72,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         top.print_help()
         return 2
+    from gs_marl.io import set_lock_label
+
+    set_lock_label(f"gs-marl {args.command}")
     try:
         return int(COMMANDS[args.command].run(args) or 0)
     except BrokenPipeError:

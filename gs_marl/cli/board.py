@@ -20,9 +20,10 @@ def run(args) -> int:
     from gs_marl import board
 
     board_dir = board_dir_of(args)
-    with board.lock(board_dir):
-        results = board.read_results(board_dir)
-        path = board.generate(board_dir, results, figures=not args.no_figures)
+    # the README of the rows as they are (the rows themselves unchanged), written under the
+    # lock only if no writer got in between (gs_marl.board.commit)
+    results = board.commit(board_dir, lambda rows: rows, figures=not args.no_figures).results
+    path = board_dir / board.README
     if args.print_:
         print(
             board.terminal_tables(

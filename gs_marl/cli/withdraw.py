@@ -18,31 +18,24 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    """Remove every row of NAME from results.csv (atomically, under the lock), then
-    regenerate the README and figures."""
+    """Remove every row of NAME from results.csv and regenerate the README and figures
+    (:func:`gs_marl.board.withdraw`: prepared without the lock, written under it), then drop
+    NAME's notes."""
     from gs_marl import board
 
     board_dir = board_dir_of(args)
     if not (board_dir / board.RESULTS).is_file():
         print(f"gs-marl withdraw: no board at {board_dir} (no {board.RESULTS})", file=sys.stderr)
         return 2
-    with board.lock(board_dir):
-        results = board.read_results(board_dir)
-        mine = results["submission"] == args.name
-        if not mine.any():
-            names = ", ".join(sorted(results["submission"].unique())) or "none"
-            print(
-                f"gs-marl withdraw: no entry named {args.name!r} on {board_dir} (entries: {names})",
-                file=sys.stderr,
-            )
-            return 1
-        kept = results.loc[~mine].reset_index(drop=True)
-        board.atomic_write(board_dir / board.RESULTS, board.results_text(kept))
+    try:
+        removed, _ = board.withdraw(board_dir, args.name, figures=not args.no_figures)
+    except KeyError as exc:
+        print(f"gs-marl withdraw: {exc.args[0]}", file=sys.stderr)
+        return 1
+    with board.lock(board_dir):  # the notes of a name with no rows are not on the README
         board.write_submission_notes(board_dir, {}, remove=[args.name])
-        board.generate(board_dir, kept, figures=not args.no_figures)
-    tracks = results.loc[mine, "track"].nunique()
     print(
-        f"withdrew {args.name}: {int(mine.sum())} row(s) on {tracks} track(s) removed from "
-        f"{board_dir / board.RESULTS}"
+        f"withdrew {args.name}: {len(removed)} row(s) on {removed['track'].nunique()} track(s) "
+        f"removed from {board_dir / board.RESULTS}"
     )
     return 0

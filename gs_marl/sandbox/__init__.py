@@ -5,6 +5,7 @@
 ``child``       the contained child (reaper, isolation, memory cap, the task)
 ``parent``      :func:`run_contained`: the one entry point for "load this spec and do X"
 ``isolation``   the Landlock ruleset (reads limited, writes to a scratch folder)
+``network``     the seccomp filter (no sockets: UDP, Unix, raw refused)
 ``validation``  the scoring task: two children, three plays, the replay (:func:`run`)
 """
 
@@ -16,6 +17,7 @@ from gs_marl.sandbox.parent import (
     HASH_SEEDS,
     absolute_spec,
     child_environment,
+    guard_holds_lock,
     isolation_available,
     run_contained,
 )

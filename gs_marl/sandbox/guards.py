@@ -169,34 +169,71 @@ def load_guarded(spec: str, limits: Limits, side: str | None = None):
 
 # --------------------------------------------------------------------------- the board guard
 class BoardGuard:
-    """The board's files copied before a submission runs and checked after, under the
-    board's lock. :meth:`judge` turns a change into an INVALID verdict (rows dropped) and
-    restores every file from the copy kept here. ``None`` guards nothing."""
+    """The board's files copied before a submission runs and checked after. :meth:`judge`
+    turns a change into an INVALID verdict (rows dropped) and restores every file from the
+    copy kept here. ``None`` guards nothing.
 
-    def __init__(self, board_dir: str | Path | None) -> None:
+    ``hold=True`` (detection only: the submission could write the board): the board's lock
+    and the figures' lock are held from the copy to the check, so any change is the
+    submission's. ``hold=False`` (the child is isolated: Landlock refuses it the board): no
+    lock is held. The copy is taken between two reads of the board's generation
+    (:func:`gs_marl.io.generation`) that agree; at the end a change with the generation
+    unchanged is the submission's (checked again, and restored, under the lock), while a
+    changed generation means writers have been in between, and nothing is compared
+    (:attr:`compared` False: the isolation is the protection). ``figures/`` is left out of
+    the unlocked comparison: it is drawn under its own lock, outside the generation."""
+
+    #: how long an unlocked copy waits for a writer to finish before taking the lock
+    QUIET_S = 5.0
+
+    def __init__(self, board_dir: str | Path | None, hold: bool = True) -> None:
         self.board_dir = Path(board_dir) if board_dir is not None else None
+        self.hold = hold
         self.copy: dict[str, bytes] = {}
-        self._lock = None
+        self.generation: int | None = None
+        self.compared = True
+        self._locks: list = []
 
     def __enter__(self) -> BoardGuard:
         if self.board_dir is None or not self.board_dir.is_dir():
             self.board_dir = None
             return self
-        self._lock = io.lock(self.board_dir)
-        self._lock.acquire()
-        self.copy = self._files()
+        if self.hold:
+            self._locks = [io.lock(self.board_dir), io.lock(self.board_dir, name=io.FIGURE_LOCK)]
+            for held in self._locks:
+                held.acquire()
+            self.copy = self._files()
+            return self
+        deadline = time.monotonic() + self.QUIET_S
+        while time.monotonic() < deadline:
+            before = io.generation(self.board_dir)
+            copy = self._files()
+            if before % 2 == 0 and io.generation(self.board_dir) == before:
+                self.copy, self.generation = copy, before
+                return self
+            time.sleep(0.05)
+        held = io.lock(self.board_dir)  # a slow writer, or one that died holding the lock
+        with held:
+            self.copy = self._files()
+        self.generation = held.generation_after
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._lock is not None:
-            self._lock.release()
+        for held in reversed(self._locks):
+            held.release()
+        self._locks = []
 
     def _files(self) -> dict[str, bytes]:
         out = {}
+        skip = {io.BOARD_LOCK, io.GENERATION, io.FIGURE_LOCK}
         for path in sorted(self.board_dir.rglob("*")):
-            if path.is_file() and path.name != io.BOARD_LOCK:
-                with contextlib.suppress(OSError):
-                    out[path.relative_to(self.board_dir).as_posix()] = path.read_bytes()
+            rel = path.relative_to(self.board_dir)
+            if not path.is_file() or path.name in skip:
+                continue
+            if not self.hold and (rel.parts[0] == "figures" or io.is_temporary(path.name)):
+                continue
+            with contextlib.suppress(OSError):
+                out[rel.as_posix()] = path.read_bytes()
         return out
 
     def changed(self) -> list[str]:
@@ -217,10 +254,22 @@ class BoardGuard:
                     path.unlink()
 
     def judge(self, result: SandboxResult) -> SandboxResult:
-        """INVALID, with the files restored, if the board changed during the run."""
+        """INVALID, with the files restored, if the submission changed the board."""
+        if self.board_dir is None:
+            return result
+        if not self.hold and io.generation(self.board_dir) != self.generation:
+            self.compared = False  # writers have been in between: not comparable
+            return result
         changed = self.changed()
-        if changed:
+        if changed and not self.hold:
+            held = io.lock(self.board_dir)  # confirm, and restore, with writers kept out
+            with held:
+                changed = self.changed() if held.generation_before == self.generation else []
+                if changed:
+                    self.restore(changed)
+        elif changed:
             self.restore(changed)
+        if changed:
             result.verdict = Verdict(
                 INVALID, f"the submission modified the board: {', '.join(changed)} (restored)", check="board"
             )

@@ -70,6 +70,13 @@ def child_environment(scratch: str, hash_seed: int) -> dict[str, str]:
     return env
 
 
+def guard_holds_lock(isolation: str) -> bool:
+    """Whether a run under ``isolation`` ("auto", "require", "off", "in-process") guards the
+    board holding its lock (detection only), or unlocked (both layers available here: the
+    child is then required to apply them, :class:`~gs_marl.sandbox.guards.BoardGuard`)."""
+    return isolation not in ("auto", "require") or not isolation_available()
+
+
 def isolation_available() -> bool:
     """Whether a child here gets both layers: Landlock and the seccomp network filter."""
     return isolation.abi() > 0 and network.available()

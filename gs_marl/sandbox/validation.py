@@ -24,8 +24,10 @@ starts (killed after the task; any left is a verdict) and, on Linux with Landloc
 the ruleset of :mod:`gs_marl.sandbox.isolation` (reads limited to the submission, the
 Python environment and gs_marl; writes to a scratch folder that is deleted afterwards; no
 ``execve``, no TCP). Everywhere, the board's files are copied before and compared after
-(:class:`BoardGuard`, under the board's lock): a change is INVALID, the files are restored
-and nothing of the run is kept. Each verdict says which protection applied
+(:class:`BoardGuard`): a change is INVALID, the files are restored and nothing of the run is
+kept. Where both layers are available the children are required to apply them and the
+board's lock is not held during the run (the guard compares against the board's generation);
+in detection-only mode it is held from the copy to the check. Each verdict says which protection applied
 (``isolated (Landlock ABI N)`` or ``detected only``).
 
 A red opponent that is a submission (a track whose ``red`` is a spec: ``--red SPEC``) and the
@@ -59,7 +61,7 @@ from gs_marl.actions import ActionError
 from gs_marl.policies.scripted import Straight
 from gs_marl.rollout import play
 from gs_marl.sandbox.guards import BoardGuard, GuardedPolicy, GuardedRed, load_guarded
-from gs_marl.sandbox.parent import HASH_SEEDS, absolute_spec, run_contained
+from gs_marl.sandbox.parent import HASH_SEEDS, absolute_spec, guard_holds_lock, run_contained
 from gs_marl.sandbox.verdicts import (
     ERROR,
     INVALID,
@@ -350,6 +352,9 @@ def run(
         for t in tracks
     ]
     track_dicts = [dataclasses.asdict(t) for t in sent]
+    hold = guard_holds_lock(isolation)
+    if not hold:
+        isolation = "require"  # the board's lock is not held: the children must be isolated
     cancel = threading.Event()
     outcomes: dict[int, SandboxResult] = {}
 
@@ -369,7 +374,7 @@ def run(
         if index == 0 and not outcome.verdict.ok:
             cancel.set()  # the replay is moot
 
-    with BoardGuard(board_dir) as board:
+    with BoardGuard(board_dir, hold=hold) as board:
         second = threading.Thread(target=child, args=(1, 1, False, None), daemon=True)
         second.start()
         child(0, 2, want_rows, progress)

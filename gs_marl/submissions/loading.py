@@ -309,6 +309,19 @@ def _manifest_files(directory: Path, data: dict[str, Any], entry_point: str) -> 
     return sorted(set(out))
 
 
+def content_hash_of(spec: str | Path) -> str | None:
+    """The content hash a load of ``spec`` would record, read without running its code: of
+    the directory or the ``.py`` file; None for a ``package.module:attr`` spec (or a path that
+    does not exist)."""
+    path = Path(str(spec))
+    if path.is_dir():
+        return hash_directory(path)
+    file_part, _ = split_spec(str(spec))
+    if file_part.endswith(".py") and Path(file_part).is_file():
+        return hash_files([Path(file_part)])
+    return None
+
+
 def hash_directory(directory: str | Path) -> str:
     """Content hash of a directory (relative paths and bytes, sorted): of every file under it,
     or, when its ``submission.toml`` has a ``files`` list, of the manifest and those files only."""
