@@ -162,8 +162,11 @@ def submit(board_dir, spec):
 
 
 def board_bytes(board_dir):
+    """The board's files, its lock files aside (the lock, the lock's generation counter)."""
     return {
-        p.name: p.read_bytes() for p in sorted(board_dir.iterdir()) if p.is_file() and p.name != board.LOCK
+        p.name: p.read_bytes()
+        for p in sorted(board_dir.iterdir())
+        if p.is_file() and not p.name.startswith(".")
     }
 
 
