@@ -53,7 +53,7 @@ LAYERS: list[tuple[str, str, list[str]]] = [
     ("scoring", "the tracks, batched evaluation into tidy rows, figures of engagements", ["gs_marl.scoring"]),
     (
         "sandbox",
-        "verdicts, guards, child, parent (run_contained), isolation, validation",
+        "verdicts, guards, child, parent (run_contained), isolation (Landlock), network (seccomp), validation",
         ["gs_marl.sandbox"],
     ),
     ("training", "what trainers share: finding a trainer, common options, logs", ["gs_marl.training"]),
