@@ -237,3 +237,15 @@ def test_the_program_checks_the_architecture_first():
         assert prog[0][3] == 4  # loads seccomp_data.arch
         assert prog[2][3] == 0x80000000  # another ABI: the process is killed
         assert len(prog) < 64
+
+
+def test_without_seccomp_the_fallback_is_stated_and_isolation_cannot_be_required(monkeypatch):
+    from gs_marl.sandbox import parent
+
+    monkeypatch.setattr(network, "available", lambda: False)
+    assert isolation.describe(7) == "isolated (Landlock ABI 7)"  # no "seccomp net": UDP open
+    assert not parent.isolation_available()
+    assert parent.guard_holds_lock("auto")  # not isolated by both layers: the guard holds the lock
+    monkeypatch.setattr(network, "machine", lambda: "")
+    with pytest.raises(OSError, match="unsupported platform"):
+        network.restrict()
