@@ -49,8 +49,22 @@ def set_lock_label(label: str) -> None:
     _label = label
 
 
-def atomic_write(path: str | Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temp file in the same directory and os.replace."""
+def atomic_write(path: str | Path, data: str | bytes, durable: bool = True) -> None:
+    """Write ``data`` to ``path`` through a temp file in the same directory and os.replace
+    (``durable``: fsync the temp file first)."""
+    tmp = prepare_write(path, data, durable)
+    try:
+        os.replace(tmp, path)
+    except BaseException:
+        discard(tmp)
+        raise
+
+
+def prepare_write(path: str | Path, data: str | bytes, durable: bool = True) -> Path:
+    """The first half of :func:`atomic_write`: ``data`` in a temp file beside ``path``
+    (written and fsynced), returned for an ``os.replace`` onto ``path`` later, under a lock
+    held only for the rename (or :func:`discard`). A writer killed in between leaves the temp
+    file for the next holder of the lock to sweep."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
@@ -58,13 +72,20 @@ def atomic_write(path: str | Path, data: str | bytes) -> None:
         with os.fdopen(fd, "wb") as f:
             f.write(data.encode() if isinstance(data, str) else data)
             f.flush()
-            os.fsync(f.fileno())
+            if durable:
+                os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp makes it private; the board is for everyone
-        os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        discard(tmp)
         raise
+    return Path(tmp)
+
+
+def discard(tmp: str | Path | None) -> None:
+    """Delete a temp file of :func:`prepare_write` that will not be renamed."""
+    if tmp is not None:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
 
 
 class TimedLock(FileLock):
@@ -122,7 +143,7 @@ def _bump(path: Path, odd: bool) -> int:
     value = generation(path.parent) + 1
     if (value % 2 == 1) != odd:
         value += 1
-    atomic_write(path, f"{value}\n")
+    atomic_write(path, f"{value}\n", durable=False)  # a counter compared while running: no fsync
     return value
 
 

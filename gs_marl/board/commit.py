@@ -4,9 +4,9 @@ it only to check and write.
 :func:`commit` is the one writer of ``results.csv`` and ``README.md``. Without the lock it
 notes the board's state (:func:`state`: the lock's generation and the size, inode and
 modification time of every input file), reads the rows, applies the change, renders the CSV
-and the README; then it takes the lock and, if the state is still the one it read, writes
-the two files (each atomically) and releases: the lock is held for the check and two
-renames. If another writer got in between, the work is redone from the new state (up to
+and the README and writes each to a temp file beside it (fsynced); then it takes the lock
+and, if the state is still the one it read, renames the temp files into place and releases:
+the lock is held for the check and two renames. If another writer got in between, the work is redone from the new state (up to
 ``attempts`` times; then once more with the lock held throughout, so a writer under
 contention still finishes). The figures are drawn afterwards under a lock of their own
 (:data:`FIGURE_LOCK`), and only while the board is still in the state this writer committed
@@ -18,6 +18,7 @@ commands make; ``gs-marl board`` commits an unchanged frame (the README alone).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,13 +81,18 @@ def commit(
         if new is None:
             return None
         results_bytes = None if new is results else results_text(new).encode()
-        readme = readme_text(board_dir, new, figures)
+        staged = _stage(board_dir, results_bytes, readme_text(board_dir, new, figures))
         held = io.lock(board_dir)
-        with held:
-            if held.generation_before == base[0] and state(board_dir)[1] == base[1]:
-                wrote = _write(board_dir, results_bytes, readme)
-                done = Committed(new, attempt, False, wrote)
-                break
+        try:
+            with held:
+                if held.generation_before == base[0] and state(board_dir)[1] == base[1]:
+                    for tmp, path in staged:
+                        os.replace(tmp, path)
+                    done = Committed(new, attempt, False, bool(staged))
+                    break
+        finally:
+            for tmp, _ in staged:
+                io.discard(tmp)  # not renamed: another writer got in between
     else:
         held = io.lock(board_dir)
         with held:
@@ -95,24 +101,26 @@ def commit(
             if new is None:
                 return None
             results_bytes = None if new is results else results_text(new).encode()
-            wrote = _write(board_dir, results_bytes, readme_text(board_dir, new, figures))
-            done = Committed(new, attempts + 1, True, wrote)
+            staged = _stage(board_dir, results_bytes, readme_text(board_dir, new, figures))
+            for tmp, path in staged:
+                os.replace(tmp, path)
+            done = Committed(new, attempts + 1, True, bool(staged))
     if figures:
         draw_current_figures(board_dir, new, held.generation_after)
     return done
 
 
-def _write(board_dir: Path, results_bytes: bytes | None, readme: str) -> bool:
-    wrote = False
+def _stage(board_dir: Path, results_bytes: bytes | None, readme: str) -> list[tuple[Path, Path]]:
+    """The files that differ from the board's, written (and fsynced) to temp files beside
+    them: ``(temp, target)`` pairs, renamed under the lock."""
+    staged = []
     path = board_dir / RESULTS
     if results_bytes is not None and (not path.is_file() or path.read_bytes() != results_bytes):
-        io.atomic_write(path, results_bytes)
-        wrote = True
+        staged.append((io.prepare_write(path, results_bytes), path))
     readme_path = board_dir / README
     if not readme_path.is_file() or readme_path.read_text() != readme:
-        io.atomic_write(readme_path, readme)
-        wrote = True
-    return wrote
+        staged.append((io.prepare_write(readme_path, readme), readme_path))
+    return staged
 
 
 def draw_current_figures(board_dir: str | Path, results: pd.DataFrame, generation: int) -> bool:

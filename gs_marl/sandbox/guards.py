@@ -228,9 +228,9 @@ class BoardGuard:
         skip = {io.BOARD_LOCK, io.GENERATION, io.FIGURE_LOCK}
         for path in sorted(self.board_dir.rglob("*")):
             rel = path.relative_to(self.board_dir)
-            if not path.is_file() or path.name in skip:
-                continue
-            if not self.hold and (rel.parts[0] == "figures" or io.is_temporary(path.name)):
+            if not path.is_file() or path.name in skip or io.is_temporary(path.name):
+                continue  # a writer's temp file, prepared beside its target, is not the board
+            if not self.hold and rel.parts[0] == "figures":
                 continue
             with contextlib.suppress(OSError):
                 out[rel.as_posix()] = path.read_bytes()
