@@ -23,8 +23,11 @@ SLOW = """
 
 
 def board_bytes(board_dir: Path) -> dict:
+    """The board's files, its dot files (the lock and its generation counter) aside."""
     return {
-        p.name: p.read_bytes() for p in sorted(board_dir.iterdir()) if p.is_file() and p.name != board.LOCK
+        p.name: p.read_bytes()
+        for p in sorted(board_dir.iterdir())
+        if p.is_file() and not p.name.startswith(".")
     }
 
 

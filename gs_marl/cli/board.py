@@ -22,19 +22,20 @@ def run(args) -> int:
     from gs_marl.board.verify import mixed_entries
 
     board_dir = board_dir_of(args)
-    with board.lock(board_dir):
-        results = board.read_results(board_dir)
-        mixed = mixed_entries(results)
-        if mixed:
-            name, hashes = next(iter(mixed.items()))
-            print(
-                f"gs-marl board: {board_dir / board.RESULTS}: entry {name} has rows of "
-                f"{len(hashes)} content hashes ({', '.join(hashes)}): one entry is one policy; "
-                f"re-submit it with --replace (or gs-marl withdraw {name})",
-                file=sys.stderr,
-            )
-            return 1
-        path = board.generate(board_dir, results, figures=not args.no_figures)
+    mixed = mixed_entries(board.read_results(board_dir))
+    if mixed:
+        name, hashes = next(iter(mixed.items()))
+        print(
+            f"gs-marl board: {board_dir / board.RESULTS}: entry {name} has rows of "
+            f"{len(hashes)} content hashes ({', '.join(hashes)}): one entry is one policy; "
+            f"re-submit it with --replace (or gs-marl withdraw {name})",
+            file=sys.stderr,
+        )
+        return 1
+    # the README of the rows as they are (the rows themselves unchanged), written under the
+    # lock only if no writer got in between (gs_marl.board.commit)
+    results = board.commit(board_dir, lambda rows: rows, figures=not args.no_figures).results
+    path = board_dir / board.README
     if args.print_:
         print(
             board.terminal_tables(
