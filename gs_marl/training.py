@@ -20,6 +20,7 @@ checkpoint, ``win_rate.png`` (:func:`plot_win_rates`, like the paper's Figure 1)
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib.util
 import os
 import sys
@@ -46,8 +47,9 @@ def load_trainer(name: str, directory: str | os.PathLike | None = None) -> Modul
     path = root / name / "train.py"
     if not path.is_file():
         found = sorted(p.parent.name for p in root.glob("*/train.py")) if root.is_dir() else []
+        near = difflib.get_close_matches(name, found, n=1, cutoff=0.6)
         hint = (
-            f"trainers there: {', '.join(found)}"
+            (f"did you mean {near[0]}? " if near else "") + f"trainers there: {', '.join(found)}"
             if found
             else ("no trainer there" if root.is_dir() else "that folder does not exist")
         )

@@ -24,6 +24,7 @@ old configuration (``keep_superseded=True``) or, by default, is retired: making 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import re
 from dataclasses import dataclass, field
@@ -284,7 +285,9 @@ class VariantRegistry:
         if key in self._current:
             return self._by_id[self._current[key]]
         known = ", ".join(f"{name} ({env_id})" for name, env_id in self._current.items())
-        raise ValueError(f"unknown variant {key!r} (known: {known})")
+        near = difflib.get_close_matches(key, [*self._current, *self._by_id], n=1, cutoff=0.6)
+        hint = f"did you mean {near[0]}? " if near else ""
+        raise ValueError(f"unknown variant {key!r} ({hint}known: {known})")
 
     def list(self, include_superseded: bool = False) -> list[Variant]:
         """The current variants in registration order (and kept old versions if asked)."""

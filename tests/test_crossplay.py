@@ -257,7 +257,7 @@ def test_snapshots_join_the_players(tmp_path, capsys):
     assert main([*args, "--cases", "4", "--bootstrap", "5", "--no-sandbox", "--out", str(out)]) == 0
     assert set(pd.read_csv(out / "ratings.csv").player) == {"pure_pursuit", "greedy", "snapshot_red"}
     assert main([*args[:-1], str(tmp_path / "missing"), "--no-sandbox"]) == 2
-    assert "not a directory" in capsys.readouterr().err
+    assert "argument --snapshots:" in capsys.readouterr().err
 
 
 def test_command_refuses_duplicate_names(capsys):
@@ -268,12 +268,12 @@ def test_command_refuses_duplicate_names(capsys):
 @pytest.mark.parametrize(
     "bad, message",
     [
-        (["--cases", "0"], "--cases must be 1..80"),
+        (["--cases", "0"], "argument --cases: expected an integer >= 1, got '0'"),
         (["--cases", "81"], "--cases must be 1..80"),
-        (["--bootstrap", "0"], "--bootstrap must be at least 1"),
-        (["--prior-sd", "0"], "--prior-sd must be positive"),
-        (["--prior-sd", "nan"], "--prior-sd must be positive"),
-        (["--workers", "0"], "--workers must be at least 1"),
+        (["--bootstrap", "0"], "argument --bootstrap: expected an integer >= 1, got '0'"),
+        (["--prior-sd", "0"], "argument --prior-sd: expected a number > 0, got '0'"),
+        (["--prior-sd", "nan"], "argument --prior-sd: expected a number > 0, got 'nan'"),
+        (["--workers", "0"], "argument --workers: expected an integer >= 1, got '0'"),
     ],
 )
 def test_command_refuses_bad_numbers(bad, message, capsys):
@@ -287,7 +287,7 @@ def test_unknown_blue_spec_is_named(tmp_path, capsys):
         ["crossplay", "--blues", "no/such/dir", PURE_PURSUIT, "--reds", "greedy", "--cases", "4"]
         + ["--bootstrap", "5", "--out", str(out)]
     )
-    assert code == 1  # played what it could, named what it could not
+    assert code == 2  # refused where it is parsed, before anything plays
     err = capsys.readouterr().err
-    assert "not played: blue dir" in err and "no/such/dir" in err
-    assert set(pd.read_csv(out / "ratings.csv").player) == {"pure_pursuit", "greedy"}
+    assert "argument --blues: 'no/such/dir' does not exist" in err
+    assert not out.exists()

@@ -404,7 +404,7 @@ def test_evaluate_preset_is_not_ignored_on_a_track(capsys):
         (["--set", "red_speed"], "--set takes FIELD=VALUE"),
         (["--set", "max_steps=40", "--set", "max_steps=50"], "--set max_steps given twice"),
         (["--variant", "nope"], "unknown variant 'nope' (known: reference"),
-        (["--preset", "papers"], "preset must be one of"),
+        (["--preset", "papers"], "unknown preset 'papers' (did you mean paper?)"),
         (["--preset", "paper:max_steps=40", "--set", "max_steps=50"], "max_steps is set both"),
         (["--memory-limit", "100"], "--memory-limit has no effect with --no-sandbox"),
     ],
@@ -415,8 +415,7 @@ def test_evaluate_refuses_bad_or_idle_options(capsys, args, message):
 
 
 def test_variant_and_preset_together_are_refused(capsys):
-    with pytest.raises(SystemExit):
-        main(["evaluate", "baselines/pure_pursuit", "--variant", "fast-red", "--preset", "paper"])
+    assert main(["evaluate", "baselines/pure_pursuit", "--variant", "fast-red", "--preset", "paper"]) == 2
     assert "not allowed with argument" in capsys.readouterr().err
 
 

@@ -65,7 +65,10 @@ def parser(command: str | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     top = parser(argv[0] if argv and argv[0] in COMMANDS else "")
-    args = top.parse_args(argv)
+    try:
+        args = top.parse_args(argv)
+    except SystemExit as exc:  # --help, or an option refused where it is parsed (status 2)
+        return exc.code if isinstance(exc.code, int) else 2
     if args.version:
         print(__version__)
         return 0

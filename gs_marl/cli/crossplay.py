@@ -7,21 +7,35 @@ import sys
 import time
 from pathlib import Path
 
+from gs_marl.cli.options import COUNT, POSITIVE_FLOAT, SEED, existing_dir, existing_spec, one_of
+
 HELP = "every blue against every red: tidy rows, win-rate heatmap, ratings"
 
 
 # --------------------------------------------------------------------------- command
+def red_spec(text: str) -> str:
+    """A ``type=`` for ``--reds``: a scripted red's name or a spec that exists."""
+    from gs_marl.crossplay import SCRIPTED_REDS
+
+    return text if text in SCRIPTED_REDS else existing_spec(text)
+
+
 def configure(p: argparse.ArgumentParser) -> None:
     from gs_marl.config import PRESETS
     from gs_marl.crossplay import DEFAULT_BOOTSTRAP, DEFAULT_PRIOR_SD, SCRIPTED_REDS
 
     p.add_argument(
-        "--blues", nargs="+", metavar="SPEC", help="blue specs (default: every side = 'blue' baseline)"
+        "--blues",
+        nargs="+",
+        metavar="SPEC",
+        type=existing_spec,
+        help="blue specs (default: every side = 'blue' baseline)",
     )
     p.add_argument(
         "--reds",
         nargs="+",
         metavar="SPEC",
+        type=red_spec,
         help=f"red specs or {', '.join(SCRIPTED_REDS)} (default: those two and every side = 'red' baseline)",
     )
     p.add_argument(
@@ -32,32 +46,33 @@ def configure(p: argparse.ArgumentParser) -> None:
         nargs="+",
         default=[],
         metavar="DIR",
+        type=existing_dir,
         help="also every submission directory under DIR, by side (a self-play run's pool)",
     )
     p.add_argument("--out", default="crossplay", metavar="DIR", help="output folder (default ./crossplay)")
     p.add_argument(
-        "--preset", default="reference", choices=list(PRESETS), help="the rules (default reference)"
+        "--preset", default="reference", type=one_of(PRESETS, "preset"), help="the rules (default reference)"
     )
     p.add_argument(
-        "--cases", type=int, default=None, metavar="N", help="play only the first N canonical cases"
+        "--cases", type=COUNT, default=None, metavar="N", help="play only the first N canonical cases"
     )
     p.add_argument(
         "--bootstrap",
-        type=int,
+        type=COUNT,
         default=DEFAULT_BOOTSTRAP,
         metavar="N",
         help=f"bootstrap resamples of the cases (default {DEFAULT_BOOTSTRAP})",
     )
     p.add_argument(
         "--prior-sd",
-        type=float,
+        type=POSITIVE_FLOAT,
         default=DEFAULT_PRIOR_SD,
         metavar="S",
         help=f"the Bradley-Terry prior's sd in log-odds (default {DEFAULT_PRIOR_SD:g})",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="the bootstrap's seed (default 0)")
+    p.add_argument("--seed", type=SEED, default=0, metavar="S", help="the bootstrap's seed (default 0)")
     p.add_argument(
-        "--workers", type=int, default=1, metavar="N", help="blues played at once (one child process each)"
+        "--workers", type=COUNT, default=1, metavar="N", help="blues played at once (one child process each)"
     )
     p.add_argument("--no-sandbox", action="store_true", help="play in this process (trusted code only)")
 

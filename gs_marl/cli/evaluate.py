@@ -11,6 +11,7 @@ from gs_marl.cli.options import (
     add_board,
     add_limits,
     add_track_options,
+    existing_spec,
     fmt,
     plain,
     score,
@@ -26,7 +27,10 @@ HELP = "score a policy on a track or a CSV suite"
 def configure(p: argparse.ArgumentParser) -> None:
 
     p.add_argument(
-        "spec", metavar="SPEC", help="package.module:attr, FILE.py[:attr], or a submission directory"
+        "spec",
+        metavar="SPEC",
+        type=existing_spec,
+        help="package.module:attr, FILE.py[:attr], or a submission directory",
     )
     add_track_options(p, "track to score", "score a custom suite from a CSV file")
     p.add_argument(

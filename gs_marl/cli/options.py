@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import math
 import sys
 from pathlib import Path
@@ -42,6 +43,149 @@ def board_dir_of(args) -> Path:
     return Path(args.board_dir) if args.board_dir is not None else default_board()
 
 
+# --------------------------------------------------------------------------- checked at parse time
+# argparse calls a ``type=`` function on the option's text; an ArgumentTypeError it raises
+# becomes "gs-marl CMD: error: argument --OPTION: MESSAGE" and exit status 2, so every check
+# below names the option (argparse adds it) and the value (the message quotes it).
+def number(kind: type = float, low: float | None = None, strict: bool = False, high: float | None = None):
+    """A ``type=`` for a number of ``kind`` (int or float, finite) at least ``low`` (above it
+    with ``strict``) and at most ``high``."""
+    noun = "an integer" if kind is int else "a number"
+    bound = []
+    if low is not None:
+        bound.append(f"{'>' if strict else '>='} {low:g}")
+    if high is not None:
+        bound.append(f"<= {high:g}")
+    wanted = noun + (" " + " and ".join(bound) if bound else "")
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except (TypeError, ValueError):
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text!r}") from None
+        if kind is float and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text!r}")
+        too_low = low is not None and (value <= low if strict else value < low)
+        if too_low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text!r}")
+        return value
+
+    parse.__name__ = wanted.replace(" ", "_")
+    return parse
+
+
+#: the checked numbers every command uses: counts, sizes, seeds and durations
+COUNT = number(int, 1)  # how many of something: at least one
+SEED = number(int, 0)  # a random seed (numpy takes non-negative ones)
+NON_NEGATIVE_INT = number(int, 0)
+POSITIVE_FLOAT = number(float, 0, strict=True)  # seconds, MiB, a standard deviation
+NON_NEGATIVE_FLOAT = number(float, 0)  # 0 means "none" (a budget of 0: no budget)
+
+
+def close_matches(word: str, names) -> str:
+    """``" (did you mean X?)"`` for the nearest of ``names``, or ""."""
+    found = difflib.get_close_matches(str(word), [str(n) for n in names], n=2, cutoff=0.6)
+    return f" (did you mean {' or '.join(found)}?)" if found else ""
+
+
+def one_of(names, what: str):
+    """A ``type=`` taking one of ``names`` (a callable giving them, so that they load when the
+    option is met), naming the nearest when the text is none of them."""
+
+    def parse(text: str) -> str:
+        known = list(names() if callable(names) else names)
+        if text in known:
+            return text
+        raise argparse.ArgumentTypeError(
+            f"unknown {what} {text!r}{close_matches(text, known)}; {what}s: {', '.join(known)}"
+        )
+
+    parse.__name__ = what
+    return parse
+
+
+def variant_name(text: str) -> str:
+    """A ``type=`` for ``--variant``: a registered variant's id or name."""
+    from gs_marl.variants import get_variant
+
+    try:
+        get_variant(text)
+    except ValueError as exc:  # its message lists the variants and the nearest name
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def assignment(text: str) -> str:
+    """A ``type=`` for ``--set FIELD=VALUE``: FIELD a field of the configuration."""
+    import dataclasses
+
+    from gs_marl.config import EngagementConfig, parse_assignments
+
+    try:
+        (field,) = parse_assignments([text])
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    fields = [f.name for f in dataclasses.fields(EngagementConfig) if f.name != "name"]
+    if field not in fields:
+        raise argparse.ArgumentTypeError(
+            f"unknown configuration field {field!r} in {text!r}{close_matches(field, fields)}; "
+            f"fields: {', '.join(fields)}"
+        )
+    return text
+
+
+def preset_text(text: str) -> str:
+    """A ``type=`` for ``--preset NAME[:FIELD=VALUE,...]``: NAME a preset, each FIELD a field."""
+    from gs_marl.config import PRESETS, split_preset
+
+    try:
+        name, overrides = split_preset(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    one_of(PRESETS, "preset")(name)
+    for field, _ in overrides.items():
+        assignment(f"{field}=0")
+    return text
+
+
+def existing_spec(text: str) -> str:
+    """A ``type=`` for a submission SPEC: a path that exists, or package.module[:attr]."""
+    from gs_marl.submissions.loading import spec_problem
+
+    problem = spec_problem(text)
+    if problem.startswith("no such"):
+        raise argparse.ArgumentTypeError(f"{text!r} does not exist ({problem})")
+    return text
+
+
+def existing_file(text: str) -> str:
+    """A ``type=`` for a file that must exist (a suite, a grid, a record)."""
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} does not exist" if not path.exists() else f"{text!r} is not a file"
+        )
+    return text
+
+
+def existing_dir(text: str) -> str:
+    """A ``type=`` for a directory that must exist."""
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} does not exist" if not path.exists() else f"{text!r} is not a directory"
+        )
+    return text
+
+
+def retype(parser: argparse.ArgumentParser, types: dict) -> None:
+    """Give the options ``types`` names (``"--iterations": COUNT``) those ``type=`` checks:
+    for options another layer defines (``gs_marl.selfplay``), which cannot import this module."""
+    actions = {s: a for a in parser._actions for s in a.option_strings}
+    for option, kind in types.items():
+        actions[option].type = kind
+
+
 # --------------------------------------------------------------------------- shared options
 def add_limits(p: argparse.ArgumentParser) -> None:
     from gs_marl import sandbox
@@ -50,21 +194,21 @@ def add_limits(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("sandbox limits")
     g.add_argument(
         "--call-limit",
-        type=float,
+        type=POSITIVE_FLOAT,
         default=d.call_s,
         metavar="S",
         help=f"seconds per act() call on the whole batch (default {d.call_s:g})",
     )
     g.add_argument(
         "--episode-limit",
-        type=float,
+        type=POSITIVE_FLOAT,
         default=d.episode_s,
         metavar="S",
         help=f"seconds in act() per play of a suite (default {d.episode_s:g})",
     )
     g.add_argument(
         "--memory-limit",
-        type=float,
+        type=POSITIVE_FLOAT,
         default=None,
         metavar="MIB",
         help=f"MiB of memory the policy may add (default {d.memory_mb:g}; the sandbox "
@@ -102,9 +246,13 @@ def add_track_options(p: argparse.ArgumentParser, track_help: str, suite_help: s
 
     which = p.add_mutually_exclusive_group()
     which.add_argument(
-        "--track", default=None, choices=list(board_tracks()), help=f"{track_help} (default {HEADLINE})"
+        "--track",
+        default=None,
+        type=one_of(board_tracks, "track"),
+        metavar="TRACK",
+        help=f"{track_help}: {', '.join(board_tracks())} (default {HEADLINE})",
     )
-    which.add_argument("--suite", metavar="FILE.csv", help=suite_help)
+    which.add_argument("--suite", metavar="FILE.csv", type=existing_file, help=suite_help)
     add_config_options(p)
     p.add_argument(
         "--red",
@@ -122,11 +270,13 @@ def add_config_options(p: argparse.ArgumentParser, tracks: str = "the track") ->
     which.add_argument(
         "--variant",
         metavar="ID",
+        type=variant_name,
         help=f"play {tracks} under this variant (id or name; `gs-marl variants` lists them)",
     )
     which.add_argument(
         "--preset",
         metavar="NAME",
+        type=preset_text,
         help=f"play {tracks} under this preset (reference, paper; for --suite the default is reference)",
     )
     g.add_argument(
@@ -134,6 +284,7 @@ def add_config_options(p: argparse.ArgumentParser, tracks: str = "the track") ->
         dest="set_",
         action="append",
         default=[],
+        type=assignment,
         metavar="FIELD=VALUE",
         help="override one configuration field (repeatable; VALUE a Python literal, "
         "pi allowed: --set red_speed=0.12 --set red_turn_limit=pi/8)",

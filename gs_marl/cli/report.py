@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from gs_marl.cli.options import COUNT, SEED, existing_dir
+
 HELP = "a sweep's rows as tables and figures: IQM, intervals, paired tests"
 
 
@@ -12,10 +14,10 @@ HELP = "a sweep's rows as tables and figures: IQM, intervals, paired tests"
 def configure(p: argparse.ArgumentParser) -> None:
     from gs_marl import stats
 
-    p.add_argument("sweep_dir", help="a sweep's directory (gs-marl sweep)")
+    p.add_argument("sweep_dir", type=existing_dir, help="a sweep's directory (gs-marl sweep)")
     p.add_argument("--out", help="where to write the report (default: SWEEP_DIR/report)")
-    p.add_argument("--reps", type=int, default=stats.DEFAULT_REPS, help="bootstrap replicates")
-    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    p.add_argument("--reps", type=COUNT, default=stats.DEFAULT_REPS, help="bootstrap replicates")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the bootstrap")
     p.add_argument("--no-figures", action="store_true", help="tables and the export only")
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from gs_marl.cli.options import COUNT, NON_NEGATIVE_FLOAT, SEED, retype
+
 HELP = "PSRO self-play: blue and red pools grown by DQN best responses"
 
 
@@ -17,6 +19,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=None,
         help=f"where baselines/selfplay lives (default: ${training.ENV_VAR}, else ./baselines)",
     )
+    # 0 minutes is no budget (psro.Args.budget_minutes)
+    retype(parser, {"--seed": SEED, "--iterations": COUNT, "--budget-minutes": NON_NEGATIVE_FLOAT})
 
 
 def run(args: argparse.Namespace) -> int:

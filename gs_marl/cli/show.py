@@ -7,9 +7,12 @@ import sys
 from pathlib import Path
 
 from gs_marl.cli.options import (
+    COUNT,
     add_board,
     add_limits,
     add_track_options,
+    existing_file,
+    existing_spec,
     score,
     score_request,
     track_of,
@@ -20,11 +23,13 @@ HELP = "draw one engagement to a PNG"
 
 def configure(p: argparse.ArgumentParser) -> None:
 
-    p.add_argument("spec", metavar="SPEC", nargs="?", help="the policy (not with --record)")
-    p.add_argument("--case", type=int, default=None, metavar="N", help="case number (required with SPEC)")
+    p.add_argument(
+        "spec", metavar="SPEC", nargs="?", type=existing_spec, help="the policy (not with --record)"
+    )
+    p.add_argument("--case", type=COUNT, default=None, metavar="N", help="case number (required with SPEC)")
     p.add_argument(
         "--record",
-        type=Path,
+        type=existing_file,
         default=None,
         metavar="FILE",
         help="draw a line saved by `gs-marl exploit --out`",
@@ -83,7 +88,7 @@ def show_record(args) -> int:
         print("gs-marl show: give SPEC and --case N, or --record FILE alone", file=sys.stderr)
         return 2
     try:
-        out, text = draw_record(args.record, Path(args.out))
+        out, text = draw_record(Path(args.record), Path(args.out))
     except (OSError, ValueError) as exc:
         print(f"gs-marl show: {exc}", file=sys.stderr)
         return 2

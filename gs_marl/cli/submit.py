@@ -12,6 +12,8 @@ from gs_marl.cli.options import (
     add_board,
     add_config_options,
     add_limits,
+    existing_spec,
+    one_of,
     score,
     score_request,
     track_under_options,
@@ -24,7 +26,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     from gs_marl.scoring.tracks import HELD_OUT, TRACKS, board_tracks
 
     p.add_argument(
-        "specs", nargs="+", metavar="SPEC", help="submission directories (or any SPEC form); several allowed"
+        "specs",
+        nargs="+",
+        metavar="SPEC",
+        type=existing_spec,
+        help="submission directories (or any SPEC form); several allowed",
     )
     p.add_argument("--quiet", action="store_true", help="one line per submission, no progress bars")
     add_board(p)
@@ -43,7 +49,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--tracks",
         nargs="+",
-        choices=list(board_tracks()),
+        type=one_of(board_tracks, "track"),
         default=None,
         metavar="TRACK",
         help=f"tracks to score (default all: {', '.join(TRACKS)} and "

@@ -8,12 +8,18 @@ import shlex
 import sys
 from pathlib import Path
 
+from gs_marl.cli.options import COUNT, NON_NEGATIVE_INT, existing_file, existing_spec, variant_name
+
 HELP = "run a grid of entries x seeds x variants x tracks, resumable"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("sweep_dir", help="the sweep's directory (results, failures, training runs)")
-    p.add_argument("--grid", help="a TOML grid (see examples/sweep.toml); default: SWEEP_DIR/grid.json")
+    p.add_argument(
+        "--grid",
+        type=existing_file,
+        help="a TOML grid (see examples/sweep.toml); default: SWEEP_DIR/grid.json",
+    )
     p.add_argument(
         "--train",
         action="append",
@@ -22,7 +28,14 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="an entry training baselines/NAME with the trainer's OPTIONS (repeatable), e.g. "
         '--train "dqn --steps 2048 --set hidden=16"',
     )
-    p.add_argument("--submission", action="append", default=[], metavar="SPEC", help="a submission entry")
+    p.add_argument(
+        "--submission",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        type=existing_spec,
+        help="a submission entry",
+    )
     p.add_argument(
         "--factory",
         action="append",
@@ -30,16 +43,39 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="FILE.py:FN",
         help="an entry FN(seed=SEED) -> policy",
     )
-    p.add_argument("--seeds", help="seeds: 0-4, 0,1,2 (default: the grid's, else 0)")
-    p.add_argument("--variants", help="comma-separated variant names or ids ('' the track's own)")
+    p.add_argument("--seeds", type=seeds, help="seeds: 0-4, 0,1,2 (default: the grid's, else 0)")
+    p.add_argument(
+        "--variants", type=variant_list, help="comma-separated variant names or ids ('' the track's own)"
+    )
     p.add_argument("--tracks", help="comma-separated tracks: board tracks, or fair-N drawn per seed")
-    p.add_argument("--retries", type=int, help="attempts after the first before a cell fails (default 2)")
+    p.add_argument(
+        "--retries", type=NON_NEGATIVE_INT, help="attempts after the first before a cell fails (default 2)"
+    )
     p.add_argument("--no-sandbox", action="store_true", help="score submission entries in the worker")
     p.add_argument("--backend", choices=("local", "ray"), default="local", help="where cells run")
     p.add_argument("--address", help="a Ray cluster's address (default: $RAY_ADDRESS, else a local Ray)")
-    p.add_argument("--workers", type=int, default=None, help="parallel cells (default: the CPU count)")
+    p.add_argument("--workers", type=COUNT, default=None, help="parallel cells (default: the CPU count)")
     p.add_argument("--dry-run", action="store_true", help="list the cells and their state; run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def seeds(text: str) -> str:
+    """A ``type=`` for ``--seeds``: 0-4, 0,1,2 (non-negative seeds, at least one)."""
+    from gs_marl.sweep.grid import GridError, parse_seeds
+
+    try:
+        parse_seeds(text)
+    except GridError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def variant_list(text: str) -> str:
+    """A ``type=`` for ``--variants``: comma-separated variant names or ids ('' the track's own)."""
+    for name in text.split(","):
+        if name.strip():
+            variant_name(name.strip())
+    return text
 
 
 def grid_from_args(args: argparse.Namespace):

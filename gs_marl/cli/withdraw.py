@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from gs_marl.cli.options import add_board, board_dir_of
+from gs_marl.cli.options import add_board, board_dir_of, close_matches
 
 HELP = "remove a submission's entry from the board"
 
@@ -30,9 +30,11 @@ def run(args) -> int:
         results = board.read_results(board_dir)
         mine = results["submission"] == args.name
         if not mine.any():
-            names = ", ".join(sorted(results["submission"].unique())) or "none"
+            known = sorted(results["submission"].unique())
+            names = ", ".join(known) or "none"
             print(
-                f"gs-marl withdraw: no entry named {args.name!r} on {board_dir} (entries: {names})",
+                f"gs-marl withdraw: no entry named {args.name!r}{close_matches(args.name, known)} "
+                f"on {board_dir} (entries: {names})",
                 file=sys.stderr,
             )
             return 1

@@ -241,7 +241,10 @@ def parse_seeds(value: Any) -> tuple[int, ...]:
         except ValueError:
             raise GridError(f"bad seed {item!r}: expected N, A-B or a list of them") from None
     if not out:
-        raise GridError("no seeds")
+        raise GridError(f"no seeds in {value!r}")
+    negative = [s for s in out if s < 0]
+    if negative:
+        raise GridError(f"bad seed {negative[0]} in {value!r}: seeds are non-negative integers")
     if len(set(out)) != len(out):
         raise GridError(f"a seed is repeated in {value!r}")
     return tuple(out)
