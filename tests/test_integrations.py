@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -164,6 +165,58 @@ def test_sb3_learns_and_the_model_is_a_submission(tmp_path):
     assert out.outcome.shape == (80,)
     policy = sb3.load_sb3_policy(red_dir / "weights.zip", "DQN", side="red")
     assert policy.act(np.zeros((5, 3)) + 0.5).dtype == np.int64
+
+
+def docs_block(page: str, needle: str) -> str:
+    """The ```python block of ``docs/PAGE`` that contains ``needle``."""
+    text = (ROOT / "docs" / page).read_text()
+    blocks = [b.split("```", 1)[0] for b in text.split("```python\n")[1:]]
+    (block,) = [b for b in blocks if needle in b]
+    return block
+
+
+def test_the_docs_sb3_red_recipe_writes_a_red_that_loads_and_is_scored(tmp_path, monkeypatch):
+    """docs/integrations.md's SB3 recipe, run as written (a smaller training budget): the
+    red it writes says side = "red", loads, and is scored against a board's blue field."""
+    sb3_module()
+    import tomllib
+    import torch
+
+    from gs_marl import board, cli
+
+    block = docs_block("integrations.md", "write_sb3_submission(")
+    assert block.count("learn(100_000)") == 1
+    torch.set_num_threads(1)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(block.replace("learn(100_000)", "learn(4_096)"), "docs/integrations.md", "exec"), {})
+    directory = tmp_path / "runs" / "my_red_ppo"
+    assert tomllib.loads((directory / "submission.toml").read_text())["side"] == "red"
+    assert [p.name for p in (tmp_path / "runs").iterdir()] == ["my_red_ppo"]  # no leftovers
+    argv = ["--board-dir", str(tmp_path / "board"), "--no-figures", "--quiet"]
+    shutil.copytree(ROOT / "baselines" / "pure_pursuit", tmp_path / "pure_pursuit")  # beside the board
+    assert cli.main(["submit", str(tmp_path / "pure_pursuit"), "--tracks", "canonical", *argv]) == 0
+    assert cli.main(["submit", str(directory), *argv]) == 0
+    rows = board.read_results(tmp_path / "board")
+    red = rows[rows["submission"] == "my-red-ppo"]
+    assert set(red["side"]) == {"red"} and set(red["blue"]) == {"pure_pursuit"} and len(red) == 80
+
+
+def test_sb3_side_comes_from_the_model_and_a_contradiction_is_refused(tmp_path):
+    sb3 = sb3_module()
+    from stable_baselines3 import PPO
+
+    red_env = sb3.GreedyShooterSB3VecEnv(num_envs=8, side="red", seed=0)
+    model = PPO("MlpPolicy", red_env, n_steps=8, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    assert sb3.side_of(model) == "red"
+    with pytest.raises(ValueError, match="side='blue' contradicts the model: it was trained on"):
+        sb3.write_sb3_submission(tmp_path / "red", model, name="x", side="blue")
+    assert not (tmp_path / "red").exists()
+    blue = PPO("MlpPolicy", sb3.GreedyShooterSB3VecEnv(num_envs=8, seed=0), n_steps=8, seed=0, device="cpu")
+    assert sb3.side_of(blue) == "blue"
+    model.env = None  # a loaded model has no env: its Box action space says red
+    assert sb3.side_of(model) == "red"
+    with pytest.raises(ValueError, match=r"its action space is Box"):
+        sb3.side_of(model, "blue")
 
 
 def test_train_without_torch_names_the_extra():

@@ -95,6 +95,26 @@ def test_bad_arguments_and_a_failing_policy_are_errors(tmp_path):
         write_submission(tmp_path / "d", name="broken", policy_source=broken)
 
 
+def test_a_submission_that_fails_its_check_leaves_nothing_half_written(tmp_path):
+    """Issue 30, item 2: a failed write left a half-written folder behind (its manifest with
+    the wrong side). Now nothing lands, and an overwritten submission stays whole."""
+    blue_policy_as_red = PURE_PURSUIT  # blue's actions are not red's turns: the check fails
+    with pytest.raises(SubmissionError, match="nothing was written to"):
+        write_submission(tmp_path / "red", name="wrong", policy_source=blue_policy_as_red, side="red")
+    assert list(tmp_path.iterdir()) == []
+    write_submission(tmp_path / "sub", name="first", policy_source=PURE_PURSUIT)
+    broken = "import numpy as np\n\ndef make_policy():\n    return lambda obs: np.full(len(obs), 42)\n"
+    with pytest.raises(SubmissionError):
+        write_submission(tmp_path / "sub", name="second", policy_source=broken, overwrite=True)
+    assert [p.name for p in tmp_path.iterdir()] == ["sub"]
+    assert load_submission(tmp_path / "sub").name == "first"
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "todo.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="holds files but no submission.toml"):
+        write_submission(tmp_path / "notes", name="third", policy_source=PURE_PURSUIT)
+    assert [p.name for p in (tmp_path / "notes").iterdir()] == ["todo.txt"]
+
+
 def test_manifest_strings_are_escaped():
     text = to_toml({"name": 'a "quoted" \\ name', "files": ["policy.py"]})
     assert tomllib.loads(text) == {"name": 'a "quoted" \\ name', "files": ["policy.py"]}

@@ -228,12 +228,41 @@ def make_policy():
 '''
 
 
+def side_of(model: Any, side: str | None = None) -> str:
+    """The side an SB3 ``model`` plays: its env's ``side`` (a :class:`GreedyShooterSB3VecEnv`
+    it was trained on), else its action space's form (``Discrete(10)``: blue's ten actions;
+    ``Box``, or ``Discrete(K)`` for another K: a red form). A ``side`` given as well must agree
+    (a ValueError says why not), except that a red can fly blue's ``Discrete(10)`` (the
+    ``symmetric`` variant) when no env says otherwise."""
+    env = model.get_env() if callable(getattr(model, "get_env", None)) else None
+    env_side = None
+    if env is not None:
+        try:
+            env_side = env.get_attr("side")[0]
+        except AttributeError:
+            env_side = None
+    if env_side in ("blue", "red"):
+        found, why = env_side, f"it was trained on a GreedyShooterSB3VecEnv with side={env_side!r}"
+    else:
+        space = model.action_space
+        blue_form = isinstance(space, spaces.Discrete) and int(space.n) == 10
+        found = "blue" if blue_form else "red"
+        why = f"its action space is {space}, " + (
+            "blue's ten actions" if blue_form else "a red action form (blue flies Discrete(10))"
+        )
+        if side is not None and check_side(side) == "red" and blue_form:
+            return "red"
+    if side is not None and check_side(side) != found:
+        raise ValueError(f"side={side!r} contradicts the model: {why}; leave side out to take the model's")
+    return found
+
+
 def write_sb3_submission(
     directory: str | Path,
     model: Any,
     *,
     name: str,
-    side: str = "blue",
+    side: str | None = None,
     description: str = "",
     preset: str = "reference",
     variant: str | None = None,
@@ -242,8 +271,11 @@ def write_sb3_submission(
 ) -> Path:
     """``directory`` as a ready submission of the trained SB3 ``model`` (its ``weights.zip``
     and a ``policy.py`` that loads it), checked as :func:`gs_marl.submissions.writing.write_submission`
-    checks; ``gs-marl submit DIR`` takes it as it is."""
+    checks (and, like it, written whole or not at all); ``gs-marl submit DIR`` takes it as it
+    is. The side is the model's (:func:`side_of`); a ``side`` that contradicts it is a
+    ValueError."""
 
+    side = side_of(model, side)
     algorithm = type(model).__name__
     with tempfile.TemporaryDirectory() as tmp:
         weights = Path(tmp) / "weights.zip"

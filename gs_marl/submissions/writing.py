@@ -19,7 +19,9 @@ it; it needs no torch itself.
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -64,7 +66,10 @@ def write_submission(
     ``overwrite=True`` (a FileExistsError otherwise). With ``check`` (the default) the
     directory is then loaded as the board loads it and plays the canonical suite under its
     rules (the other side the greedy shooter); a failure raises
-    :class:`~gs_marl.submissions.loading.SubmissionError` and leaves the directory for inspection.
+    :class:`~gs_marl.submissions.loading.SubmissionError`. The submission is written into a
+    temporary folder beside ``directory`` and renamed into place only once it loads and plays
+    (an overwritten submission is replaced as a whole), so ``directory`` never holds a
+    half-written one; a ``directory`` holding files but no manifest is refused.
     """
     if (policy_file is None) == (policy_source is None):
         raise ValueError("give exactly one of policy_file (a path) and policy_source (its text)")
@@ -74,8 +79,10 @@ def write_submission(
     directory = Path(directory)
     if (directory / MANIFEST).exists() and not overwrite:
         raise FileExistsError(f"{directory} already holds a submission (pass overwrite=True to replace it)")
-    directory.mkdir(parents=True, exist_ok=True)
-
+    if directory.is_dir() and any(directory.iterdir()) and not (directory / MANIFEST).exists():
+        raise FileExistsError(
+            f"{directory} holds files but no {MANIFEST}: give a new or empty folder for the submission"
+        )
     copies: dict[str, Path] = {}
     for extra in files:
         copies[Path(extra).name] = Path(extra)
@@ -86,13 +93,8 @@ def write_submission(
     for source in copies.values():
         if not source.is_file():
             raise FileNotFoundError(f"{source}: no such file to put in the submission")
-
     if policy_file is not None:
         policy_source = Path(policy_file).read_text()
-    (directory / POLICY_FILE).write_text(policy_source)
-    for target, source in copies.items():
-        if source.resolve() != (directory / target).resolve():
-            shutil.copyfile(source, directory / target)
 
     manifest = {
         "name": name,
@@ -107,10 +109,45 @@ def write_submission(
     if link:
         manifest["link"] = link
     manifest["files"] = [POLICY_FILE, *copies]
-    (directory / MANIFEST).write_text(to_toml(manifest))
-    if check:
-        check_submission(directory)
+
+    # Written into a folder beside the target and moved into place once it loads and plays:
+    # a failure (or an interruption) leaves no half-written submission behind.
+    directory.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", suffix=".writing", dir=directory.parent))
+    try:
+        (staging / POLICY_FILE).write_text(policy_source)
+        for target, source in copies.items():
+            shutil.copyfile(source, staging / target)
+        (staging / MANIFEST).write_text(to_toml(manifest))
+        if check:
+            try:
+                check_submission(staging)
+            except SubmissionError as exc:
+                raise SubmissionError(
+                    str(exc).replace(str(staging), str(directory)) + f" (nothing was written to {directory})"
+                ) from exc
+        _move_into_place(staging, directory)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
     return directory
+
+
+def _move_into_place(staging: Path, directory: Path) -> None:
+    """``staging`` renamed to ``directory``; an existing ``directory`` (an empty folder, or a
+    submission being overwritten) is moved aside first and removed after."""
+    if not directory.exists():
+        os.replace(staging, directory)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", suffix=".old", dir=directory.parent))
+    os.replace(directory, old / directory.name)
+    try:
+        os.replace(staging, directory)
+    except OSError:
+        os.replace(old / directory.name, directory)  # put the old one back
+        raise
+    finally:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def to_toml(table: Mapping[str, str | list[str]]) -> str:
