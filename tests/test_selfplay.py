@@ -64,7 +64,7 @@ def test_same_seed_same_run(tiny_run, tmp_path):
     pd.testing.assert_frame_equal(
         first.drop(columns=list(TIMING_COLUMNS)), second.drop(columns=list(TIMING_COLUMNS))
     )
-    for name in ("selfplay_blue", "selfplay_red"):
+    for name in ("selfplay_blue_s5_it1", "selfplay_red_s5_it1"):
         assert (tiny_run / name / "weights.pt").read_bytes() == (
             tmp_path / "b" / name / "weights.pt"
         ).read_bytes()
@@ -83,10 +83,11 @@ def test_same_seed_same_run(tiny_run, tmp_path):
 def test_snapshots_are_submissions(tiny_run):
     config = make_config("reference")
     starts = suites.to_states(suites.canonical())
-    red = load_submission(str(tiny_run / "selfplay_red"))
-    blue = load_submission(str(tiny_run / "selfplay_blue"))
+    red = load_submission(str(tiny_run / "selfplay_red_s5_it1"))
+    blue = load_submission(str(tiny_run / "selfplay_blue_s5_it1"))
     assert (red.side, blue.side) == ("red", "blue")
-    assert (red.name, blue.name) == ("selfplay_red", "selfplay_blue")
+    assert (red.name, blue.name) == ("selfplay_red_s5_it1", "selfplay_blue_s5_it1")
+    assert red.authors == ["gs-marl user"]
     turns = red.policy.act(kernel.observe(starts)[1])
     assert turns.dtype == np.float64 and np.all(np.abs(turns) <= config.red_turn_limit)
     assert set(np.round(turns / config.red_turn_limit * 4, 9)) <= set(range(-4, 5))
@@ -96,10 +97,48 @@ def test_snapshots_are_submissions(tiny_run):
     assert out.outcome.shape == (80,) and np.all(out.outcome > 0)
 
 
-def test_symmetric_variant_red_flies_blue_actions(tmp_path):
+def test_a_runs_snapshots_never_take_the_shipped_names(tiny_run):
+    """Issue 30, item 3: a run wrote selfplay_blue and selfplay_red, the shipped entries'
+    names, and submitting one replaced part of the shipped entry's rows."""
+    names = {p.name for p in tiny_run.iterdir() if (p / "submission.toml").is_file()}
+    names |= {p.name for p in (tiny_run / "pool").iterdir()}
+    assert names == {"selfplay_blue_s5_it1", "selfplay_red_s5_it1"}
+    for folder in [tiny_run / n for n in sorted(names)] + sorted((tiny_run / "pool").iterdir()):
+        assert load_submission(str(folder)).name == folder.name
+
+
+def test_the_printed_pick_says_why():
+    rows = [
+        dict(iteration=1, blue_canonical_vs_greedy=79, blue_exploit_losses=40.0, red_canonical_vs_dqn=42),
+        dict(iteration=2, blue_canonical_vs_greedy=74, blue_exploit_losses=80.0, red_canonical_vs_dqn=36),
+        dict(iteration=3, blue_canonical_vs_greedy=77, blue_exploit_losses=80.0, red_canonical_vs_dqn=42),
+    ]
+    assert trainer.blue_pick(rows) == (
+        1,
+        "iteration 1: 79/80 vs the greedy shooter, the most of 3; none reached 80/80",
+    )
+    assert trainer.red_pick(rows) == (
+        3,
+        "iteration 3: 42/80 wins vs the shipped DQN, the most of 3 (the latest of 2 with 42)",
+    )
+    rows[1]["blue_canonical_vs_greedy"] = 80
+    assert trainer.blue_pick(rows) == (
+        2,
+        "iteration 2: 80/80 vs the greedy shooter (1 of 3 iterations reached it), "
+        "80 losses to the capped best-response search: the fewest of those, then the latest",
+    )
+
+
+def test_symmetric_variant_red_flies_blue_actions(tmp_path, capsys):
     frame = selfplay(tmp_path, "--variant", "symmetric", "--set", "blue_start=fresh")
     assert frame["red_canonical_vs_dqn"].tolist() == [-1]  # the shipped DQN is a reference-preset blue
-    red = load_submission(str(tmp_path / "selfplay_red"))
+    out = capsys.readouterr().out
+    assert (
+        "red pick selfplay_red_s0_it1: iteration 1: the latest of 1 (no shipped DQN plays under this preset)"
+        in out
+    )
+    assert "blue pick selfplay_blue_s0_it1: iteration 1: " in out
+    red = load_submission(str(tmp_path / "selfplay_red_s0_it1"))
     assert red.variant == get_variant("symmetric").id
     actions = red.policy.act(kernel.observe(suites.to_states(suites.canonical()))[1])
     assert actions.dtype == np.int64 and actions.min() >= 0 and actions.max() <= 9

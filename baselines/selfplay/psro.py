@@ -442,6 +442,12 @@ def extend_payoff(payoff, blues, reds, starts, config) -> np.ndarray:
 SNAPSHOT_POLICY = HERE / "snapshot_policy.py"
 
 
+def snapshot_name(args: Args, side: str, iteration: int) -> str:
+    """The board name (and folder) of a run's snapshot: the side, the run's seed and the
+    iteration (``selfplay_blue_s0_it3``), never a shipped entry's name (``selfplay_blue``)."""
+    return f"selfplay_{side}_s{args.seed}_it{iteration}"
+
+
 def write_snapshot(directory: Path, member: Member, config_name: str, description: str) -> Path:
     """A submission directory: submission.toml, policy.py, model.py and weights.pt."""
     directory = Path(directory)
@@ -465,7 +471,7 @@ def write_snapshot(directory: Path, member: Member, config_name: str, descriptio
     preset, variant = (config_name, "") if config_name in PRESETS else ("reference", config_name)
     lines = [
         f'name = "{directory.name}"',
-        'authors = ["gs-marl developers"]',
+        'authors = ["gs-marl user"]',  # a run's snapshot is its user's, not the shipped entry's
         f'side = "{member.side}"',
         'entry_point = "policy.py:make_policy"',
         f'description = "{description}"',
@@ -578,8 +584,8 @@ def run(
             row["blue_exploit_losses"], row["blue_exploit_steps"] = float("nan"), float("nan")
         row["seconds_with_exploit"] = time.perf_counter() - start
         desc = f"PSRO self-play ({args.preset}, seed {args.seed}, meta {args.meta}) iteration {it}"
-        write_snapshot(out / "pool" / f"selfplay_{new_blue.name}", new_blue, args.preset, desc)
-        write_snapshot(out / "pool" / f"selfplay_{new_red.name}", new_red, args.preset, desc)
+        write_snapshot(out / "pool" / snapshot_name(args, "blue", it), new_blue, args.preset, desc)
+        write_snapshot(out / "pool" / snapshot_name(args, "red", it), new_red, args.preset, desc)
         rows.append(row)
         if log_row is not None:
             log_row(row)

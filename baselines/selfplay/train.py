@@ -5,9 +5,10 @@ both sides' best-response gains and their sum, the NashConv estimate, both meta-
 the payoff matrix, the newest blue's canonical wins against the greedy shooter and its losses
 to the best-response red search, the newest red's canonical wins against the shipped DQN);
 ``payoff.csv`` (the last matrix, blue's payoff, rows and columns named); ``nash_conv.png``
-and ``payoff.png``; ``pool/selfplay_blue_NN`` and ``pool/selfplay_red_NN`` (every best
-response as a submission directory); ``selfplay_blue`` and ``selfplay_red``, the run's picks
-(:func:`pick_blue`, :func:`pick_red`), ready for ``gs-marl submit``.
+and ``payoff.png``; ``pool/selfplay_blue_sS_itN`` and ``pool/selfplay_red_sS_itN`` (every
+best response as a submission directory, named after the run's seed S and iteration N, never
+a shipped entry's name); a copy of each side's pick (:func:`pick_blue`, :func:`pick_red`)
+beside ``pool``, ready for ``gs-marl submit``, its choice printed with the figures behind it.
 """
 
 from __future__ import annotations
@@ -79,6 +80,43 @@ def pick_red(rows: list[dict]) -> int:
     """The iteration whose red the run ships: the most canonical wins against the shipped DQN
     (where it plays: the reference red form), then the latest."""
     return max(rows, key=lambda row: (row["red_canonical_vs_dqn"], row["iteration"]))["iteration"]
+
+
+def blue_pick(rows: list[dict]) -> tuple[int, str]:
+    """:func:`pick_blue`'s iteration and why it was picked, with the figures."""
+    it = pick_blue(rows)
+    row = next(r for r in rows if r["iteration"] == it)
+    wins = row["blue_canonical_vs_greedy"]
+    perfect = [r for r in rows if r["blue_canonical_vs_greedy"] == 80]
+    if not perfect:
+        best = max(r["blue_canonical_vs_greedy"] for r in rows)
+        tied = sum(r["blue_canonical_vs_greedy"] == best for r in rows)
+        return it, (
+            f"iteration {it}: {wins}/80 vs the greedy shooter, the most of {len(rows)}"
+            + (f" (the latest of {tied} with {best})" if tied > 1 else "")
+            + "; none reached 80/80"
+        )
+    losses = row["blue_exploit_losses"]
+    searched = (
+        f"{losses:.0f} losses to the capped best-response search" if math.isfinite(losses) else "not searched"
+    )
+    return it, (
+        f"iteration {it}: 80/80 vs the greedy shooter ({len(perfect)} of {len(rows)} iterations reached it), "
+        f"{searched}: the fewest of those, then the latest"
+    )
+
+
+def red_pick(rows: list[dict]) -> tuple[int, str]:
+    """:func:`pick_red`'s iteration and why it was picked, with the figures."""
+    it = pick_red(rows)
+    wins = next(r for r in rows if r["iteration"] == it)["red_canonical_vs_dqn"]
+    if wins < 0:
+        return it, f"iteration {it}: the latest of {len(rows)} (no shipped DQN plays under this preset)"
+    tied = sum(r["red_canonical_vs_dqn"] == wins for r in rows)
+    return it, (
+        f"iteration {it}: {wins}/80 wins vs the shipped DQN, the most of {len(rows)}"
+        + (f" (the latest of {tied} with {wins})" if tied > 1 else "")
+    )
 
 
 def plot(frame, payoff, blue_names, red_names, out: Path, title: str) -> None:
@@ -153,15 +191,13 @@ def main(ns: argparse.Namespace) -> int:
         out,
         f"PSRO ({args.meta}), {args.preset}, seed {args.seed}",
     )
-    for side, it in (("blue", pick_blue(rows)), ("red", pick_red(rows))):
-        source, target = out / "pool" / f"selfplay_{side}_{it:02d}", out / f"selfplay_{side}"
+    for side, (it, why) in (("blue", blue_pick(rows)), ("red", red_pick(rows))):
+        # the pick is a copy of its snapshot, name and all: one name, one policy
+        name = psro.snapshot_name(args, side, it)
+        target = out / name
         shutil.rmtree(target, ignore_errors=True)
-        shutil.copytree(source, target)
-        toml = target / "submission.toml"
-        toml.write_text(
-            toml.read_text().replace(f'name = "selfplay_{side}_{it:02d}"', f'name = "selfplay_{side}"')
-        )
-        print(f"selfplay_{side}: iteration {it} ({target})")
+        shutil.copytree(out / "pool" / name, target)
+        print(f"{side} pick {name}: {why} ({target})")
     last = rows[-1]
     print(
         f"{len(rows)} iterations in {last['seconds_with_exploit']:.0f} s; NashConv "
