@@ -161,11 +161,11 @@ def trajectory_grid(
     return save_figure(fig, path, key)
 
 
-def board_figures(
+def figure_jobs(
     results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame, values: pd.DataFrame | None = None
-):
-    """Draw every board figure; return ``(path relative to figure_dir, caption)`` pairs."""
-    figure_dir.mkdir(parents=True, exist_ok=True)
+) -> list[tuple[str, str, object]]:
+    """The board's figures as ``(file name, caption, draw)``, ``draw()`` drawing one into
+    ``figure_dir`` (None where there is nothing to draw)."""
     jobs = []
     for track in [t for t in TRACKS if t in set(results["track"])]:
         if results.loc[results["track"] == track, "case"].nunique() > HEATMAP_MAX_CASES:
@@ -192,6 +192,15 @@ def board_figures(
                     lambda s=submission, n=name: trajectory_grid(results, s, "canonical", figure_dir / n),
                 )
             )
+    return jobs
+
+
+def board_figures(
+    results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame, values: pd.DataFrame | None = None
+):
+    """Draw every board figure; return ``(path relative to figure_dir, caption)`` pairs."""
+    figure_dir.mkdir(parents=True, exist_ok=True)
+    jobs = figure_jobs(results, figure_dir, table, values)
     out = []
     for name, caption, draw in tqdm(
         jobs, desc="figures", unit="fig", leave=False, file=sys.stderr, disable=None
@@ -204,3 +213,9 @@ def board_figures(
         if old.name not in drawn:
             old.unlink()
     return out
+
+
+def drawn_figures(results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame) -> list[tuple[str, str]]:
+    """The ``(file name, caption)`` pairs of :func:`board_figures` already on disk, drawn by
+    an earlier ``gs-marl board``: what the README shows when the figures are not redrawn."""
+    return [(n, c) for n, c, _ in figure_jobs(results, figure_dir, table) if (figure_dir / n).is_file()]

@@ -191,9 +191,14 @@ def generate(board_dir: str | Path, results: pd.DataFrame | None = None, figures
     optimal = read_optimal(board_dir)
     table = board_table(results, optimal)
     figure_lines = []
-    if figures and not results.empty:
-        values = front.game_values(board_dir)
-        for rel, caption in figs.board_figures(results, board_dir / FIGURES, table, values):
+    if not results.empty:
+        # without figures=True the figures stay on disk, only their redrawing is skipped
+        drawn = (
+            figs.board_figures(results, board_dir / FIGURES, table, front.game_values(board_dir))
+            if figures
+            else figs.drawn_figures(results, board_dir / FIGURES, table)
+        )
+        for rel, caption in drawn:
             figure_lines.append(f"**{caption}**\n\n![{caption}]({FIGURES}/{rel})\n")
     lines = [
         "# gs-marl leaderboard",

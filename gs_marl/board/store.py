@@ -145,10 +145,12 @@ def write_submission_notes(board_dir: str | Path, notes: dict[str, dict], remove
     for name in remove:
         merged.pop(name, None)
     path = Path(board_dir) / SUBMISSIONS
-    if merged or path.is_file():
-        text = json.dumps(dict(sorted(merged.items())), indent=1) + "\n"
-        if not path.is_file() or path.read_text() != text:
-            atomic_write(path, text)
+    if not merged:  # the file exists only while an entry needs it (no stray "{}")
+        path.unlink(missing_ok=True)
+        return
+    text = json.dumps(dict(sorted(merged.items())), indent=1) + "\n"
+    if not path.is_file() or path.read_text() != text:
+        atomic_write(path, text)
 
 
 def read_variant_capture(board_dir: str | Path) -> pd.DataFrame | None:

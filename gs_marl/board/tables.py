@@ -6,6 +6,7 @@ board --print``.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -172,11 +173,36 @@ def number_text(value, digits: int) -> str:
     return f"{float(value):.{digits}f}"
 
 
+def text_table(frame: pd.DataFrame) -> str:
+    """``frame`` as plain text for a terminal: each column as wide as its header or its widest
+    cell, numbers right-aligned and text left-aligned under a header aligned the same way, so
+    every header stands over its column, however long the column's cells."""
+    cells = {c: [str(v) for v in frame[c]] for c in frame.columns}
+
+    def numeric(col: str) -> bool:
+        return all(_NUMBER.fullmatch(v) for v in cells[col])
+
+    widths = {c: max([len(str(c)), *map(len, cells[c])]) for c in frame.columns}
+    lines = []
+    for row in [list(frame.columns), *zip(*cells.values())] if len(frame) else [list(frame.columns)]:
+        parts = [
+            f"{str(v):>{widths[c]}}" if numeric(c) else f"{str(v):<{widths[c]}}"
+            for c, v in zip(frame.columns, row)
+        ]
+        lines.append("  ".join(parts).rstrip())
+    return "\n".join(lines)
+
+
+#: a cell that reads as a number (right-aligned): 12, -3.5, 80/80, 99.5*, +0.4, 3.98 (300), -
+_NUMBER = re.compile(r"[-+]?[\d.]+(/\d+)?\*?( \(\d+\))?|-|n/a")
+
+
 def terminal_tables(
     table: pd.DataFrame, results: pd.DataFrame | None = None, capture: pd.DataFrame | None = None
 ) -> str:
     """The board as plain text, one block per track (and the held-out table, given the
-    rows and, for its planner columns, :func:`read_variant_capture`)."""
+    rows and, for its planner columns, :func:`read_variant_capture`), each column under the
+    README's header for it."""
     reds = red_table(results) if results is not None else pd.DataFrame()
     if table.empty and reds.empty:
         return "no results yet"
@@ -196,37 +222,34 @@ def terminal_tables(
                     f"{p:.1%} [{lo:.1%}, {hi:.1%}]"
                     for p, lo, hi in zip(rows["win_rate"], rows["win_rate_low"], rows["win_rate_high"])
                 ],
-                "mean steps": [number_text(v, 1) for v in rows["mean_steps_to_win"]],
-                "max steps": [number_text(v, 0) for v in rows["max_steps_to_win"]],
+                "mean steps to win": [number_text(v, 1) for v in rows["mean_steps_to_win"]],
+                "max steps to win": [number_text(v, 0) for v in rows["max_steps_to_win"]],
             }
         )
         if "gap_mean" in rows.columns and rows["gap_mean"].notna().any():
-            view["gap"] = [number_text(v, 2) for v in rows["gap_mean"]]
-            view["optimal"] = [number_text(v, 0) for v in rows["optimal_wins"]]
-        out.append(f"== {name} ==\n" + view.to_string(index=False))
+            view["mean gap to optimal"] = [number_text(v, 2) for v in rows["gap_mean"]]
+            view["optimal-time wins"] = [number_text(v, 0) for v in rows["optimal_wins"]]
+        out.append(f"== {name} ==\n" + text_table(view))
     held = held_out_table(results, capture) if results is not None else pd.DataFrame()
     if not held.empty:
-        out.append(f"== {HELD_OUT_TITLE} ==\n" + held_out_view(held, markdown=False).to_string(index=False))
+        out.append(f"== {HELD_OUT_TITLE} ==\n" + text_table(held_out_view(held)))
         planner_rows = planner_summary(capture)
         if not planner_rows.empty:
-            out.append(
-                "== the planner on each variant's held-out sample ==\n" + planner_rows.to_string(index=False)
-            )
+            out.append("== the planner on each variant's held-out sample ==\n" + text_table(planner_rows))
     if not reds.empty:
         view = pd.DataFrame(
             {
+                "rank": range(1, len(reds) + 1),
                 "red": reds["submission"],
-                "blues": reds["blues"],
+                "blues faced": reds["blues"],
                 "cases won": [f"{w}/{n}" for w, n in zip(reds["wins"], reds["n"])],
-                "mean steps": [number_text(v, 1) for v in reds["mean_steps_of_wins"]],
+                "mean steps of wins": [number_text(v, 1) for v in reds["mean_steps_of_wins"]],
                 "wins per blue": [
                     ", ".join(f"{b} {w}/{n}" for b, (w, n) in p.items()) for p in reds["per_blue"]
                 ],
             }
         )
-        out.append(
-            "== red submissions (against the blue field, canonical cases) ==\n" + view.to_string(index=False)
-        )
+        out.append("== red submissions (against the blue field, canonical cases) ==\n" + text_table(view))
     return "\n\n".join(out)
 
 
@@ -283,7 +306,7 @@ def _variant_names(held: pd.DataFrame) -> dict[str, str]:
     return out
 
 
-def held_out_view(table: pd.DataFrame, markdown: bool = True) -> pd.DataFrame:
+def held_out_view(table: pd.DataFrame) -> pd.DataFrame:
     """The held-out table as display strings (the trained variant's cell marked ``*``)."""
     names = {c.partition(":")[2]: c for c in table.columns if c.startswith("win:")}
     ids = {}
@@ -302,8 +325,7 @@ def held_out_view(table: pd.DataFrame, markdown: bool = True) -> pd.DataFrame:
     view["trained"] = [_pct(v) for v in table["trained_win_rate"]]
     view["gap"] = [_signed(v) for v in table["gap"]]
     if "planner_gap" in table.columns:
-        label = "steps over planner (upper bound)" if markdown else "over planner"
-        view[label] = [
+        view["steps over planner (upper bound)"] = [
             f"{number_text(g, 2)} ({n})" if n else "-"
             for g, n in zip(table["planner_gap"], table["planner_cases"])
         ]

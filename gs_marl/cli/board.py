@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from gs_marl.cli.options import add_board, board_dir_of
 
@@ -24,6 +25,7 @@ def run(args) -> int:
         results = board.read_results(board_dir)
         path = board.generate(board_dir, results, figures=not args.no_figures)
     if args.print_:
+        print(f"wrote {path}", file=sys.stderr)  # stdout holds the tables alone
         print(
             board.terminal_tables(
                 board.board_table(results, board.read_optimal(board_dir)),

@@ -16,15 +16,33 @@ if TYPE_CHECKING:
 DEFAULT_BOARD = "leaderboard"
 
 
-def default_board() -> Path:
-    """The repository's ``leaderboard/`` when gs_marl runs from a checkout, else
-    ``./leaderboard``."""
+def default_board(start: str | Path | None = None) -> Path:
+    """The board a command uses without ``--board``, found the way git finds a repository:
+    the first directory at or above ``start`` (default: the current directory) that holds
+    ``leaderboard/results.csv`` beside a ``pyproject.toml`` naming the project gs-marl (a
+    clone or a fork); else the ``leaderboard/`` of the checkout gs_marl runs from (an
+    editable install); else ``./leaderboard``."""
     from gs_marl.submissions.loading import repository_of
 
+    here = Path.cwd() if start is None else Path(start)
+    for candidate in (here.resolve(), *here.resolve().parents):
+        if (candidate / DEFAULT_BOARD / "results.csv").is_file() and _names_gs_marl(candidate):
+            return candidate / DEFAULT_BOARD
     root = repository_of(Path(__file__).resolve().parents[1])
     if root is not None and (root / DEFAULT_BOARD).is_dir():
         return root / DEFAULT_BOARD
     return Path(DEFAULT_BOARD)
+
+
+def _names_gs_marl(directory: Path) -> bool:
+    """Whether ``directory/pyproject.toml`` is gs-marl's (its ``[project] name``)."""
+    import tomllib
+
+    try:
+        project = tomllib.loads((directory / "pyproject.toml").read_text()).get("project", {})
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+    return str(project.get("name", "")).replace("_", "-").lower() == "gs-marl"
 
 
 def add_board(p: argparse.ArgumentParser) -> None:
@@ -35,7 +53,8 @@ def add_board(p: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="board directory (default: the repository's leaderboard/)",
+        help="board directory (default: the leaderboard/ of the gs-marl clone holding the "
+        "current directory, else of the checkout gs_marl runs from)",
     )
 
 
