@@ -14,7 +14,10 @@ needed)::
                                                 (different PYTHONHASHSEED)
 
 ``--gs-tracks`` narrows the tracks (comma-separated; default ``all``: every track submit
-scores). A failure is reported as the sandbox's verdict; the checks of a track that cannot
+scores). With ``--gs-policy`` pytest runs these checks and the tests that use the fixtures
+below, nothing else, wherever it is invoked: a test file that never names a ``gs_policy``
+fixture is not collected, and a collected test that uses none is deselected (run from the
+folder above a clone, it used to run the clone's own suite too). A failure is reported as the sandbox's verdict; the checks of a track that cannot
 be reached (its play failed) are skipped with the reason.
 
 For users who write their own tests, the fixtures stay: ``gs_policy_spec`` (the SPEC; tests
@@ -109,11 +112,33 @@ class AcceptanceItem(pytest.Item):
         return self.path, None, self.name
 
 
+#: the fixtures a user's own check of the policy asks for
+FIXTURES = ("gs_policy", "gs_policy_spec", "gs_policy_valid")
+
+
+def pytest_ignore_collect(collection_path, config):
+    """Under ``--gs-policy``, collect only the test files that name a ``gs_policy`` fixture
+    (and walk folders): another project's suite is neither imported nor run."""
+    if not config.getoption("--gs-policy") or collection_path.is_dir():
+        return None
+    if collection_path.suffix == ".py":
+        try:
+            if "gs_policy" in collection_path.read_text(errors="replace"):
+                return None
+        except OSError:
+            return None
+    return True
+
+
 @pytest.hookimpl(tryfirst=True)  # before -k/-m deselection, so those select checks too
 def pytest_collection_modifyitems(session, config, items) -> None:
     spec = config.getoption("--gs-policy")
     if not spec:
         return
+    others = [i for i in items if not set(FIXTURES) & set(getattr(i, "fixturenames", ()))]
+    if others:
+        config.hook.pytest_deselected(items=others)
+        items[:] = [i for i in items if i not in others]
 
     tracks = _tracks(config)
     for name in tracks:

@@ -511,14 +511,14 @@ def format_value(value: Any) -> str:
 
 
 def table(variants: list[Variant] | None = None, registry: VariantRegistry = REGISTRY) -> str:
-    """The family as a plain-text table: id, the fields that differ from reference, purpose."""
+    """The family as a plain-text table: name, id, the fields that differ from reference, purpose."""
     variants = list_variants() if variants is None else variants
-    rows = [("id", "differs from reference", "purpose")]
+    rows = [("name", "id", "differs from reference", "purpose")]
     for v in variants:
         diff = ", ".join(f"{k}={format_value(x)}" for k, x in v.differs().items()) or "-"
-        rows.append((registry.id_of(v), diff, v.purpose))
-    widths = [max(len(r[i]) for r in rows) for i in range(2)]
-    return "\n".join(f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]}".rstrip() for r in rows)
+        rows.append((v.name, registry.id_of(v), diff, v.purpose))
+    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    return "\n".join("  ".join(f"{c:<{w}}" for c, w in zip(r, widths)) + f"  {r[3]}" for r in rows)
 
 
 def _plain(value: Any) -> Any:

@@ -51,6 +51,23 @@ def test_pytest_plugin_option_and_fixtures(pytester):
     skipped.assert_outcomes(skipped=2)
 
 
+def test_gs_policy_runs_only_the_policys_checks_wherever_invoked(pytester):
+    """Issue 30, item 5: run from the folder above a clone, `pytest --gs-policy FILE` also
+    ran the clone's own suite. Now only the checks and the tests using the fixtures run."""
+    pytester.makepyfile(
+        test_mine="def test_loaded(gs_policy):\n    assert gs_policy\n\ndef test_plain():\n    assert True\n",
+        test_unrelated="def test_other():\n    assert True\n",
+    )
+    clone_tests = pytester.mkdir("clone").joinpath("tests")
+    clone_tests.mkdir()
+    (clone_tests / "test_suite.py").write_text("def test_of_the_clone():\n    assert False\n")
+    spec = str(Path(__file__).resolve().parents[1] / "baselines" / "pure_pursuit")
+    result = pytester.runpytest("--gs-policy", spec, "--gs-tracks", "canonical", "-p", "no:cacheprovider")
+    # test_unrelated and the clone's suite are not collected; test_plain is, and uses no fixture
+    result.assert_outcomes(passed=1 + 4, deselected=1)
+    assert "test_of_the_clone" not in result.stdout.str()
+
+
 def test_pytest_plugin_runs_the_acceptance_checks_itself(pytester):
     """No test file: `pytest --gs-policy SPEC` collects the checks, named, and fails with
     the verdict (it used to collect nothing and exit 5)."""

@@ -355,9 +355,10 @@ def test_a_track_under_a_variant():
 def test_variants_command_table_and_json(capsys):
     assert main(["variants"]) == 0
     out = capsys.readouterr().out
-    assert out.splitlines()[0].split() == ["id", "differs", "from", "reference", "purpose"]
-    for v in VARIANTS:
-        assert v.id in out
+    lines = out.splitlines()
+    assert lines[0].split() == ["name", "id", "differs", "from", "reference", "purpose"]
+    # the names (fast-red, ...) beside the ids, as the README says (issue 30, item 5)
+    assert [line.split()[:2] for line in lines[1:]] == [[v.name, v.id] for v in VARIANTS]
     assert "red_speed=0.12" in out and "red_turn_limit=pi/8" in out
     assert main(["variants", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
