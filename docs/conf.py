@@ -128,7 +128,19 @@ def restore_attribute_doc(app, what, name, obj, options, lines) -> None:
         lines[:] = _attribute_docs.pop((what, name))
 
 
+# ------------------------------------------------------------ the board page (board.md)
+#: a link of the board's README to a folder of the repository (a submission, ../baselines/NAME)
+REPOSITORY_LINK = re.compile(r"\[([^\]]+)\]\((\.\./[^)]+)\)")
+
+
+def board_links(app, relative_path, parent_docname, content):
+    """The README's links to submission folders lead nowhere on the site: keep their text."""
+    if Path(relative_path).as_posix() == "../leaderboard/README.md":
+        content[0] = REPOSITORY_LINK.sub(r"\1", content[0])
+
+
 def setup(app):
+    app.connect("include-read", board_links)
     app.connect("autodoc-process-docstring", rewrite_markdown, priority=400)
     app.connect("autodoc-process-docstring", keep_attribute_doc, priority=450)
     app.connect("autodoc-process-docstring", restore_attribute_doc, priority=550)

@@ -8,6 +8,7 @@ valid reStructuredText fails here.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -50,6 +51,7 @@ def test_site_builds_without_warnings(tmp_path):
         "rules",
         "environments",
         "leaderboard",
+        "board",
         "selfplay",
         "baselines",
         "dqn",
@@ -60,6 +62,14 @@ def test_site_builds_without_warnings(tmp_path):
         "changelog",
     ):
         assert (out / f"{page}.html").is_file(), f"{page}.html was not built"
+    # the board page holds the tables of leaderboard/README.md as generated (issue 30, item 5)
+    board_page = (out / "board.html").read_text(encoding="utf-8")
+    readme = (ROOT / "leaderboard" / "README.md").read_text(encoding="utf-8")
+    rules = [
+        line for line in readme.split("## Submissions")[0].splitlines() if re.fullmatch(r"\|[-:|]+\|", line)
+    ]
+    assert board_page.count("<table") == len(rules) > 0
+    assert "selfplay_blue" in board_page and "_images/front.png" in board_page
     api = (out / "api.html").read_text(encoding="utf-8")
     for name in (
         "gs_marl.config.make_config",
