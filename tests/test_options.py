@@ -6,10 +6,13 @@ matches (variants, tracks, fields, presets, baselines) say so before anything ru
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import pytest
 
 from gs_marl import cli
+
+ROOT = Path(__file__).resolve().parents[1]
 
 #: every numeric option of every command (the command's words, the option) -> whether 0 is a
 #: valid value; a new numeric option must be added here, deliberately
@@ -107,6 +110,46 @@ def test_a_negative_a_zero_and_a_non_number_are_refused_naming_the_option(capsys
         return
     assert message is not None, f"{words} {option}={value} was accepted"
     assert f"argument {option}" in message and value in message, message
+
+
+#: the numeric options of each trainer `gs-marl train NAME` runs -> whether 0 is valid
+TRAINER_NUMERIC = {
+    "--seed": True,
+    "--steps": False,
+    "--budget-seconds": False,
+    "--iterations": False,
+    "--budget-minutes": True,
+}
+
+
+@pytest.mark.parametrize("name", ["dqn", "ppo", "dqn_family", "selfplay"])
+def test_every_trainers_numeric_options_are_checked(capsys, name):
+    from gs_marl import training
+    from gs_marl.cli.train import trainer_parser
+
+    parser = trainer_parser(name, training.load_trainer(name, ROOT / "baselines"))
+    numeric = set()
+    for action in parser._actions:
+        try:
+            value = action.type("1000") if action.option_strings and action.type else None
+        except (argparse.ArgumentTypeError, ValueError, TypeError):
+            continue
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            numeric.add(action.option_strings[0])
+    assert numeric and numeric <= set(TRAINER_NUMERIC)
+    for option in sorted(numeric):
+        for value in ("-1", "0", "abc"):
+            if value == "0" and TRAINER_NUMERIC[option]:
+                parser.parse_args([f"{option}={value}"])  # zero is valid here
+                continue
+            with pytest.raises(SystemExit):
+                parser.parse_args([f"{option}={value}"])
+            assert f"argument {option}" in capsys.readouterr().err
+
+
+def test_train_dqn_with_negative_steps_is_refused_before_training(capsys):
+    assert cli.main(["train", "dqn", "--steps", "-5", "--baselines-dir", str(ROOT / "baselines")]) == 2
+    assert "argument --steps: expected an integer >= 1, got '-5'" in capsys.readouterr().err
 
 
 def test_call_limit_minus_one_names_the_option_and_the_value(capsys):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from gs_marl.cli.options import COUNT, NON_NEGATIVE_FLOAT, POSITIVE_FLOAT, SEED, retype
+
 HELP = "train a baseline (e.g. `gs-marl train dqn --seed 0`)"
 
 
@@ -47,12 +49,35 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    parser = trainer_parser(args.name, trainer)
+    try:
+        ns = parser.parse_args(rest)
+    except SystemExit as exc:  # --help, or an option refused where it is parsed
+        return exc.code if isinstance(exc.code, int) else 2
+    return int(trainer.main(ns) or 0)
+
+
+#: the trainers' numeric options (gs_marl.training.add_common_arguments, gs_marl.selfplay),
+#: checked where they are parsed; 0 minutes of budget is no budget
+TRAINER_NUMBERS = {
+    "--seed": SEED,
+    "--steps": COUNT,
+    "--budget-seconds": POSITIVE_FLOAT,
+    "--iterations": COUNT,
+    "--budget-minutes": NON_NEGATIVE_FLOAT,
+}
+
+
+def trainer_parser(name: str, trainer) -> argparse.ArgumentParser:
+    """The parser of ``gs-marl train NAME``'s options: the trainer's, its numbers checked."""
     parser = argparse.ArgumentParser(
-        prog=f"gs-marl train {args.name}",
+        prog=f"gs-marl train {name}",
         description=(trainer.__doc__ or "").strip().splitlines()[0] if trainer.__doc__ else None,
     )
     trainer.configure(parser)
-    return int(trainer.main(parser.parse_args(rest)) or 0)
+    present = {s for a in parser._actions for s in a.option_strings}
+    retype(parser, {o: t for o, t in TRAINER_NUMBERS.items() if o in present})
+    return parser
 
 
 def _pop_option(argv: list[str], option: str) -> tuple[list[str], str | None]:
