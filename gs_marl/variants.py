@@ -24,6 +24,7 @@ old configuration (``keep_superseded=True``) or, by default, is retired: making 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import re
 from dataclasses import dataclass, field
@@ -284,7 +285,9 @@ class VariantRegistry:
         if key in self._current:
             return self._by_id[self._current[key]]
         known = ", ".join(f"{name} ({env_id})" for name, env_id in self._current.items())
-        raise ValueError(f"unknown variant {key!r} (known: {known})")
+        near = difflib.get_close_matches(key, [*self._current, *self._by_id], n=1, cutoff=0.6)
+        hint = f"did you mean {near[0]}? " if near else ""
+        raise ValueError(f"unknown variant {key!r} ({hint}known: {known})")
 
     def list(self, include_superseded: bool = False) -> list[Variant]:
         """The current variants in registration order (and kept old versions if asked)."""
@@ -508,14 +511,14 @@ def format_value(value: Any) -> str:
 
 
 def table(variants: list[Variant] | None = None, registry: VariantRegistry = REGISTRY) -> str:
-    """The family as a plain-text table: id, the fields that differ from reference, purpose."""
+    """The family as a plain-text table: name, id, the fields that differ from reference, purpose."""
     variants = list_variants() if variants is None else variants
-    rows = [("id", "differs from reference", "purpose")]
+    rows = [("name", "id", "differs from reference", "purpose")]
     for v in variants:
         diff = ", ".join(f"{k}={format_value(x)}" for k, x in v.differs().items()) or "-"
-        rows.append((registry.id_of(v), diff, v.purpose))
-    widths = [max(len(r[i]) for r in rows) for i in range(2)]
-    return "\n".join(f"{r[0]:<{widths[0]}}  {r[1]:<{widths[1]}}  {r[2]}".rstrip() for r in rows)
+        rows.append((v.name, registry.id_of(v), diff, v.purpose))
+    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    return "\n".join("  ".join(f"{c:<{w}}" for c, w in zip(r, widths)) + f"  {r[3]}" for r in rows)
 
 
 def _plain(value: Any) -> Any:

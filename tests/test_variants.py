@@ -355,9 +355,10 @@ def test_a_track_under_a_variant():
 def test_variants_command_table_and_json(capsys):
     assert main(["variants"]) == 0
     out = capsys.readouterr().out
-    assert out.splitlines()[0].split() == ["id", "differs", "from", "reference", "purpose"]
-    for v in VARIANTS:
-        assert v.id in out
+    lines = out.splitlines()
+    assert lines[0].split() == ["name", "id", "differs", "from", "reference", "purpose"]
+    # the names (fast-red, ...) beside the ids, as the README says (issue 30, item 5)
+    assert [line.split()[:2] for line in lines[1:]] == [[v.name, v.id] for v in VARIANTS]
     assert "red_speed=0.12" in out and "red_turn_limit=pi/8" in out
     assert main(["variants", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
@@ -404,7 +405,7 @@ def test_evaluate_preset_is_not_ignored_on_a_track(capsys):
         (["--set", "red_speed"], "--set takes FIELD=VALUE"),
         (["--set", "max_steps=40", "--set", "max_steps=50"], "--set max_steps given twice"),
         (["--variant", "nope"], "unknown variant 'nope' (known: reference"),
-        (["--preset", "papers"], "preset must be one of"),
+        (["--preset", "papers"], "unknown preset 'papers' (did you mean paper?)"),
         (["--preset", "paper:max_steps=40", "--set", "max_steps=50"], "max_steps is set both"),
         (["--memory-limit", "100"], "--memory-limit has no effect with --no-sandbox"),
     ],
@@ -415,8 +416,7 @@ def test_evaluate_refuses_bad_or_idle_options(capsys, args, message):
 
 
 def test_variant_and_preset_together_are_refused(capsys):
-    with pytest.raises(SystemExit):
-        main(["evaluate", "baselines/pure_pursuit", "--variant", "fast-red", "--preset", "paper"])
+    assert main(["evaluate", "baselines/pure_pursuit", "--variant", "fast-red", "--preset", "paper"]) == 2
     assert "not allowed with argument" in capsys.readouterr().err
 
 

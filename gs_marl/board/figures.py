@@ -216,3 +216,9 @@ def board_figures(
         if old.name not in drawn:
             old.unlink(missing_ok=True)
     return out
+
+
+def drawn_figures(results: pd.DataFrame, figure_dir: Path, table: pd.DataFrame) -> list[tuple[str, str]]:
+    """The ``(file name, caption)`` pairs of :func:`board_figures` already on disk, drawn by
+    an earlier ``gs-marl board``: what the README shows when the figures are not redrawn."""
+    return [(n, c) for n, c, _ in figure_jobs(results, figure_dir, table) if (figure_dir / n).is_file()]

@@ -195,9 +195,20 @@ def readme_text(board_dir: str | Path, results: pd.DataFrame | None = None, figu
     optimal = read_optimal(board_dir)
     table = board_table(results, optimal)
     figure_lines = []
-    if figures and not results.empty:
-        values = front.game_values(board_dir)
-        for rel, caption, _ in figs.figure_jobs(results, board_dir / FIGURES, table, values):
+    if not results.empty:
+        # without figures the figures stay on disk, only their drawing is skipped: the README
+        # lists those on disk
+        jobs = (
+            [
+                (rel, caption)
+                for rel, caption, _ in figs.figure_jobs(
+                    results, board_dir / FIGURES, table, front.game_values(board_dir)
+                )
+            ]
+            if figures
+            else figs.drawn_figures(results, board_dir / FIGURES, table)
+        )
+        for rel, caption in jobs:
             figure_lines.append(f"**{caption}**\n\n![{caption}]({FIGURES}/{rel})\n")
     lines = [
         "# gs-marl leaderboard",

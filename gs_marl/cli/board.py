@@ -37,6 +37,7 @@ def run(args) -> int:
     results = board.commit(board_dir, lambda rows: rows, figures=not args.no_figures).results
     path = board_dir / board.README
     if args.print_:
+        print(f"wrote {path}", file=sys.stderr)  # stdout holds the tables alone
         print(
             board.terminal_tables(
                 board.board_table(results, board.read_optimal(board_dir)),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from gs_marl.cli.options import add_board, board_dir_of
+from gs_marl.cli.options import add_board, board_dir_of, close_matches
 
 HELP = "remove a submission's entry from the board"
 
@@ -29,8 +29,13 @@ def run(args) -> int:
         return 2
     try:
         removed, _ = board.withdraw(board_dir, args.name, figures=not args.no_figures)
-    except KeyError as exc:
-        print(f"gs-marl withdraw: {exc.args[0]}", file=sys.stderr)
+    except KeyError:
+        known = sorted(board.read_results(board_dir)["submission"].unique())
+        print(
+            f"gs-marl withdraw: no entry named {args.name!r}{close_matches(args.name, known)} "
+            f"on {board_dir} (entries: {', '.join(known) or 'none'})",
+            file=sys.stderr,
+        )
         return 1
     with board.lock(board_dir):  # the notes of a name with no rows are not on the README
         board.write_submission_notes(board_dir, {}, remove=[args.name])
