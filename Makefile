@@ -63,6 +63,7 @@ $(INTEGRATIONS_VENV)/.installed: pyproject.toml constraints.txt
 test-integrations: $(INTEGRATIONS_VENV)/.installed
 	$(INTEGRATIONS_BIN)/python -m pytest -q -rs tests/test_examples.py tests/test_integrations.py tests/test_submission.py
 	$(INTEGRATIONS_BIN)/python -m pytest -q -rs tests/test_sweep.py -k ray
+	$(INTEGRATIONS_BIN)/python -m pytest -q -rs -m workflow tests/test_doc_commands.py
 
 docs: setup
 	$(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
