@@ -159,3 +159,18 @@ def test_the_board_command_writes_only_the_readme(tmp_path, rows, capsys):
     assert (folder / "results.csv").stat().st_ino == stat.st_ino
     assert (folder / "README.md").read_text() == board.readme_text(folder, figures=False)
     assert Path(capsys.readouterr().out.split()[-1]) == folder / "README.md"
+
+
+def test_an_exploit_row_and_the_readme_land_in_one_critical_section(tmp_path, rows, monkeypatch):
+    folder = tmp_path / "leaderboard"
+    board.update(folder, rows[0], figures=False)
+    log = tmp_path / "locks.jsonl"
+    monkeypatch.setenv(io.LOCK_LOG, str(log))
+    row = {c: "" for c in exploitability.COLUMNS}
+    row.update(name="pursuit", side="blue", cases=80, lost=3, lost_cases="1 2 3", not_replayed="")
+    board.record_exploitability(folder, row, figures=False)
+    readme = (folder / "README.md").read_text()
+    assert "## Exploitability" in readme and "| pursuit | blue | 3/80 |" in readme
+    assert readme == board.readme_text(folder, figures=False)  # what a fresh board writes
+    holds = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [h["lock"] for h in holds] == [io.BOARD_LOCK]  # one hold for both files

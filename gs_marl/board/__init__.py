@@ -40,7 +40,15 @@ tables; :func:`red_table` summarises them for the README's red table.
 # The imports below are the package's public names.
 # ruff: noqa: F401
 from gs_marl.board import exploitability
-from gs_marl.board.commit import FIGURE_LOCK, Committed, commit, state, update, withdraw
+from gs_marl.board.commit import (
+    FIGURE_LOCK,
+    Committed,
+    commit,
+    record_exploitability,
+    state,
+    update,
+    withdraw,
+)
 from gs_marl.board.readme import (
     draw_figures,
     generate,

@@ -12,8 +12,9 @@ contention still finishes). The figures are drawn afterwards under a lock of the
 (:data:`FIGURE_LOCK`), and only while the board is still in the state this writer committed
 (a later writer draws its own): the board's lock is free meanwhile.
 
-:func:`update` (merge new rows) and :func:`withdraw` (drop an entry) are the two changes the
-commands make; ``gs-marl board`` commits an unchanged frame (the README alone).
+:func:`update` (merge new rows), :func:`withdraw` (drop an entry) and
+:func:`record_exploitability` (a row of the exploitability track, with the README) are the
+changes the commands make; ``gs-marl board`` commits an unchanged frame (the README alone).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ from pathlib import Path
 import pandas as pd
 
 from gs_marl import io
+from gs_marl.board import exploitability
+from gs_marl.board.exploitability import EXPLOITABILITY, merged_text
 from gs_marl.board.readme import draw_figures, readme_text
 from gs_marl.board.store import FIGURES, README, RESULTS, merge, read_results, results_text
 
@@ -68,20 +71,21 @@ def commit(
     change: Callable[[pd.DataFrame], pd.DataFrame | None],
     figures: bool = True,
     attempts: int = ATTEMPTS,
+    files: Callable[[], dict[str, str]] | None = None,
 ) -> Committed | None:
     """Apply ``change`` to the board's rows and write the result and the README, holding the
     lock only to check and write (module docstring). ``change(results)`` returns the new
     rows, ``results`` itself (nothing to write but the README) or None (nothing to do:
-    :func:`commit` returns None). It may run more than once, on fresher rows each time."""
+    :func:`commit` returns None). ``files()``: further files of the board to write in the
+    same critical section (name -> text; only ``exploitability.csv`` so far, whose new table
+    the README renders). Both may run more than once, on a fresher board each time."""
     board_dir = Path(board_dir)
     for attempt in range(1, attempts + 1):
         base = state(board_dir)
-        results = read_results(board_dir)
-        new = change(results)
-        if new is None:
+        prepared = _prepare(board_dir, change, figures, files)
+        if prepared is None:
             return None
-        results_bytes = None if new is results else results_text(new).encode()
-        staged = _stage(board_dir, results_bytes, readme_text(board_dir, new, figures))
+        new, staged = prepared
         held = io.lock(board_dir)
         try:
             with held:
@@ -96,12 +100,10 @@ def commit(
     else:
         held = io.lock(board_dir)
         with held:
-            results = read_results(board_dir)
-            new = change(results)
-            if new is None:
+            prepared = _prepare(board_dir, change, figures, files)
+            if prepared is None:
                 return None
-            results_bytes = None if new is results else results_text(new).encode()
-            staged = _stage(board_dir, results_bytes, readme_text(board_dir, new, figures))
+            new, staged = prepared
             for tmp, path in staged:
                 os.replace(tmp, path)
             done = Committed(new, attempts + 1, True, bool(staged))
@@ -110,17 +112,42 @@ def commit(
     return done
 
 
-def _stage(board_dir: Path, results_bytes: bytes | None, readme: str) -> list[tuple[Path, Path]]:
-    """The files that differ from the board's, written (and fsynced) to temp files beside
-    them: ``(temp, target)`` pairs, renamed under the lock."""
+def _prepare(board_dir: Path, change, figures: bool, files) -> tuple[pd.DataFrame, list] | None:
+    """The new rows, and every file that differs from the board's written (and fsynced) to
+    a temp file beside it: ``(rows, [(temp, target), ...])``, renamed under the lock."""
+    results = read_results(board_dir)
+    new = change(results)
+    if new is None:
+        return None
+    texts = files() if files is not None else {}
+    table = exploitability.from_text(texts[EXPLOITABILITY]) if EXPLOITABILITY in texts else None
+    outputs = {name: text.encode() for name, text in texts.items()}
+    if new is not results:
+        outputs[RESULTS] = results_text(new).encode()
+    outputs[README] = readme_text(board_dir, new, figures, exploitability_table=table).encode()
     staged = []
-    path = board_dir / RESULTS
-    if results_bytes is not None and (not path.is_file() or path.read_bytes() != results_bytes):
-        staged.append((io.prepare_write(path, results_bytes), path))
-    readme_path = board_dir / README
-    if not readme_path.is_file() or readme_path.read_text() != readme:
-        staged.append((io.prepare_write(readme_path, readme), readme_path))
-    return staged
+    for name, data in outputs.items():
+        path = board_dir / name
+        if not path.is_file() or path.read_bytes() != data:
+            staged.append((io.prepare_write(path, data), path))
+    return new, staged
+
+
+def record_exploitability(
+    board_dir: str | Path, row: dict, spec: str | None = None, figures: bool = True
+) -> Path:
+    """Add ``row`` to the exploitability track and regenerate the README, in one critical
+    section (:func:`commit`): the best-response search ran without the lock, and the row is
+    checked against what it was based on (:func:`gs_marl.board.exploitability.merged_text`:
+    raises :class:`~gs_marl.board.exploitability.StaleSearch` where the submission changed)."""
+    board_dir = Path(board_dir)
+    commit(
+        board_dir,
+        lambda rows: rows,
+        figures,
+        files=lambda: {EXPLOITABILITY: merged_text(board_dir, row, spec)},
+    )
+    return board_dir / EXPLOITABILITY
 
 
 def draw_current_figures(board_dir: str | Path, results: pd.DataFrame, generation: int) -> bool:

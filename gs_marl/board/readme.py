@@ -187,9 +187,15 @@ def draw_figures(board_dir: str | Path, results: pd.DataFrame) -> None:
     exploitability.front_figure(board_dir, results, board_dir / FIGURES)
 
 
-def readme_text(board_dir: str | Path, results: pd.DataFrame | None = None, figures: bool = True) -> str:
+def readme_text(
+    board_dir: str | Path,
+    results: pd.DataFrame | None = None,
+    figures: bool = True,
+    exploitability_table: pd.DataFrame | None = None,
+) -> str:
     """The README that ``results`` (and the files beside them) give, drawing nothing: the
-    figures it lists are those :func:`draw_figures` draws."""
+    figures it lists are those :func:`draw_figures` draws. ``exploitability_table``: the
+    exploitability track's rows about to be written (default read from the board)."""
     board_dir = Path(board_dir)
     results = read_results(board_dir) if results is None else results
     optimal = read_optimal(board_dir)
@@ -227,7 +233,7 @@ def readme_text(board_dir: str | Path, results: pd.DataFrame | None = None, figu
     reds = red_markdown(results, board_dir)
     if reds:
         lines.append(reds)
-    exploit_section = exploitability.markdown(board_dir, results)
+    exploit_section = exploitability.markdown(board_dir, results, exploitability_table)
     if exploit_section:
         lines.append(exploit_section)
     lines.append(submissions_section(_with_red_entries(table, results), board_dir))
