@@ -51,6 +51,7 @@ def gs_marl(args: list[str], log: Path, label: str, timeout: float = 1800) -> di
             holds = [json.loads(line) for line in f.read().decode().splitlines() if line.strip()]
     board = [h["held_s"] for h in holds if h.get("lock") == ".results.lock"]
     figures = [h["held_s"] for h in holds if h.get("lock") == ".figures.lock"]
+    queue = [h["held_s"] for h in holds if h.get("lock") == ".commit.lock"]
     if done.returncode not in (0, 1):
         raise SystemExit(f"{label} failed ({done.returncode}):\n{done.stderr[-3000:]}")
     return {
@@ -60,6 +61,7 @@ def gs_marl(args: list[str], log: Path, label: str, timeout: float = 1800) -> di
         "holds": len(board),
         "longest_s": max(board, default=0.0),
         "figures_s": max(figures, default=0.0),
+        "queue_s": max(queue, default=0.0),
     }
 
 
@@ -119,13 +121,14 @@ def main(argv: list[str] | None = None) -> int:
         f"board: {args.board} ({'a copy of leaderboard/' if args.board == 'real' else ', '.join(SEED_SPECS)})"
     )
     print(
-        "| command | exit | wall s | board-lock holds | longest board-lock hold s | longest figures-lock hold s |"
+        "| command | exit | wall s | board-lock holds | longest board-lock hold s | "
+        "longest writers'-queue hold s | longest figures-lock hold s |"
     )
-    print("|---|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(
             f"| {r['command']} | {r['exit']} | {r['wall_s']:.1f} | {r['holds']} | "
-            f"{r['longest_s']:.3f} | {r['figures_s']:.3f} |"
+            f"{r['longest_s']:.3f} | {r['queue_s']:.3f} | {r['figures_s']:.3f} |"
         )
     # --no-sandbox is the debugging fallback: detection only, the lock held for the run
     worst = max((r for r in rows if "--no-sandbox" not in r["command"]), key=lambda r: r["longest_s"])

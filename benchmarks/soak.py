@@ -248,6 +248,8 @@ def make_world(root: Path, seed: int) -> World:
         evaluate.evaluate(Straight(), track, {"name": "seed_straight", "spec": "", "content_hash": "5eed02"}),
     ]
     board.update(world.board, seeds, figures=False)
+    # the README a fresh `gs-marl board` writes (figures listed; the first writer draws them)
+    (world.board / "README.md").write_text(board.readme_text(world.board, figures=True))
     header = HEADER.format(
         board=str(world.board),
         marks=str(world.marks),
@@ -516,6 +518,12 @@ def summary(report: Report) -> str:
         )
     if figure_holds:
         lines.append(f"longest figures-lock hold: {max(h['held_s'] for h in figure_holds):.3f} s")
+    queue = [h for h in report.holds if h.get("lock") == ".commit.lock"]
+    if queue:
+        lines.append(
+            f"longest writers'-queue hold (.commit.lock, a writer preparing its change): "
+            f"{max(h['held_s'] for h in queue):.3f} s; longest wait in it {max(h['waited_s'] for h in queue):.3f} s"
+        )
     if finished:
         slow = max(finished, key=lambda op: op[2])
         lines.append(f"slowest operation: {slow[0]}{' ' + slow[1] if slow[1] else ''} {slow[2]:.1f} s")

@@ -35,6 +35,8 @@ BOARD_LOCK = ".results.lock"
 GENERATION = ".results.generation"
 #: The lock the board's figures are drawn under (:mod:`gs_marl.board.commit`), not the board's.
 FIGURE_LOCK = ".figures.lock"
+#: The lock the board's writers queue under while they prepare a change (:mod:`gs_marl.board.commit`).
+COMMIT_LOCK = ".commit.lock"
 #: Environment variable: a file every lock release appends its hold time to (JSON lines).
 LOCK_LOG = "GS_MARL_LOCK_LOG"
 #: Temp files of :func:`atomic_write`: ``.NAME.PID.XXXX.tmp`` (the writer's process id).

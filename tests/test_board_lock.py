@@ -30,14 +30,21 @@ def rows():
     return one, two
 
 
+def land_under_the_lock(folder, rows):
+    """A writer that takes the board's lock without queueing (as a submission's notes do)."""
+    with io.lock(folder):
+        merged = board.merge(board.read_results(folder), rows)
+        io.atomic_write(folder / "results.csv", board.results_text(merged))
+
+
 def test_commit_redoes_its_work_when_another_writer_got_in_between(tmp_path, rows):
     one, two = rows
     calls = []
 
     def change(results):
         calls.append(sorted(results["submission"].unique()))
-        if len(calls) == 1:  # another writer lands while this one prepares
-            board.update(tmp_path, two, figures=False)
+        if len(calls) == 1:  # a writer outside the queue lands while this one prepares
+            land_under_the_lock(tmp_path, two)
         return board.merge(results, one)
 
     done = board.commit(tmp_path, change, figures=False)
@@ -54,7 +61,7 @@ def test_commit_under_contention_finishes_with_the_lock_held(tmp_path, rows):
 
     def change(results):
         if others:
-            board.update(tmp_path, others.pop(0), figures=False)
+            land_under_the_lock(tmp_path, others.pop(0))
         return board.merge(results, one.assign(submission="third"))
 
     done = board.commit(tmp_path, change, figures=False, attempts=2)
@@ -76,7 +83,7 @@ def test_every_hold_is_logged_and_the_generation_is_even_after(tmp_path, monkeyp
     folder = tmp_path / "leaderboard"
     board.update(folder, rows[0], figures=False)
     records = [json.loads(line) for line in log.read_text().splitlines()]
-    assert [r["lock"] for r in records] == [io.BOARD_LOCK]
+    assert [r["lock"] for r in records] == [io.BOARD_LOCK, io.COMMIT_LOCK]  # the inner one released first
     assert records[0]["held_s"] < 2.0 and records[0]["pid"] == os.getpid()
     assert io.generation(folder) == 2
 
@@ -173,4 +180,4 @@ def test_an_exploit_row_and_the_readme_land_in_one_critical_section(tmp_path, ro
     assert "## Exploitability" in readme and "| pursuit | blue | 3/80 |" in readme
     assert readme == board.readme_text(folder, figures=False)  # what a fresh board writes
     holds = [json.loads(line) for line in log.read_text().splitlines()]
-    assert [h["lock"] for h in holds] == [io.BOARD_LOCK]  # one hold for both files
+    assert [h["lock"] for h in holds] == [io.BOARD_LOCK, io.COMMIT_LOCK]  # one board-lock hold, queued

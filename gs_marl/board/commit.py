@@ -6,11 +6,19 @@ notes the board's state (:func:`state`: the lock's generation and the size, inod
 modification time of every input file), reads the rows, applies the change, renders the CSV
 and the README and writes each to a temp file beside it (fsynced); then it takes the lock
 and, if the state is still the one it read, renames the temp files into place and releases:
-the lock is held for the check and two renames. If another writer got in between, the work is redone from the new state (up to
-``attempts`` times; then once more with the lock held throughout, so a writer under
-contention still finishes). The figures are drawn afterwards under a lock of their own
-(:data:`FIGURE_LOCK`), and only while the board is still in the state this writer committed
-(a later writer draws its own): the board's lock is free meanwhile.
+the lock is held for the check and two renames.
+
+Writers of the rows queue for each other under a lock of their own, :data:`COMMIT_LOCK`,
+held from the first read to the rename: two merges must be serial anyway, and without the
+queue a writer whose preparation takes seconds is overtaken again and again under load (a
+soak with four writers at a load of 8 saw it). Nothing else waits on that lock: scoring,
+the best-response search, ``evaluate`` and the board guard never take it, and the board's
+own lock is taken only for the check and the renames. If another holder of the board's
+lock got in between even so (a submission's notes, a guard restoring a file), the work is
+redone from the new state (up to ``attempts`` times; then once more with the board's lock
+held throughout, so the writer still finishes). The figures are drawn afterwards under a
+third lock (:data:`FIGURE_LOCK`), and only while the board is still in the state this writer
+committed (a later writer draws its own).
 
 :func:`update` (merge new rows), :func:`withdraw` (drop an entry) and
 :func:`record_exploitability` (a row of the exploitability track, with the README) are the
@@ -34,6 +42,8 @@ from gs_marl.board.store import FIGURES, README, RESULTS, merge, read_results, r
 
 #: The lock the figures are drawn under (not the board's: submits and evaluates never wait on it).
 FIGURE_LOCK = io.FIGURE_LOCK
+#: The lock writers of the rows queue under, from their first read to their rename.
+COMMIT_LOCK = io.COMMIT_LOCK
 #: Attempts without the lock before a writer holds it throughout.
 ATTEMPTS = 4
 
@@ -80,11 +90,21 @@ def commit(
     same critical section (name -> text; only ``exploitability.csv`` so far, whose new table
     the README renders). Both may run more than once, on a fresher board each time."""
     board_dir = Path(board_dir)
+    with io.lock(board_dir, name=COMMIT_LOCK):
+        done, held = _commit_queued(board_dir, change, figures, attempts, files)
+    if done is not None and figures:
+        draw_current_figures(board_dir, done.results, held.generation_after)
+    return done
+
+
+def _commit_queued(board_dir: Path, change, figures: bool, attempts: int, files):
+    """:func:`commit`'s attempts, its caller holding :data:`COMMIT_LOCK`: ``(Committed or
+    None, the board lock it held last)``."""
     for attempt in range(1, attempts + 1):
         base = state(board_dir)
         prepared = _prepare(board_dir, change, figures, files)
         if prepared is None:
-            return None
+            return None, None
         new, staged = prepared
         held = io.lock(board_dir)
         try:
@@ -92,24 +112,19 @@ def commit(
                 if held.generation_before == base[0] and state(board_dir)[1] == base[1]:
                     for tmp, path in staged:
                         os.replace(tmp, path)
-                    done = Committed(new, attempt, False, bool(staged))
-                    break
+                    return Committed(new, attempt, False, bool(staged)), held
         finally:
             for tmp, _ in staged:
                 io.discard(tmp)  # not renamed: another writer got in between
-    else:
-        held = io.lock(board_dir)
-        with held:
-            prepared = _prepare(board_dir, change, figures, files)
-            if prepared is None:
-                return None
-            new, staged = prepared
-            for tmp, path in staged:
-                os.replace(tmp, path)
-            done = Committed(new, attempts + 1, True, bool(staged))
-    if figures:
-        draw_current_figures(board_dir, new, held.generation_after)
-    return done
+    held = io.lock(board_dir)
+    with held:
+        prepared = _prepare(board_dir, change, figures, files)
+        if prepared is None:
+            return None, None
+        new, staged = prepared
+        for tmp, path in staged:
+            os.replace(tmp, path)
+        return Committed(new, attempts + 1, True, bool(staged)), held
 
 
 def _prepare(board_dir: Path, change, figures: bool, files) -> tuple[pd.DataFrame, list] | None:

@@ -225,7 +225,7 @@ class BoardGuard:
 
     def _files(self) -> dict[str, bytes]:
         out = {}
-        skip = {io.BOARD_LOCK, io.GENERATION, io.FIGURE_LOCK}
+        skip = {io.BOARD_LOCK, io.GENERATION, io.FIGURE_LOCK, io.COMMIT_LOCK}
         for path in sorted(self.board_dir.rglob("*")):
             rel = path.relative_to(self.board_dir)
             if not path.is_file() or path.name in skip or io.is_temporary(path.name):
