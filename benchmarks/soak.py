@@ -292,7 +292,8 @@ def operation(world: World, kind: str) -> tuple[list[str], str]:
     if kind == "resubmit_same":
         return ["submit", str(world.latest(name)), *board, *submit], ""
     if kind == "resubmit_changed":
-        return ["submit", str(world.new_version(name)), *board, *submit], ""
+        # new content under a taken name: a replacement of the whole entry
+        return ["submit", str(world.new_version(name)), *board, *submit, "--replace"], ""
     if kind == "withdraw":
         return ["withdraw", name, *board], ""
     if kind == "evaluate":
