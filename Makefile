@@ -19,10 +19,11 @@ INTEGRATIONS_BIN = $(INTEGRATIONS_VENV)/bin
 
 setup: $(VENV)/.installed
 
-# The package alone (no torch): what the main job needs while no learned entry is scored.
+# The package alone (no torch): what the main job needs while no learned entry is scored
+# (--no-compile: modules are byte-compiled when first imported, not all at install: 57 s -> 25 s).
 $(VENV)/.installed-core: pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e .
+	$(BIN)/python -m pip install --quiet --no-compile -c constraints.txt -e .
 	touch $@
 
 # Torch on top, for the learned baselines.

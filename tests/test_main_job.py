@@ -124,3 +124,17 @@ def test_board_refuses_an_entry_with_two_content_hashes(repo, capsys):
     assert "entry lag_pursuit has rows of 2 content hashes" in err and "--replace" in err
     with pytest.raises(ValueError, match="lag_pursuit: its rows would carry two content hashes"):
         board.update(board_dir, board.read_results(board_dir).query("track == 'canonical'"), figures=False)
+
+
+def test_replay_in_batches_finds_a_tampered_game_of_a_large_suite():
+    from gs_marl.policies import GreedyShooter
+    from gs_marl.scoring import evaluate
+    from gs_marl.scoring.tracks import get_track
+
+    track = get_track("fair-1000")
+    rows = evaluate.evaluate(GreedyShooter("blue"), track)
+    assert len(rows) > verify.REPLAY_BATCH * 3 and verify._replay(rows, track) == ""
+    k = 700
+    rows.loc[k, "trajectory_hash"] = "0" * 16
+    assert verify._replay(rows, track) == f"case {int(rows.loc[k, 'case'])} does not replay"
+    assert verify._replay(rows.sample(frac=1, random_state=0), track) != ""  # any row order

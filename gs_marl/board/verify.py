@@ -5,9 +5,10 @@ version, the hash of the track's suite, the hash of the track's configuration, t
 submission's content hash (of its directory's files, :func:`~gs_marl.submissions.loading.
 hash_directory`), its recorded spec and side, and, for a red, the blue field it played
 (every blue's name and content hash). A current row is then *verified*: the rows of each
-(submission, track) are re-played as the batch they were scored in, from their recorded
-actions, through the kernel (:func:`gs_marl.scoring.evaluate.replay_problem`), and every
-outcome, step count and trajectory hash must come back. ``gs-marl submit --only-changed``
+(submission, track) are re-played from their recorded actions through the kernel
+(:func:`gs_marl.scoring.evaluate.replay_problem`; under observation noise as the one batch
+they were scored in, otherwise in batches of :data:`REPLAY_BATCH`), and every outcome, step
+count and trajectory hash must come back. ``gs-marl submit --only-changed``
 (the main job, ``make leaderboard``) scores only what is not current or does not verify.
 
 What the stamps cannot see: a change to ``gs_marl``'s own code that changes what a policy
@@ -27,7 +28,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from gs_marl import suites
+from gs_marl import kernel, suites
 from gs_marl.board.tables import blue_field
 from gs_marl.scoring import evaluate
 from gs_marl.scoring.tracks import RED_FIELD, Track, red_field_track
@@ -85,6 +86,28 @@ def _in_suite_order(rows: pd.DataFrame, track: Track) -> pd.DataFrame:
     return rows.iloc[rows["case"].astype(int).map(order).argsort(kind="stable")]
 
 
+#: Games replayed per batch where they are independent: below the kernel's threshold for its
+#: parallel loops, whose first compilation costs a fresh clone about 10 s (results are the same).
+REPLAY_BATCH = kernel.PARALLEL_THRESHOLD - 1
+
+
+def _replay(rows: pd.DataFrame, track: Track) -> str:
+    """:func:`gs_marl.scoring.evaluate.replay_problem` of one submission's rows on a track (in
+    the suite's order): under observation noise the whole batch, as it was scored (the noise
+    is drawn for the batch); otherwise in batches of :data:`REPLAY_BATCH` games, which are
+    independent of each other."""
+    rows = _in_suite_order(rows, track)
+    suite = track.load_suite()
+    if track.config().observation_noise or len(rows) <= REPLAY_BATCH or len(rows) != len(suite):
+        return evaluate.replay_problem(rows, track, suite)
+    for start in range(0, len(rows), REPLAY_BATCH):
+        part = slice(start, start + REPLAY_BATCH)
+        problem = evaluate.replay_problem(rows.iloc[part], track, suite.iloc[part])
+        if problem:
+            return problem
+    return ""
+
+
 def blue_problems(results: pd.DataFrame, ident: Identity, tracks: list[Track]) -> dict[str, str]:
     """Per track: "" if the blue's stored rows there are current and verify, else why not."""
     mine = results[results["submission"] == ident.name]
@@ -93,7 +116,7 @@ def blue_problems(results: pd.DataFrame, ident: Identity, tracks: list[Track]) -
         rows = mine[mine["track"] == track.name]
         problem = _stamp_problem(rows, ident, track)
         if not problem:
-            problem = evaluate.replay_problem(_in_suite_order(rows, track), track)
+            problem = _replay(rows, track)
         out[track.name] = problem
     return out
 
@@ -113,7 +136,7 @@ def red_problem(results: pd.DataFrame, ident: Identity, field: list[str]) -> str
             return f"blue {blue} has new content {hashes.get(blue)}"
         problem = _stamp_problem(rows, ident, track)
         if not problem:
-            problem = evaluate.replay_problem(_in_suite_order(rows, track), track)
+            problem = _replay(rows, track)
         if problem:
             return f"against {blue}: {problem}"
     return ""
