@@ -20,7 +20,8 @@ INTEGRATIONS_BIN = $(INTEGRATIONS_VENV)/bin
 setup: $(VENV)/.installed
 
 # The package alone (no torch): what the main job needs while no learned entry is scored
-# (--no-compile: modules are byte-compiled when first imported, not all at install: 57 s -> 25 s).
+# (--no-compile: modules are byte-compiled when first imported, not all at install: 57 s ->
+# 25 s here; make setup compiles them all).
 $(VENV)/.installed-core: pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --no-compile -c constraints.txt -e .
@@ -31,9 +32,12 @@ $(VENV)/.installed-run: $(VENV)/.installed-core
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[torch]"
 	touch $@
 
-# make test and make docs: the dev extra (test and docs tools) on top.
+# make test and make docs: the dev extra (test and docs tools) on top, and every module
+# byte-compiled (the core was installed without; with PYTHONDONTWRITEBYTECODE set nothing
+# would compile them, and each process of the tests would compile its imports again).
 $(VENV)/.installed: $(VENV)/.installed-run
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
+	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null || true  # (a test file of torch's is 3.12 syntax)
 	touch $@
 
 # The main job: every stored row re-played and checked; only an entry whose content, suite,
