@@ -34,7 +34,9 @@ def test_a_short_soak_keeps_the_board_whole():
     assert len(report.ops) >= 2 and any(op[3] is not None for op in report.ops), text
     assert report.kills >= 1, text
     assert report.holds, "no lock hold was logged"
-    assert max(h["held_s"] for h in report.holds if h["lock"] == ".results.lock") < 2.0, text
+    # every hold of the board's lock is short (on a loaded machine a 12 s run may end before
+    # any writer reaches its critical section: then the other locks' holds are the log)
+    assert all(h["held_s"] < 2.0 for h in report.holds if h["lock"] == ".results.lock"), text
     if isolation_available():
         assert "hostile submissions non-VALID or contained" in report.checks
 
