@@ -54,8 +54,14 @@ def identity(directory: str | Path, spec: str) -> Identity:
 
 
 @lru_cache(maxsize=64)
+def _suite(track: Track) -> pd.DataFrame:
+    """The track's suite, loaded once per command (every entry is checked on it)."""
+    return track.load_suite()
+
+
+@lru_cache(maxsize=64)
 def _track_stamps(track: Track) -> tuple[str, str, tuple[int, ...]]:
-    suite = track.load_suite()
+    suite = _suite(track)
     return suites.suite_hash(suite), track.config().config_hash(), tuple(int(c) for c in suite["case"])
 
 
@@ -97,7 +103,7 @@ def _replay(rows: pd.DataFrame, track: Track) -> str:
     is drawn for the batch); otherwise in batches of :data:`REPLAY_BATCH` games, which are
     independent of each other."""
     rows = _in_suite_order(rows, track)
-    suite = track.load_suite()
+    suite = _suite(track)
     if track.config().observation_noise or len(rows) <= REPLAY_BATCH or len(rows) != len(suite):
         return evaluate.replay_problem(rows, track, suite)
     for start in range(0, len(rows), REPLAY_BATCH):
