@@ -28,29 +28,120 @@ class ActionError(ValueError):
         self.value = value
 
 
-def blue_action(value: Any, game: int | None = None) -> int:
-    """One blue action, strictly: an integer (Python or NumPy, not bool) in 0..9. A float,
-    even ``7.0``, a bool, NaN or anything else is an :class:`ActionError`; nothing is cast."""
-    v = _scalar(value)
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+class ActionTypeError(ActionError, TypeError):
+    """An action of the wrong type (a float or a bool for an index, a string, an array of the
+    wrong dtype): a TypeError as well as an :class:`ActionError`, the exception Gymnasium's
+    own envs raise for an action of the wrong type."""
+
+
+# Scalar types taken without a trip through numpy (the envs' per-step fast path).
+_INT_TYPES = frozenset(
+    {int, np.int64, np.int32, np.int16, np.int8, np.uint8, np.uint16, np.uint32, np.uint64, np.intp}
+)
+_FLOAT_TYPES = frozenset({float, np.float64, np.float32, int, np.int64, np.int32})
+
+
+# --------------------------------------------------------------------------- one action
+def discrete_action(value: Any, count: int, who: str = "blue", game: int | None = None) -> int:
+    """One action index as an int in ``0..count-1``: a Python or NumPy integer, or a one-element
+    integer array. A float (even ``7.0``), a bool, NaN or anything else is an
+    :class:`ActionTypeError`, a value out of range an :class:`ActionError`. Nothing is cast.
+
+    The message names ``who`` and the value. With ``game`` (the row of a batch whose
+    ``act()`` returned the value) it says what the policy returned, as the sandbox's verdicts
+    do: ``returned 2.7 (float); blue's actions must be integers in 0..9``."""
+    if type(value) in _INT_TYPES and 0 <= value < count:  # the per-step fast path
+        return int(value)
+    span = f"0..{count - 1}"
+
+    def problem(cls: type, given: str | None = None, returned: str | None = None) -> ActionError:
+        kind = f"{value!r} ({type(value).__name__})"
+        if game is None:
+            return cls(f"{who}: {given or f'actions must be integers in {span}, got {kind}'}", game, value)
+        return cls(returned or f"returned {kind}; {who}'s actions must be integers in {span}", game, value)
+
+    if type(value) in _INT_TYPES:
+        a = int(value)
+    else:
+        if isinstance(value, (bool, np.bool_)):
+            raise problem(ActionTypeError)
+        try:
+            arr = np.asarray(value)
+        except Exception:  # noqa: BLE001 - any unconvertible object is a type error here
+            raise problem(ActionTypeError) from None
+        if arr.size != 1:
+            raise problem(
+                ActionError, f"action must be one integer in {span}, got shape {arr.shape}: {value!r}"
+            )
+        if arr.dtype.kind not in "iu":
+            raise problem(
+                ActionTypeError,
+                f"actions must be integers in {span}, got {value!r} ({type(value).__name__}, dtype {arr.dtype})",
+            )
+        a = int(arr.reshape(()))
+    if not 0 <= a < count:
+        raise problem(
+            ActionError, f"action out of range {span}: {value!r}", f"returned action {a!r}, outside {span}"
+        )
+    return a
+
+
+def blue_action(value: Any, who: str = "blue", game: int | None = None) -> int:
+    """One blue action as an int in ``0..NUM_BLUE_ACTIONS - 1`` (:func:`discrete_action`)."""
+    return discrete_action(value, NUM_BLUE_ACTIONS, who, game)
+
+
+def red_turn(value: Any, limit: float, who: str = "red") -> float:
+    """One red turn as a float in ``[-limit, +limit]``: a real number or a one-element array;
+    an :class:`ActionTypeError` or :class:`ActionError` naming ``who`` and the value."""
+    if type(value) is np.ndarray and value.shape == (1,) and value.dtype.kind == "f":
+        r = float(value[0])
+    elif type(value) in _FLOAT_TYPES:
+        r = float(value)
+    else:
+        if isinstance(value, (bool, np.bool_)):
+            raise ActionTypeError(f"{who}: turn must be a real number, got {value!r} (bool)", None, value)
+        try:
+            arr = np.asarray(value)
+        except Exception:  # noqa: BLE001
+            raise ActionTypeError(f"{who}: turn must be a real number, got {value!r}", None, value) from None
+        if arr.size != 1:
+            raise ActionError(
+                f"{who}: turn must be one number (shape (1,)), got shape {arr.shape}: {value!r}", None, value
+            )
+        if arr.dtype.kind not in "fiu":
+            raise ActionTypeError(
+                f"{who}: turn must be a real number, got {value!r} ({type(value).__name__}, dtype {arr.dtype})",
+                None,
+                value,
+            )
+        r = float(arr.reshape(()))
+    if not -limit <= r <= limit:  # also false for NaN
         raise ActionError(
-            f"returned {value!r} ({type(value).__name__}); blue's actions must be integers in 0..9",
-            game,
+            f"{who}: turn must be a finite number in [-{limit!r}, {limit!r}] (the red_turn_limit), got {r!r}",
+            None,
             value,
         )
-    if not 0 <= int(v) <= 9:
-        raise ActionError(f"returned action {int(v)!r}, outside 0..9", game, value)
-    return int(v)
+    return r
 
 
-def red_action(value: Any, game: int | None = None) -> int | float:
-    """One red action, strictly typed: a real number (a turn) or an integer (an index under a
-    discrete ``red_actions`` form); a bool, NaN, infinity or anything else is an
-    :class:`ActionError`. The range is the configuration's, checked by
-    :func:`check_red_actions`."""
+def red_action(value: Any, config: EngagementConfig, who: str = "red") -> float:
+    """One red action in the form of ``config.red_actions``, as the float the kernel takes: a
+    turn (:func:`red_turn`) or an index of a discrete form (:func:`discrete_action`)."""
+    count = config.red_action_count
+    if count is None:
+        return red_turn(value, config.red_turn_limit, who)
+    return float(discrete_action(value, count, who))
+
+
+def red_element(value: Any, game: int | None = None) -> int | float:
+    """One element of a red ``act()`` array, strictly typed: a real number (a turn) or an
+    integer (an index under a discrete ``red_actions`` form); a bool, NaN, infinity or anything
+    else is an :class:`ActionError`. The range is the configuration's, checked with the whole
+    batch by :func:`check_red_actions`."""
     v = _scalar(value)
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ActionError(
+        raise ActionTypeError(
             f"returned {value!r} ({type(value).__name__}); red's actions must be "
             "real turns or integer indices",
             game,
@@ -68,79 +159,88 @@ def _scalar(value: Any) -> Any:
     return value
 
 
-def check_blue_actions(actions, n: int) -> np.ndarray:
-    """Blue's actions as int64 (n,), or an :class:`ActionError` (a
-    ValueError) naming what is wrong and, where one game is to blame, which. Strict: an
-    integer dtype only (a float array, even of whole numbers, a bool array or NaN is an
-    error; nothing is cast)."""
-    a = np.asarray(actions)
+# --------------------------------------------------------------------------- a batch of actions
+def _batch(actions: Any, n: int, what: str) -> np.ndarray:
+    """``actions`` as an array of shape (n,) (any array of n elements is reshaped), or an
+    :class:`ActionError` naming ``what``."""
+    try:
+        a = np.asarray(actions)
+    except Exception:  # noqa: BLE001 - a ragged or unconvertible object
+        raise ActionTypeError(f"{what} must be an array of {n} values, got {actions!r}") from None
+    if a.shape != (n,) and a.size == n:
+        a = a.reshape(n)
     if a.shape != (n,):
-        a = a.reshape(-1) if a.size == n else a
-        if a.shape != (n,):
-            raise ActionError(f"blue actions must have shape ({n},), got {np.shape(actions)}")
+        raise ActionError(f"{what} must have shape ({n},), got shape {np.shape(actions)}")
+    return a
+
+
+def _first_bad(bad: np.ndarray, live: np.ndarray | None) -> int | None:
+    if live is not None:
+        bad = bad & live
+    hits = np.flatnonzero(bad)
+    return int(hits[0]) if hits.size else None
+
+
+def check_blue_actions(actions, n: int) -> np.ndarray:
+    """Blue's actions as int64 (n,), or an :class:`ActionError` (a ValueError; an
+    :class:`ActionTypeError` for the wrong dtype) naming what is wrong and, where one game is
+    to blame, which. Strict: an integer dtype only (a float array, even of whole numbers, a
+    bool array or NaN is an error; nothing is cast)."""
+    a = _batch(actions, n, "blue actions")
+    span = f"0..{NUM_BLUE_ACTIONS - 1}"
     if a.dtype.kind not in "iu":
         first = 0
         if a.dtype.kind == "f":
-            bad = np.flatnonzero(~np.isfinite(a) | (a != np.round(a)))
-            first = int(bad[0]) if bad.size else 0
+            first = _first_bad(~np.isfinite(a) | (a != np.round(a)), None) or 0
         value = a[first].item() if a.size else None
-        raise ActionError(
-            f"blue actions must be integers in 0..9, got dtype {a.dtype} (game {first}: {value!r})",
+        raise ActionTypeError(
+            f"blue actions must be integers in {span}, got dtype {a.dtype} (game {first}: {value!r})",
             first if a.size else None,
             value,
         )
-    bad = np.flatnonzero((a < 0) | (a > 9))
-    if bad.size:
-        raise ActionError(
-            f"blue action out of range 0..9: {a[bad[0]].item()!r} (game {bad[0]})",
-            int(bad[0]),
-            a[bad[0]].item(),
-        )
+    i = _first_bad((a < 0) | (a >= NUM_BLUE_ACTIONS), None)
+    if i is not None:
+        raise ActionError(f"blue action out of range {span}: {a[i].item()!r} (game {i})", i, a[i].item())
     return np.ascontiguousarray(a, dtype=np.int64)
 
 
-def check_red_turns(turns, n: int, limit: float) -> np.ndarray:
-    """Red's turns as float64 (n,) within [-limit, +limit], or a ValueError."""
-    r = np.asarray(turns)
-    if r.size == n:
-        r = r.reshape(n)
-    if r.shape != (n,):
-        raise ValueError(f"red turns must have shape ({n},), got {np.shape(turns)}")
+def check_red_turns(turns, n: int, limit: float, live: np.ndarray | None = None) -> np.ndarray:
+    """Red's turns as float64 (n,) within [-limit, +limit], or an :class:`ActionError` naming
+    the first offending game. With ``live`` (a bool mask), only the live games are checked and
+    the others' turns come back as 0 (a vector env's games that restart this step)."""
+    r = _batch(turns, n, "red turns")
     if r.dtype.kind not in "fiu":
-        raise ActionError(f"red turns must be real numbers, got dtype {r.dtype}")
+        raise ActionTypeError(f"red turns must be real numbers, got dtype {r.dtype}")
     r = r.astype(np.float64)
-    bad = np.flatnonzero(~np.isfinite(r) | (np.abs(r) > limit))
-    if bad.size:
+    i = _first_bad(~(np.abs(r) <= limit), live)  # NaN fails the comparison
+    if i is not None:
         raise ActionError(
-            f"red turn out of range [-{limit:.6g}, {limit:.6g}]: {r[bad[0]]!r} (game {bad[0]})",
-            int(bad[0]),
-            float(r[bad[0]]),
+            f"red turn out of range [-{limit:.6g}, {limit:.6g}]: {r[i]!r} (game {i})", i, float(r[i])
         )
-    return np.ascontiguousarray(r)
+    return np.ascontiguousarray(r if live is None else np.where(live, r, 0.0))
 
 
-def check_red_actions(actions, n: int, config: EngagementConfig) -> np.ndarray:
+def check_red_actions(
+    actions, n: int, config: EngagementConfig, live: np.ndarray | None = None
+) -> np.ndarray:
     """Red's actions in the form of ``config.red_actions`` (docs/rules.md, "Red's action"):
     float64 turns (:func:`check_red_turns`), or for a discrete form int64 indices in
-    0..K-1 (an integer dtype only: a float, bool or out-of-range value is a ValueError)."""
+    0..K-1 (an integer dtype only: a float or bool array is an :class:`ActionTypeError`, an
+    out-of-range value an :class:`ActionError`). ``live`` as for :func:`check_red_turns`."""
     count = config.red_action_count
     if count is None:
-        return check_red_turns(actions, n, config.red_turn_limit)
-    a = np.asarray(actions)
-    if a.size == n:
-        a = a.reshape(n)
-    if a.shape != (n,):
-        raise ValueError(f"red actions must have shape ({n},), got {np.shape(actions)}")
+        return check_red_turns(actions, n, config.red_turn_limit, live)
+    a = _batch(actions, n, "red actions")
     if a.dtype.kind not in "iu":
         first = a.reshape(-1)[0] if a.size else None
-        raise ValueError(
+        raise ActionTypeError(
             f"red actions must be integers in 0..{count - 1} (red_actions="
             f"{config.red_actions!r}), got dtype {a.dtype} (first value {first!r})"
         )
-    bad = np.flatnonzero((a < 0) | (a >= count))
-    if bad.size:
-        raise ValueError(f"red action out of range 0..{count - 1}: {a[bad[0]]!r} (game {bad[0]})")
-    return np.ascontiguousarray(a, dtype=np.int64)
+    i = _first_bad((a < 0) | (a >= count), live)
+    if i is not None:
+        raise ActionError(f"red action out of range 0..{count - 1}: {a[i]!r} (game {i})", i, a[i].item())
+    return np.ascontiguousarray(a if live is None else np.where(live, a, 0), dtype=np.int64)
 
 
 # --------------------------------------------------------------------------- what act() returned
@@ -165,10 +265,11 @@ def returned_blue(out: Any, n: int) -> np.ndarray:
             first if a.size else None,
             value,
         )
-    bad = np.flatnonzero((a < 0) | (a >= NUM_BLUE_ACTIONS))
-    if bad.size:
-        i = int(bad[0])
-        raise ActionError(f"returned action {a[i].item()!r}, outside 0..9", i, a[i].item())
+    i = _first_bad((a < 0) | (a >= NUM_BLUE_ACTIONS), None)
+    if i is not None:
+        raise ActionError(
+            f"returned action {a[i].item()!r}, outside 0..{NUM_BLUE_ACTIONS - 1}", i, a[i].item()
+        )
     return np.ascontiguousarray(a, dtype=np.int64)
 
 

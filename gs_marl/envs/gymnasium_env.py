@@ -18,12 +18,10 @@ import numpy as np
 from gymnasium import spaces
 
 from gs_marl import kernel, render, suites
-from gs_marl.actions import check_red_actions
+from gs_marl.actions import NUM_BLUE_ACTIONS, blue_action, check_red_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.parallel import (
-    NUM_BLUE_ACTIONS,
     Game,
-    blue_action,
     observation_space,
     resolve_config,
     reward_table,

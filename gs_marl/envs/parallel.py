@@ -25,19 +25,13 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from gs_marl import kernel, render, suites
-from gs_marl.actions import NUM_BLUE_ACTIONS
+from gs_marl.actions import NUM_BLUE_ACTIONS, blue_action, red_action, red_turn
 from gs_marl.config import EngagementConfig, make_config
 from gs_marl.kernel import Outcome
 
 BLUE, RED = "blue_0", "red_0"
 AGENTS = (BLUE, RED)
 TWO_PI = 2.0 * math.pi
-
-# Scalar types taken without a trip through numpy (the per-step fast path).
-_INT_TYPES = frozenset(
-    {int, np.int64, np.int32, np.int16, np.int8, np.uint8, np.uint16, np.uint32, np.uint64, np.intp}
-)
-_FLOAT_TYPES = frozenset({float, np.float64, np.float32, int, np.int64, np.int32})
 
 
 # --------------------------------------------------------------------- shared helpers
@@ -82,74 +76,6 @@ def red_action_space(config: EngagementConfig) -> spaces.Space:
         return spaces.Discrete(count)
     limit = config.red_turn_limit
     return spaces.Box(low=-limit, high=limit, shape=(1,), dtype=np.float64)
-
-
-def discrete_action(value: Any, count: int, who: str) -> int:
-    """An action index as an int in 0..count-1, or a TypeError / ValueError naming ``who``
-    and the value (a bool, a float, a NaN included)."""
-    span = f"0..{count - 1}"
-    if type(value) in _INT_TYPES:
-        a = int(value)
-    else:
-        if isinstance(value, (bool, np.bool_)):
-            raise TypeError(f"{who}: action must be an integer in {span}, got {value!r} (bool)")
-        try:
-            arr = np.asarray(value)
-        except Exception:  # noqa: BLE001 - any unconvertible object is a type error here
-            raise TypeError(f"{who}: action must be an integer in {span}, got {value!r}") from None
-        if arr.size != 1:
-            raise ValueError(f"{who}: action must be one integer in {span}, got shape {arr.shape}: {value!r}")
-        if arr.dtype.kind not in "iu":
-            raise TypeError(
-                f"{who}: action must be an integer in {span}, got {value!r} "
-                f"({type(value).__name__}, dtype {arr.dtype})"
-            )
-        a = int(arr.reshape(()))
-    if not 0 <= a < count:
-        raise ValueError(f"{who}: action out of range {span}: {value!r}")
-    return a
-
-
-def blue_action(value: Any, who: str = BLUE) -> int:
-    """Blue's action as an int in 0..9, or a TypeError / ValueError naming ``who`` and the value."""
-    return discrete_action(value, NUM_BLUE_ACTIONS, who)
-
-
-def red_action(value: Any, config: EngagementConfig, who: str = RED) -> float:
-    """Red's action in the form of ``config.red_actions``, as the float the kernel takes: a
-    turn (:func:`red_turn`) or an index of a discrete form (:func:`discrete_action`)."""
-    count = config.red_action_count
-    if count is None:
-        return red_turn(value, config.red_turn_limit, who)
-    return float(discrete_action(value, count, who))
-
-
-def red_turn(value: Any, limit: float, who: str = RED) -> float:
-    """Red's turn as a float in [-limit, +limit], or a TypeError / ValueError naming it."""
-    if type(value) is np.ndarray and value.shape == (1,) and value.dtype.kind == "f":
-        r = float(value[0])
-    elif type(value) in _FLOAT_TYPES:
-        r = float(value)
-    else:
-        if isinstance(value, (bool, np.bool_)):
-            raise TypeError(f"{who}: turn must be a real number, got {value!r} (bool)")
-        try:
-            arr = np.asarray(value)
-        except Exception:  # noqa: BLE001
-            raise TypeError(f"{who}: turn must be a real number, got {value!r}") from None
-        if arr.size != 1:
-            raise ValueError(f"{who}: turn must be one number (shape (1,)), got shape {arr.shape}: {value!r}")
-        if arr.dtype.kind not in "fiu":
-            raise TypeError(
-                f"{who}: turn must be a real number, got {value!r} "
-                f"({type(value).__name__}, dtype {arr.dtype})"
-            )
-        r = float(arr.reshape(()))
-    if not -limit <= r <= limit:  # also false for NaN
-        raise ValueError(
-            f"{who}: turn must be a finite number in [-{limit!r}, {limit!r}] (the red_turn_limit), got {r!r}"
-        )
-    return r
 
 
 def start_states(options: Any, config: EngagementConfig, n: int = 1) -> np.ndarray | None:

@@ -23,11 +23,10 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from gs_marl import kernel
-from gs_marl.actions import check_blue_actions
+from gs_marl.actions import check_blue_actions, check_red_actions, red_action
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.gymnasium_env import SingleGameEnv
 from gs_marl.envs.parallel import (
-    red_action,
     red_action_space,
     reward_table,
 )
@@ -288,32 +287,8 @@ class GreedyShooterRedVectorEnv(GreedyShooterVectorEnv):
         return self._seen_red_obs(), rewards, terminated, truncated, self._info()
 
     def _check_red(self, actions) -> np.ndarray:
-        """Red's N actions in the kernel's form (float64 turns or int64 indices), or a
-        TypeError / ValueError naming the first offending game. The games that ended last
-        step restart whatever their action, so theirs is not checked."""
-        n = self.num_envs
-        a = np.asarray(actions)
-        if a.size == n and a.shape != (n,):
-            a = a.reshape(n)
-        if a.shape != (n,):
-            want = f"({n},)" if self._discrete else f"({n}, 1) or ({n},)"
-            raise ValueError(f"actions must have shape {want}, got shape {np.shape(actions)}")
-        live = ~self._prev_done
-        if self._discrete:
-            count = self.config.red_action_count
-            if a.dtype.kind not in "iu":
-                raise TypeError(f"actions must be integers in 0..{count - 1}, got dtype {a.dtype}")
-            bad = np.flatnonzero(live & ((a < 0) | (a >= count)))
-            if bad.size:
-                i = int(bad[0])
-                raise ValueError(f"action out of range 0..{count - 1} in game {i}: {a[i]!r}")
-            return np.ascontiguousarray(np.where(live, a, 0), dtype=np.int64)
-        if a.dtype.kind not in "fiu":
-            raise TypeError(f"actions must be real turns, got dtype {a.dtype}")
-        r = a.astype(np.float64)
-        limit = self.config.red_turn_limit
-        bad = np.flatnonzero(live & ~(np.abs(r) <= limit))  # NaN fails the comparison
-        if bad.size:
-            i = int(bad[0])
-            raise ValueError(f"turn must be in [-{limit!r}, {limit!r}] in game {i}, got {r[i]!r}")
-        return np.ascontiguousarray(np.where(live, r, 0.0))
+        """Red's N actions in the kernel's form (float64 turns or int64 indices), or an
+        ActionError (a ValueError; a TypeError too for the wrong dtype) naming the first
+        offending game. The games that ended last step restart whatever their action, so
+        theirs is not checked."""
+        return check_red_actions(actions, self.num_envs, self.config, live=~self._prev_done)

@@ -10,10 +10,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from gs_marl import kernel, suites
-from gs_marl.actions import check_red_actions
+from gs_marl.actions import NUM_BLUE_ACTIONS, check_blue_actions, check_red_actions
 from gs_marl.config import EngagementConfig
 from gs_marl.envs.parallel import (
-    NUM_BLUE_ACTIONS,
     observation_space,
     resolve_config,
     start_states,
@@ -186,7 +185,7 @@ class GreedyShooterVectorEnv(VectorEnv):
         if not self._started:
             raise RuntimeError("step() called before reset(): call reset() first")
         n = self.num_envs
-        a = _check_actions(actions, n)
+        a = check_blue_actions(actions, n)
         turns = None
         if self._red_player is not None:
             seen = self._red_seen if self._noisy else self.red_obs.copy()
@@ -246,26 +245,3 @@ class GreedyShooterVectorEnv(VectorEnv):
     def world_state(self) -> np.ndarray:
         """The (N, 6) world states ``(xb, yb, hb, xr, yr, hr)``."""
         return self.state.copy()
-
-
-def _check_actions(actions, n: int) -> np.ndarray:
-    """Blue's N actions as C-contiguous int64, or a clear error."""
-    a = actions
-    if type(a) is not np.ndarray:
-        try:
-            a = np.asarray(a)
-        except Exception:  # noqa: BLE001
-            raise TypeError(f"actions must be an array of {n} integers in 0..9, got {actions!r}") from None
-    if a.shape != (n,):
-        if a.size == n:
-            a = a.reshape(n)
-        else:
-            raise ValueError(f"actions must have shape ({n},), got shape {a.shape}")
-    if a.dtype.kind not in "iu":
-        raise TypeError(f"actions must be integers in 0..9, got dtype {a.dtype}")
-    if a.dtype != np.int64 or not a.flags.c_contiguous:
-        a = np.ascontiguousarray(a, dtype=np.int64)
-    if n and (a.min() < 0 or a.max() >= NUM_BLUE_ACTIONS):
-        bad = int(np.flatnonzero((a < 0) | (a >= NUM_BLUE_ACTIONS))[0])
-        raise ValueError(f"action out of range 0..9 in game {bad}: {a[bad]!r}")
-    return a

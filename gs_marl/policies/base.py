@@ -30,7 +30,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from gs_marl.actions import blue_action, red_action
+from gs_marl.actions import blue_action, red_element
 
 SIDES = ("blue", "red")
 
@@ -46,7 +46,7 @@ class PerObservationPolicy:
     """Wraps a callable ``fn(obs[3]) -> action`` into the batched protocol.
 
     Each return value is checked like one element of an ``act()`` array (:func:`blue_action`,
-    :func:`red_action`), never cast: ``2.7`` is an :class:`ActionError` naming the game and
+    :func:`red_element`), never cast: ``2.7`` is an :class:`ActionError` naming the game and
     the value, not action 2."""
 
     def __init__(self, fn: Callable[[np.ndarray], Any], side: str = "blue") -> None:
@@ -56,8 +56,8 @@ class PerObservationPolicy:
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64).reshape(-1, 3)
         if self.side == "blue":
-            return np.array([blue_action(self.fn(o), i) for i, o in enumerate(obs)], dtype=np.int64)
-        values = [red_action(self.fn(o), i) for i, o in enumerate(obs)]
+            return np.array([blue_action(self.fn(o), "blue", i) for i, o in enumerate(obs)], dtype=np.int64)
+        values = [red_element(self.fn(o), i) for i, o in enumerate(obs)]
         integral = all(isinstance(v, int) for v in values)
         return np.array(values, dtype=np.int64 if integral else np.float64)
 
