@@ -179,7 +179,7 @@ def play_tracks(
                 _, rollout = evaluate.play_track(blue, track, suite, red=red)
                 results.append((rollout, evaluate.trajectory_hashes(rollout)))
                 act_times.append(guard.act_seconds)
-            verdict = _nondeterminism(results, track, cases)
+            verdict = nondeterminism(results, cases, track.name)
             if verdict is not None:
                 return SandboxResult(verdict, submission=meta)
             first, h1 = results[0]
@@ -235,8 +235,11 @@ def _guarded_pair(sub, other, track, cases, limits: Limits, config):
     return blue, red, guard
 
 
-def _nondeterminism(results, track, cases) -> Verdict | None:
-    """INVALID where two plays of ``results`` (``(rollout, hashes)`` each) differ, else None."""
+def nondeterminism(results, cases, track: str | None = None, why: str = "") -> Verdict | None:
+    """The determinism check: INVALID where two plays in ``results`` (``(rollout, trajectory
+    hashes)`` each, :func:`gs_marl.scoring.evaluate.trajectory_hashes`) differ, naming the
+    first game that differs and the step after which it does; None where they agree. ``why``
+    ends the message (what needs the policy deterministic)."""
     first, h1 = results[0]
     for second, h2 in results[1:]:
         if h1 != h2:
@@ -246,8 +249,8 @@ def _nondeterminism(results, track, cases) -> Verdict | None:
                 INVALID,
                 "nondeterministic: two plays of the suite in one process gave "
                 f"different trajectories (first difference after step {step}); seed any "
-                "randomness in reset()",
-                track.name,
+                f"randomness in reset(){why}",
+                track,
                 int(cases[i]),
                 step,
                 check="determinism",
