@@ -107,8 +107,7 @@ def classify_spec(spec: str) -> str | None:
 
 def run(args) -> int:
     from gs_marl import board
-    from gs_marl.scoring.tracks import RED_FIELD, board_tracks, get_track
-    from gs_marl.submissions.loading import MANIFEST
+    from gs_marl.scoring.tracks import board_tracks, get_track
 
     try:
         configured = bool(args.variant or args.preset or args.set_)
@@ -121,19 +120,9 @@ def run(args) -> int:
         return 2
     board_dir = request.board_dir
     accepted, failed, notes, replaced = [], [], {}, []
-    bare = [s for s in args.specs if not Path(s).is_dir() and not classify_spec(s)]
-    if bare and not identity:
-        print(
-            f"gs-marl submit: {bare[0]} is a bare file or module (no {MANIFEST}): give "
-            "--name and --authors, or make it a submission directory",
-            file=sys.stderr,
-        )
-        return 2
-    if identity and len(bare) != 1:
-        print(
-            f"gs-marl submit: --name and --authors name one bare file or module; {len(bare)} given",
-            file=sys.stderr,
-        )
+    problem = _bare_problem(args.specs, identity)
+    if problem:
+        print(f"gs-marl submit: {problem}", file=sys.stderr)
         return 2
 
     def land() -> None:
@@ -188,15 +177,7 @@ def run(args) -> int:
             failed.append(spec)
             print(f"FAIL {spec}: {result.verdict}", file=sys.stderr)
             continue
-        rows = result.rows.copy()
-        if red:
-            rows["track"] = RED_FIELD
-        rows["spec"] = _relative_spec(spec, board_dir)
-        rows["protection"] = result.verdict.protection
-        meta = dict(result.submission or {})
-        if meta.get("kind") != "directory":
-            meta.update(identity)
-            rows["submission"] = meta["name"]
+        rows, meta = _board_rows(result, spec, red, board_dir, identity)
         taken = _taken_by_other_content(_results(board_dir), rows, args.replace)
         if taken:
             failed.append(spec)
@@ -212,6 +193,39 @@ def run(args) -> int:
     if failed:
         print(f"{len(failed)} submission(s) failed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def _bare_problem(specs: list[str], identity: dict) -> str:
+    """Why the bare files or modules among ``specs`` cannot be submitted as given ("" if they can)."""
+    from gs_marl.submissions.loading import MANIFEST
+
+    bare = [s for s in specs if not Path(s).is_dir() and not classify_spec(s)]
+    if bare and not identity:
+        return (
+            f"{bare[0]} is a bare file or module (no {MANIFEST}): give "
+            "--name and --authors, or make it a submission directory"
+        )
+    if identity and len(bare) != 1:
+        return f"--name and --authors name one bare file or module; {len(bare)} given"
+    return ""
+
+
+def _board_rows(result, spec: str, red: bool, board_dir: Path, identity: dict):
+    """``(rows, metadata)``: a scored submission's rows as the board stores them (a red's on
+    the red field, the spec relative to the board, the protection it ran under, a bare
+    file's name from ``--name``)."""
+    from gs_marl.scoring.tracks import RED_FIELD
+
+    rows = result.rows.copy()
+    if red:
+        rows["track"] = RED_FIELD
+    rows["spec"] = _relative_spec(spec, board_dir)
+    rows["protection"] = result.verdict.protection
+    meta = dict(result.submission or {})
+    if meta.get("kind") != "directory":
+        meta.update(identity)
+        rows["submission"] = meta["name"]
+    return rows, meta
 
 
 def _what_to_score(spec: str, red: bool, tracks: list, board_dir: Path, args) -> tuple[list, str]:

@@ -159,6 +159,7 @@ def play_tracks(
 
     frames, timings, hashes, actions = [], {}, {}, {}
     for track in tracks:
+        cases = None
         try:
             suite = (suites_by_track or {}).get(track.name)
             suite = track.load_suite() if suite is None else suite
@@ -192,22 +193,8 @@ def play_tracks(
             ]
             timings[track.name] = tuple(act_times)
             report("done", track.name, len(cases))
-        except PolicyFault as fault:
-            return SandboxResult(fault.verdict, submission=meta)
-        except ActionError as exc:  # a check of gs_marl.rollout.play (red's, or blue's)
-            case = int(cases[exc.game]) if exc.game is not None else None
-            return SandboxResult(
-                Verdict(INVALID, str(exc), track.name, case, check="actions"), submission=meta
-            )
-        except MemoryError as exc:
-            return SandboxResult(
-                Verdict(ERROR, f"out of memory: {exc}", track.name, check="memory"), submission=meta
-            )
         except Exception as exc:
-            return SandboxResult(
-                Verdict(ERROR, f"{type(exc).__name__}: {exc}" + where_raised(exc), track.name, check="error"),
-                submission=meta,
-            )
+            return SandboxResult(_fault_verdict(exc, track.name, cases), submission=meta)
     table = pd.concat(frames, ignore_index=True) if frames else None
     return SandboxResult(
         Verdict(VALID, f"{len(tracks)} track(s) played {plays} times, identically"),
@@ -217,6 +204,20 @@ def play_tracks(
         hashes=hashes,
         actions=actions,
     )
+
+
+def _fault_verdict(exc: Exception, track: str, cases) -> Verdict:
+    """The verdict on what a play of ``track`` raised: a guard's fault as it is, an action
+    check of :func:`gs_marl.rollout.play` (red's or blue's) INVALID naming the case, memory
+    and anything else ERROR."""
+    if isinstance(exc, PolicyFault):
+        return exc.verdict
+    if isinstance(exc, ActionError):
+        case = None if exc.game is None or cases is None else int(cases[exc.game])
+        return Verdict(INVALID, str(exc), track, case, check="actions")
+    if isinstance(exc, MemoryError):
+        return Verdict(ERROR, f"out of memory: {exc}", track, check="memory")
+    return Verdict(ERROR, f"{type(exc).__name__}: {exc}" + where_raised(exc), track, check="error")
 
 
 def _guarded_pair(sub, other, track, cases, limits: Limits, config):

@@ -37,7 +37,7 @@ BACKENDS = ("local", "ray")
 
 
 @dataclass
-class Outcome:
+class CellReport:
     """What a backend says of one cell: its result dict, or a crash message."""
 
     cell: Cell
@@ -105,24 +105,24 @@ class LocalBackend:
     def in_flight(self) -> int:
         return len(self.futures)
 
-    def wait(self) -> list[Outcome]:
+    def wait(self) -> list[CellReport]:
         done, _ = cf.wait(list(self.futures), timeout=0.5, return_when=cf.FIRST_COMPLETED)
         out, broken = [], set()
         for future in done:
             cell, generation = self.futures.pop(future)
             try:
-                out.append(Outcome(cell, result=future.result()))
+                out.append(CellReport(cell, result=future.result()))
             except BrokenProcessPool as exc:
                 broken.add(generation)
-                out.append(Outcome(cell, crash=f"a worker process died ({exc})"))
+                out.append(CellReport(cell, crash=f"a worker process died ({exc})"))
             except Exception as exc:  # the cell could not be sent or its result not received
-                out.append(Outcome(cell, crash=f"{type(exc).__name__}: {exc}"))
+                out.append(CellReport(cell, crash=f"{type(exc).__name__}: {exc}"))
         for generation in sorted(broken):
             for future, (cell, g) in list(self.futures.items()):
                 if g == generation:
                     del self.futures[future]
                     out.append(
-                        Outcome(cell, crash="the local pool broke while this cell ran (a worker died)")
+                        CellReport(cell, crash="the local pool broke while this cell ran (a worker died)")
                     )
             if generation == self.generation:
                 self._replace_pool()
@@ -172,15 +172,15 @@ class RayBackend:
     def in_flight(self) -> int:
         return len(self.refs)
 
-    def wait(self) -> list[Outcome]:
+    def wait(self) -> list[CellReport]:
         ready, _ = self.ray.wait(list(self.refs), num_returns=1, timeout=0.5)
         out = []
         for ref in ready:
             cell = self.refs.pop(ref)
             try:
-                out.append(Outcome(cell, result=self.ray.get(ref)))
+                out.append(CellReport(cell, result=self.ray.get(ref)))
             except self.ray.exceptions.RayError as exc:  # the worker died, the node was lost
-                out.append(Outcome(cell, crash=f"{type(exc).__name__}: {str(exc)[:2000]}"))
+                out.append(CellReport(cell, crash=f"{type(exc).__name__}: {str(exc)[:2000]}"))
         return out
 
     def close(self, abort: bool = False) -> None:
@@ -265,7 +265,7 @@ def run_order(cells: Iterable[Cell]) -> list[Cell]:
     )
 
 
-def _settle(outcome: Outcome, grid, sweep_dir, attempts, pending, summary, bar) -> None:
+def _settle(outcome: CellReport, grid, sweep_dir, attempts, pending, summary, bar) -> None:
     cell, result = outcome.cell, outcome.result
     if result is not None and result.get("status") == "ok":
         store.write_cell(sweep_dir, cell.id, result["csv"])
