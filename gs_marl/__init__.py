@@ -3,7 +3,9 @@
 The rules (Anderson & Senapathy, arXiv:1911.01419) are specified in docs/rules.md and
 implemented once, in :mod:`gs_marl.kernel`, a batched numba step that every env, evaluation
 and trainer goes through. Importing the package registers the environments with Gymnasium and
-PettingZoo under ``GYMNASIUM_ID`` / ``PETTINGZOO_ID`` (``"gs_marl/GreedyShooter-v0"``).
+PettingZoo under ``GYMNASIUM_ID`` / ``PETTINGZOO_ID`` (``"gs_marl/GreedyShooter-v0"``): at
+once where the library is imported already, else as soon as it is (:mod:`gs_marl.registration`),
+so that ``import gs_marl`` itself loads neither library, nor numpy, numba or pandas.
 
 Modules:
 

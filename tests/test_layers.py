@@ -79,6 +79,8 @@ LAYERS: list[tuple[str, str, list[str]]] = [
 
 #: Optional dependencies a module may import inside a function (heavy, or an extra).
 OPTIONAL = {
+    "gymnasium",  # gs_marl.registration registers when the library is imported, not before
+    "pettingzoo",
     "torch",
     "ray",
     "stable_baselines3",
@@ -235,3 +237,34 @@ def test_the_architecture_page_draws_the_same_layers():
         "docs/architecture.md's layer table differs from tests/test_layers.py's LAYERS; "
         "its rows, top first:\n" + "\n".join(f"| {n} | {m} | {h} |" for n, m, h in expected)
     )
+
+
+def test_import_gs_marl_is_light_and_registers_in_either_order():
+    """``import gs_marl`` loads no heavy library; the ids are in Gymnasium's and PettingZoo's
+    registries whichever is imported first (gs_marl.registration's post-import hook)."""
+    import subprocess
+
+    light = (
+        "import sys, gs_marl; heavy = {'gymnasium', 'pettingzoo', 'numpy', 'numba', 'pandas'} & set(sys.modules); "
+        "assert not heavy, heavy"
+    )
+    count = (
+        "import gymnasium, pettingzoo; "
+        "print(sum(k.startswith('gs_marl/') for k in gymnasium.registry), "
+        "sum(k.startswith('gs_marl/') for k in pettingzoo.parallel_registry), "
+        "sum(k.startswith('gs_marl/') for k in pettingzoo.aec_registry))"
+    )
+    runs = {
+        "light": light,
+        "gs_marl first": f"import gs_marl; {count}",
+        "gymnasium first": f"import gymnasium; import gs_marl; {count}",
+        "pettingzoo first": f"import pettingzoo; import gs_marl; {count}",
+    }
+    out = {}
+    for name, code in runs.items():
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+        assert done.returncode == 0, f"{name}: {done.stderr}"
+        out[name] = done.stdout.split()
+    assert out["gs_marl first"] == out["gymnasium first"] == out["pettingzoo first"]
+    gym_ids, parallel_ids, aec_ids = map(int, out["gs_marl first"])
+    assert gym_ids >= 20 and parallel_ids == aec_ids >= 10
