@@ -205,3 +205,20 @@ def _log_hold(lock_file: str, held_s: float, waited_s: float) -> None:
             os.write(fd, line)  # one write under PIPE_BUF with O_APPEND: lines never interleave
         finally:
             os.close(fd)
+
+
+def typed_columns(frame, path, columns, ints=(), floats=(), coerce_floats: bool = False):
+    """``frame`` (a CSV read as strings) with exactly ``columns`` in order, the ``ints``
+    columns as int64 and the ``floats`` as float64 (with ``coerce_floats``, a value that is
+    not a number reads as NaN); a ValueError names the file and the first missing column."""
+    import pandas as pd
+
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{path}: missing column {missing[0]!r}")
+    for col in ints:
+        frame[col] = frame[col].astype("int64")
+    for col in floats:
+        values = pd.to_numeric(frame[col], errors="coerce") if coerce_floats else frame[col]
+        frame[col] = values.astype("float64")
+    return frame.loc[:, list(columns)]

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from gs_marl.io import BOARD_LOCK, atomic_write
+from gs_marl.io import BOARD_LOCK, atomic_write, typed_columns
 from gs_marl.scoring import evaluate
 from gs_marl.scoring.evaluate import ROW_COLUMNS
 from gs_marl.scoring.tracks import (
@@ -46,15 +46,7 @@ def read_results(board_dir: str | Path) -> pd.DataFrame:
     if not path.is_file():
         return pd.DataFrame({c: pd.Series(dtype=_dtype(c)) for c in ROW_COLUMNS})
     frame = pd.read_csv(path, dtype=str, keep_default_na=False)
-    frame = with_variant_columns(frame)
-    missing = [c for c in ROW_COLUMNS if c not in frame.columns]
-    if missing:
-        raise ValueError(f"{path}: missing column {missing[0]!r}")
-    for col in _INT_COLUMNS:
-        frame[col] = frame[col].astype(np.int64)
-    for col in _FLOAT_COLUMNS:
-        frame[col] = frame[col].astype(np.float64)
-    return frame.loc[:, list(ROW_COLUMNS)]
+    return typed_columns(with_variant_columns(frame), path, ROW_COLUMNS, _INT_COLUMNS, _FLOAT_COLUMNS)
 
 
 def with_variant_columns(frame: pd.DataFrame) -> pd.DataFrame:

@@ -20,10 +20,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
-from gs_marl.io import atomic_write
+from gs_marl.io import atomic_write, typed_columns
 from gs_marl.scoring.evaluate import FINAL_COLUMNS
 from gs_marl.sweep.cells import COLUMNS, TIMING_COLUMNS
 
@@ -71,14 +70,7 @@ def write_grid(sweep_dir: str | Path, grid_dict: dict[str, Any]) -> None:
 
 def read_cell(path: str | Path) -> pd.DataFrame:
     frame = pd.read_csv(path, dtype=str, keep_default_na=False)
-    missing = [c for c in COLUMNS if c not in frame.columns]
-    if missing:
-        raise ValueError(f"{path}: missing column {missing[0]!r}")
-    for col in INT_COLUMNS:
-        frame[col] = frame[col].astype(np.int64)
-    for col in FLOAT_COLUMNS:
-        frame[col] = pd.to_numeric(frame[col], errors="coerce").astype(np.float64)
-    return frame.loc[:, list(COLUMNS)]
+    return typed_columns(frame, path, COLUMNS, INT_COLUMNS, FLOAT_COLUMNS, coerce_floats=True)
 
 
 def read_rows(sweep_dir: str | Path, cell_ids=None) -> pd.DataFrame:
