@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import difflib
 import hashlib
 import json
 import math
@@ -281,8 +282,19 @@ def parse_value(text: str):
     return value(tree)
 
 
-def parse_assignments(items) -> dict:
-    """``["red_speed=0.12", ...]`` as a dict of field -> value."""
+def parse_assignments(items, fields: Any = None) -> dict:
+    """``["red_speed=0.12", ...]`` as a dict of field -> value: the one ``--set FIELD=VALUE``
+    grammar, for a configuration's fields and for a trainer's settings alike.
+
+    Each FIELD may be given once. Without ``fields`` (the configuration: it checks the names
+    and values itself) each VALUE is :func:`parse_value`'s literal and ``name`` is refused.
+    With ``fields`` (a dataclass, or a mapping of each field to its default) FIELD must be
+    one of them and VALUE is read by its default's type: a bool takes true/false (yes/no,
+    1/0), an int an integer (``1e3`` too), a float a number (``pi`` and arithmetic too), a
+    tuple comma-separated items of its first item's type (``64,32``), a str the text as it
+    is. A ValueError names the item, the field and the value.
+    """
+    defaults = None if fields is None else _field_defaults(fields)
     out = {}
     for item in items:
         name, sep, text = item.partition("=")
@@ -291,10 +303,79 @@ def parse_assignments(items) -> dict:
         name = name.strip()
         if name in out:
             raise ValueError(f"--set {name} given twice")
-        if name == "name":
-            raise ValueError("--set name: the configuration's name is not a rule; set a field")
-        out[name] = parse_value(text)
+        if defaults is None:
+            if name == "name":
+                raise ValueError("--set name: the configuration's name is not a rule; set a field")
+            out[name] = parse_value(text)
+            continue
+        if name not in defaults:
+            near = difflib.get_close_matches(name, list(defaults), n=1, cutoff=0.6)
+            raise ValueError(
+                f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(defaults)}"
+                + (f" (did you mean {near[0]}?)" if near else "")
+            )
+        out[name] = _typed_value(item, name, text, defaults[name])
     return out
+
+
+_TRUE, _FALSE = ("1", "true", "yes"), ("0", "false", "no")
+
+
+def _field_defaults(fields: Any) -> dict:
+    """Field name -> default (``dataclasses.MISSING`` where it has none) of a dataclass or a mapping."""
+    if dataclasses.is_dataclass(fields):
+        out = {}
+        for f in dataclasses.fields(fields):
+            if f.default is not dataclasses.MISSING:
+                out[f.name] = f.default
+            elif f.default_factory is not dataclasses.MISSING:
+                out[f.name] = f.default_factory()
+            else:
+                out[f.name] = dataclasses.MISSING
+        return out
+    return dict(fields)
+
+
+def _typed_value(item: str, name: str, text: str, default: Any) -> Any:
+    """``text`` read as a value of ``default``'s type (see :func:`parse_assignments`)."""
+    if isinstance(default, bool):
+        if text.strip().lower() not in _TRUE + _FALSE:
+            raise ValueError(f"--set {item!r}: {name} is a bool, expected true or false, got {text!r}")
+        return text.strip().lower() in _TRUE
+    if isinstance(default, str):
+        return text
+    if isinstance(default, tuple):
+        kind = type(default[0]) if default else int
+        parts = [p for p in text.strip().strip("()[]").split(",") if p.strip()]
+        return tuple(_scalar(item, name, p, kind) for p in parts)
+    if isinstance(default, int | float):
+        return _scalar(item, name, text, type(default))
+    return parse_value(text)  # no default, or one of another type: the literal
+
+
+def _scalar(item: str, name: str, text: str, kind: type) -> Any:
+    """An int or a float (or, for another ``kind``, ``kind(text)``) from ``text``."""
+    if kind not in (int, float):
+        try:
+            return kind(text.strip())
+        except (TypeError, ValueError):
+            raise ValueError(f"--set {item!r}: {name} takes a {kind.__name__}, got {text!r}") from None
+    try:
+        return kind(text.strip())
+    except ValueError:
+        pass
+    noun = "an integer" if kind is int else "a number"
+    try:
+        value = parse_value(text)
+    except (ValueError, ZeroDivisionError, TypeError):
+        value = None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"--set {item!r}: {name} is {noun}, got {text!r}")
+    if kind is int:
+        if not (math.isfinite(value) and value == int(value)):
+            raise ValueError(f"--set {item!r}: {name} is {noun}, got {text!r}")
+        return int(value)
+    return float(value)
 
 
 def split_preset(text: str) -> tuple[str, dict]:
