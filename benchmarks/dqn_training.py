@@ -48,12 +48,11 @@ import numpy as np
 import pandas as pd
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines" / "dqn"))
-import dqn  # noqa: E402
+from gs_marl import suites, training
+from gs_marl.config import make_config, parse_assignments
 
-from gs_marl import suites, training  # noqa: E402
-from gs_marl.config import make_config  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+dqn = training.load_module(ROOT / "baselines" / "dqn" / "dqn.py")  # as gs-marl train dqn loads it
 
 TARGET_STEPS_TO_WIN = 12.0
 
@@ -183,7 +182,10 @@ def run_seed(seed: int, ns) -> tuple[dict, pd.DataFrame]:
     )
     if ns.eval_every:
         overrides["eval_every"] = ns.eval_every
-    overrides.update(training.parse_overrides(dqn.Args, ns.set))
+    try:
+        overrides.update(parse_assignments(ns.set, dqn.Args))
+    except ValueError as exc:  # a --set item
+        raise SystemExit(str(exc)) from None
     recipe = "paper" if ns.paper else ns.recipe
     args = dqn.recipe_args(recipe, **overrides, **({"stop_at_test": False} if recipe == "paper" else {}))
     speed = update_ms(args)

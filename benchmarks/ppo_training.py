@@ -21,18 +21,16 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
 import pandas as pd
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines" / "ppo"))
-import ppo  # noqa: E402
+from gs_marl import kernel, rollout, suites, training
+from gs_marl.config import make_config
 
-from gs_marl import kernel, rollout, suites  # noqa: E402
-from gs_marl.config import make_config  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+ppo = training.load_module(ROOT / "baselines" / "ppo" / "ppo.py")  # as gs-marl train ppo loads it
 
 TARGET_STEPS_TO_WIN = 12.0
 

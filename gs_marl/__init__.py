@@ -85,6 +85,7 @@ MOVED_MODULES = {
     "gs_marl.scoring.commands": "gs_marl.cli",
     "gs_marl.exploit.board": "gs_marl.board.exploitability",
     "gs_marl.sweep.command": "gs_marl.cli.sweep",
+    "gs_marl.selfplay": "gs_marl.cli.selfplay",
 }
 
 

@@ -7,11 +7,16 @@ trained by this command if it holds a ``train.py`` with::
     def main(args: argparse.Namespace) -> int: ...                # train, write to args.out
 
 The package never imports ``baselines`` as a package (an installed gs_marl has no such
-folder): the file is located on disk and loaded with importlib, from ``--baselines-dir``,
-else the environment variable ``GS_MARL_BASELINES``, else ``./baselines``.
+folder): the file is located on disk and loaded with importlib (:func:`load_trainer`), from
+``--baselines-dir``, else the environment variable ``GS_MARL_BASELINES``, else
+``./baselines``. A trainer loads the files it shares with other trainers (``dqn.py``, ...) the
+same way, by path, with :func:`load_module`: no trainer edits ``sys.path``.
 
-Every trainer is expected to take the common options (:func:`add_common_arguments`) and to
-leave in ``--out``: ``log.csv`` (one row per evaluation, written by :func:`save_log`), a
+The command line of a trainer is its own (it is outside the package) and ``gs_marl.cli.train``'s:
+:func:`gs_marl.cli.train.add_common_arguments` adds the options every trainer takes and
+:func:`gs_marl.cli.train.common_options` reads them back as a :class:`CommonOptions`, which
+is what this module's functions take (never an argparse namespace). Every trainer is expected
+to leave in ``--out``: ``log.csv`` (one row per evaluation, written by :func:`save_log`), a
 checkpoint, ``win_rate.png`` (:func:`plot_win_rates`, like the paper's Figure 1) and
 ``submission/``, a ready submission directory of the selected checkpoint
 (:func:`write_trained_submission`) that ``gs-marl submit OUT/submission`` takes as it is.
@@ -21,12 +26,16 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import hashlib
 import importlib.util
 import os
 import sys
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
+from gs_marl.config import parse_assignments
 from gs_marl.submissions.writing import write_submission
 
 ENV_VAR = "GS_MARL_BASELINES"
@@ -41,8 +50,40 @@ def baselines_dir(explicit: str | os.PathLike | None = None) -> Path:
     return Path.cwd() / "baselines"
 
 
+def load_module(path: str | os.PathLike) -> ModuleType:
+    """The Python file ``path``, imported by path once per process: how a trainer is loaded
+    (:func:`load_trainer`) and how a trainer loads the training code it shares, e.g.
+    ``dqn = training.load_module(Path(__file__).resolve().parent / "dqn.py")`` or, from
+    ``baselines/selfplay``, ``.../"dqn"/"dqn.py"``.
+
+    The module is registered in ``sys.modules`` under a name of its own,
+    ``_gs_marl_trainer_FOLDER_STEM_DIGEST`` (the digest of its resolved path), so that every
+    trainer loading one file gets the one module (its dataclasses are one class), two files
+    of one name in two folders never collide, and nothing is added to ``sys.path``. A
+    submission's own files (``model.py``) are loaded as its ``policy.py`` loads them, with
+    :func:`gs_marl.submissions.loading.import_file`.
+    """
+    path = Path(path).resolve()
+    digest = hashlib.sha256(str(path).encode()).hexdigest()[:12]
+    name = f"_gs_marl_trainer_{path.parent.name}_{path.stem}_{digest}"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"{path}: cannot be imported", path=str(path))
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    return module
+
+
 def load_trainer(name: str, directory: str | os.PathLike | None = None) -> ModuleType:
-    """The module ``<baselines>/NAME/train.py``, loaded by path; FileNotFoundError if absent."""
+    """The module ``<baselines>/NAME/train.py``, loaded by path (:func:`load_module`);
+    FileNotFoundError if absent or without ``configure`` and ``main``."""
     root = baselines_dir(directory)
     path = root / name / "train.py"
     if not path.is_file():
@@ -57,11 +98,7 @@ def load_trainer(name: str, directory: str | os.PathLike | None = None) -> Modul
             f"no trainer {name!r}: {path} not found ({hint}); give --baselines-dir or set "
             f"{ENV_VAR}, or run from the repository root"
         )
-    module_name = f"_gs_marl_trainer_{name}"
-    spec = importlib.util.spec_from_file_location(module_name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[module_name] = module
-    spec.loader.exec_module(module)
+    module = load_module(path)
     for attr in ("configure", "main"):
         if not callable(getattr(module, attr, None)):
             raise FileNotFoundError(
@@ -70,24 +107,53 @@ def load_trainer(name: str, directory: str | os.PathLike | None = None) -> Modul
     return module
 
 
+def trainer_parser(name: str, trainer: ModuleType) -> argparse.ArgumentParser:
+    """The parser of a trainer's options, ``prog`` ``gs-marl train NAME``, made by its
+    ``configure(parser)``.
+
+    The one place below :mod:`gs_marl.cli` that builds an ArgumentParser, and why: the trainer
+    protocol is argparse-shaped (``configure(parser)``, ``main(args)``), so a tool that runs a
+    trainer without the command line (a sweep's ``train`` cell, :mod:`gs_marl.sweep.cells`)
+    must parse the trainer's options too, and it cannot import the command line above it.
+    ``gs-marl train`` adds its checks of the numbers to this parser
+    (:func:`gs_marl.cli.train.trainer_parser`).
+    """
+    doc = (trainer.__doc__ or "").strip()
+    parser = argparse.ArgumentParser(
+        prog=f"gs-marl train {name}", description=doc.splitlines()[0] if doc else None
+    )
+    trainer.configure(parser)
+    return parser
+
+
 # --------------------------------------------------------------------- shared by trainers
-def add_common_arguments(parser: argparse.ArgumentParser, default_out: str = "runs/train") -> None:
-    """The options every trainer takes."""
-    parser.add_argument("--seed", type=int, default=0, help="random seed")
-    parser.add_argument("--preset", default="reference", help="engagement preset (reference or paper)")
-    parser.add_argument(
-        "--out", default=default_out, help="output folder (log.csv, checkpoint, win_rate.png)"
-    )
-    parser.add_argument(
-        "--budget-seconds", type=float, default=None, help="stop after this many wall-clock seconds"
-    )
-    parser.add_argument("--steps", type=int, default=None, help="stop after this many env transitions")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument(
-        "--name",
-        default=None,
-        help="board name of the submission written to OUT/submission (default: TRAINER-PRESET-seedN)",
-    )
+@dataclass(frozen=True)
+class CommonOptions:
+    """The options every trainer takes (:func:`gs_marl.cli.train.add_common_arguments` puts
+    them on the command line, :func:`gs_marl.cli.train.common_options` reads them back), and
+    the trainer's ``--set FIELD=VALUE`` items."""
+
+    seed: int = 0
+    preset: str = "reference"
+    out: str = "runs/train"
+    budget_seconds: float | None = None
+    steps: int | None = None
+    no_progress: bool = False
+    name: str | None = None
+    sets: tuple[str, ...] = ()
+
+    def overrides(self, args_class) -> dict:
+        """Keyword overrides of the trainer's settings, the dataclass ``args_class``: the seed,
+        the preset, ``steps`` as ``total_steps`` and ``budget_seconds`` where given, then the
+        ``--set`` items (:func:`gs_marl.config.parse_assignments` with the dataclass's
+        fields); a ValueError names a bad item."""
+        overrides = {"seed": self.seed, "preset": self.preset}
+        if self.steps is not None:
+            overrides["total_steps"] = self.steps
+        if self.budget_seconds is not None:
+            overrides["budget_seconds"] = self.budget_seconds
+        overrides.update(parse_assignments(self.sets, args_class))
+        return overrides
 
 
 def progress_bar(total: int, disable: bool = False, desc: str = "train"):
@@ -106,40 +172,17 @@ def progress_bar(total: int, disable: bool = False, desc: str = "train"):
 
 
 def parse_overrides(args_class, items) -> dict:
-    """``--set FIELD=VALUE`` items as keyword overrides of the dataclass ``args_class``, each
-    value parsed by its field's default (bool, int, float, str, or a comma-separated tuple)."""
-    import dataclasses
-
-    fields = {f.name: f for f in dataclasses.fields(args_class)}
-    out = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or key not in fields:
-            raise SystemExit(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
-        default = fields[key].default
-        if isinstance(default, bool):
-            if text.lower() not in ("1", "true", "yes", "0", "false", "no"):
-                raise SystemExit(f"--set {item!r}: {key} is a bool, expected true or false, got {text!r}")
-            value = text.lower() in ("1", "true", "yes")
-        elif isinstance(default, tuple):
-            value = tuple(int(v) for v in text.split(",") if v)
-        elif isinstance(default, int):
-            value = int(float(text))
-        else:
-            value = type(default)(text)
-        out[key] = value
-    return out
-
-
-def common_overrides(args_class, ns: argparse.Namespace) -> dict:
-    """The overrides every trainer takes from :func:`add_common_arguments` and ``--set``."""
-    overrides = {"seed": ns.seed, "preset": ns.preset}
-    if ns.steps is not None:
-        overrides["total_steps"] = ns.steps
-    if ns.budget_seconds is not None:
-        overrides["budget_seconds"] = ns.budget_seconds
-    overrides.update(parse_overrides(args_class, ns.set))
-    return overrides
+    """Deprecated, until the next release: ``gs_marl.config.parse_assignments(items,
+    args_class)``, the one ``--set`` grammar, with its ValueError raised as SystemExit."""
+    warnings.warn(
+        "gs_marl.training.parse_overrides is gs_marl.config.parse_assignments(items, args_class)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    try:
+        return parse_assignments(items, args_class)
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
 
 
 def progress_callback(bar):
@@ -178,25 +221,27 @@ SUBMISSION_DIR = "submission"
 
 
 def write_trained_submission(
-    ns: argparse.Namespace,
+    options: CommonOptions,
     *,
     trainer: str,
     baseline: str | os.PathLike,
     description: str,
     preset: str,
     variant: str | None = None,
-    code: tuple[str, ...] = ("model.py",),
+    code: tuple[str | os.PathLike, ...] = ("model.py",),
 ) -> Path:
     """``OUT/submission``: the run's ``best.pt`` with the baseline's ``policy.py`` and ``code``
-    (the files of ``baseline``, its folder, that the policy imports), as a submission
-    directory (:func:`gs_marl.submissions.writing.write_submission`, checked by loading and playing the
-    canonical suite). Its name is ``--name``, else ``TRAINER-PRESET-seedN``."""
+    (the files that the policy imports: a name is a file of ``baseline``, its folder; a path
+    is that file, e.g. the one source of a network a baseline ships a copy of), as a
+    submission directory (:func:`gs_marl.submissions.writing.write_submission`, checked by
+    loading and playing the canonical suite), in ``options.out``. Its name is
+    ``options.name`` (``--name``), else ``TRAINER-PRESET-seedN``."""
 
     baseline = Path(baseline)
-    out = Path(ns.out)
+    out = Path(options.out)
     return write_submission(
         out / SUBMISSION_DIR,
-        name=ns.name or f"{trainer}-{variant or preset}-seed{ns.seed}",
+        name=options.name or f"{trainer}-{variant or preset}-seed{options.seed}",
         policy_file=baseline / "policy.py",
         files=[baseline / f for f in code],
         weights=out / "best.pt",

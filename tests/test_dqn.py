@@ -17,13 +17,12 @@ import tomllib
 import torch
 
 from gs_marl import cli, kernel, rollout, suites, training
-from gs_marl.config import make_config
+from gs_marl.config import make_config, parse_assignments
 from gs_marl.policies import RandomPolicy
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINES = ROOT / "baselines"
-sys.path.insert(0, str(BASELINES / "dqn"))
-import dqn  # noqa: E402
+dqn = training.load_module(BASELINES / "dqn" / "dqn.py")  # the module the trainers load
 
 
 def canonical_wins(policy, preset="reference"):
@@ -318,7 +317,15 @@ def test_features_are_transforms_of_the_observation_only():
 
 
 # ------------------------------------------------------------------ a short run learns
-def test_short_training_run_through_cli_beats_random(tmp_path):
+def test_short_training_run_through_cli_beats_random(tmp_path, monkeypatch):
+    written = []  # the files of each submission the run writes
+
+    def write_submission(*args, **kwargs):
+        written.append([Path(f).resolve() for f in kwargs["files"]])
+        return real_write_submission(*args, **kwargs)
+
+    real_write_submission = training.write_submission
+    monkeypatch.setattr(training, "write_submission", write_submission)
     random_wins, _ = canonical_wins(RandomPolicy("blue", seed=0))
     out = tmp_path / "run"
     argv = [
@@ -352,6 +359,8 @@ def test_short_training_run_through_cli_beats_random(tmp_path):
     assert (out / "win_rate.png").stat().st_size > 0
     wins, _ = canonical_wins(dqn.GreedyPolicy(dqn.load_q_network(out / "best.pt")))
     assert wins > random_wins + 10, (wins, random_wins)
+    # OUT/submission's model.py is written from the one source (tests/test_baselines.py)
+    assert written == [[(BASELINES / "dqn" / "model.py").resolve()]]
 
 
 def test_train_command_errors_clearly_without_trainer(tmp_path, capsys):
@@ -397,13 +406,22 @@ def test_training_is_deterministic_from_its_seed_and_the_options_change_it():
 
 
 def test_set_overrides_parse_by_field_type_and_name_the_bad_one():
-    got = training.parse_overrides(
-        dqn.Args, ["double_q=true", "hidden=64,32", "gamma=0.8", "batch_size=1e3", "mirror=no"]
+    got = parse_assignments(
+        ["double_q=true", "hidden=64,32", "gamma=0.8", "batch_size=1e3", "mirror=no"], dqn.Args
     )
     assert got == {"double_q": True, "hidden": (64, 32), "gamma": 0.8, "batch_size": 1000, "mirror": False}
-    with pytest.raises(SystemExit, match="double_q.*'ture'"):
-        training.parse_overrides(dqn.Args, ["double_q=ture"])
-    with pytest.raises(SystemExit, match="'gama=0.8'"):
+    with pytest.raises(ValueError, match="double_q.*'ture'"):
+        parse_assignments(["double_q=ture"], dqn.Args)
+    with pytest.raises(ValueError, match="'gama=0.8'.*did you mean gamma"):
+        parse_assignments(["gama=0.8"], dqn.Args)
+    with pytest.raises(ValueError, match="'batch_size=2.5': batch_size is an integer"):
+        parse_assignments(["batch_size=2.5"], dqn.Args)
+    with pytest.raises(ValueError, match="--set gamma given twice"):
+        parse_assignments(["gamma=0.8", "gamma=0.9"], dqn.Args)
+    # the old name, for one release: the same grammar, its error a SystemExit as it was
+    with pytest.warns(DeprecationWarning, match="parse_assignments"):
+        assert training.parse_overrides(dqn.Args, ["gamma=0.8"]) == {"gamma": 0.8}
+    with pytest.warns(DeprecationWarning), pytest.raises(SystemExit, match="'gama=0.8'"):
         training.parse_overrides(dqn.Args, ["gama=0.8"])
 
 
@@ -671,7 +689,7 @@ def test_recipes_are_the_runs_that_made_the_shipped_weights(recipe, folder, pres
 
 
 def test_recipe_flags_name_the_recipes_and_paper_is_an_alias(tmp_path):
-    import train as dqn_train  # baselines/dqn/train.py, beside dqn.py on sys.path
+    dqn_train = training.load_module(BASELINES / "dqn" / "train.py")  # it loads the same dqn.py
 
     parser = __import__("argparse").ArgumentParser()
     dqn_train.configure(parser)

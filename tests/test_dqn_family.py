@@ -1,10 +1,9 @@
-"""The family DQN (baselines/dqn/dqn_family.py, baselines/dqn_family): each game slot is stepped
+"""The family DQN (baselines/dqn_family/dqn_family.py, baselines/dqn_family): each game slot is stepped
 under its variant's rules, a short run is deterministic for its seed, the shipped policy loads.
 
 The baselines are reached by path (the package never imports ``baselines``).
 """
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,13 +12,12 @@ import pytest
 import tomllib
 import torch
 
-from gs_marl import cli, kernel, rollout, suites
+from gs_marl import cli, kernel, rollout, suites, training
 from gs_marl.variants import get_variant, list_variants
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINES = ROOT / "baselines"
-sys.path.insert(0, str(BASELINES / "dqn"))
-import dqn_family  # noqa: E402
+dqn_family = training.load_module(BASELINES / "dqn_family" / "dqn_family.py")  # as its train.py loads it
 
 SLOTS = ["reference", "fast-red", "short-horizon", "noisy", "red-discrete"]
 
@@ -105,7 +103,15 @@ def test_a_tiny_run_is_deterministic_from_its_seed():
     assert any(not torch.equal(a, b) for a, b in zip(w1, w3))
 
 
-def test_train_command_writes_the_run(tmp_path):
+def test_train_command_writes_the_run(tmp_path, monkeypatch):
+    written = []  # the files of each submission the run writes
+
+    def write_submission(*args, **kwargs):
+        written.append([Path(f).resolve() for f in kwargs["files"]])
+        return real_write_submission(*args, **kwargs)
+
+    real_write_submission = training.write_submission
+    monkeypatch.setattr(training, "write_submission", write_submission)
     out = tmp_path / "run"
     argv = [
         "train",
@@ -137,6 +143,9 @@ def test_train_command_writes_the_run(tmp_path):
     assert cli.main(argv) == 0
     for name in ("log.csv", "best.pt", "final.pt", "win_rate.png", "args.json"):
         assert (out / name).stat().st_size > 0
+    # the submission's model.py is written from its one source, not from this folder's copy
+    assert written == [[(BASELINES / "dqn" / "model.py").resolve()]]
+    assert (out / "submission" / "model.py").read_bytes() == (BASELINES / "dqn" / "model.py").read_bytes()
     with pytest.raises(SystemExit, match="--preset"):
         cli.main(argv + ["--preset", "paper"])
 

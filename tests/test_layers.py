@@ -59,13 +59,12 @@ LAYERS: list[tuple[str, str, list[str]]] = [
     ("training", "what trainers share: finding a trainer, common options, logs", ["gs_marl.training"]),
     (
         "tools",
-        "exploit, crossplay, sweep, report, certify, self-play, compliance checks: islands",
+        "exploit, crossplay, sweep, report, certify, compliance checks: islands",
         [
             "gs_marl.exploit",
             "gs_marl.crossplay",
             "gs_marl.sweep gs_marl.report",
             "gs_marl.certify",
-            "gs_marl.selfplay",
             "gs_marl.testing gs_marl.pytest_plugin",
         ],
     ),

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib.util
 import re
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,12 +11,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PPO_DIR = ROOT / "baselines" / "ppo"
-sys.path.insert(0, str(PPO_DIR))
-import ppo  # noqa: E402
 
-from gs_marl import kernel, rollout, suites  # noqa: E402
+from gs_marl import kernel, rollout, suites, training  # noqa: E402
 from gs_marl.config import make_config  # noqa: E402
 from gs_marl.policies import RandomPolicy  # noqa: E402
+
+ppo = training.load_module(PPO_DIR / "ppo.py")  # as its train.py loads it
 
 CFG = make_config("reference")
 CANONICAL = suites.to_states(suites.canonical())

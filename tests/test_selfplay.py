@@ -9,13 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gs_marl import get_variant, import_file, kernel, make_config, rollout, suites
+from gs_marl import get_variant, kernel, make_config, rollout, suites, training
 from gs_marl.cli import main
 from gs_marl.submissions.loading import load_submission
 
 ROOT = Path(__file__).resolve().parents[1]
-psro = import_file(ROOT / "baselines" / "selfplay" / "psro.py")
-trainer = import_file(ROOT / "baselines" / "selfplay" / "train.py")
+psro = training.load_module(ROOT / "baselines" / "selfplay" / "psro.py")
+trainer = training.load_module(ROOT / "baselines" / "selfplay" / "train.py")
 
 #: A run small enough for a test: one iteration, oracles of two kernel batches' worth of steps.
 TINY = [

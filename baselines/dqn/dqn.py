@@ -741,8 +741,9 @@ def train(
 if __name__ == "__main__":  # python baselines/dqn/dqn.py: the options of gs-marl train dqn
     import argparse
 
-    import train as cli
+    from gs_marl import training
 
+    cli = training.load_module(Path(__file__).resolve().parent / "train.py")
     parser = argparse.ArgumentParser(prog="dqn.py", description=cli.__doc__.strip().splitlines()[0])
     cli.configure(parser)
     raise SystemExit(cli.main(parser.parse_args()))

@@ -15,17 +15,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import dqn  # noqa: E402  (a file beside this one, not a package)
+from gs_marl import training
+from gs_marl.cli.train import add_common_arguments, common_options
 
-from gs_marl import training  # noqa: E402
+dqn = training.load_module(Path(__file__).resolve().parent / "dqn.py")  # the trainer, beside this file
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    training.add_common_arguments(parser, default_out="runs/dqn")
+    add_common_arguments(parser, default_out="runs/dqn")
     parser.add_argument(
         "--recipe",
         choices=sorted(dqn.RECIPES),
@@ -59,7 +58,7 @@ def recipe_name(ns: argparse.Namespace) -> str:
 
 def build_args(ns: argparse.Namespace) -> dqn.Args:
     try:
-        return dqn.recipe_args(recipe_name(ns), **training.common_overrides(dqn.Args, ns))
+        return dqn.recipe_args(recipe_name(ns), **common_options(ns).overrides(dqn.Args))
     except ValueError as exc:
         raise SystemExit(f"gs-marl train dqn: {exc}") from None
 
@@ -83,7 +82,7 @@ def main(ns: argparse.Namespace) -> int:
         title=f"DQN ({recipe_name(ns)} recipe), {args.preset} preset, seed {args.seed}",
     )
     training.write_trained_submission(
-        ns,
+        common_options(ns),
         trainer="dqn",
         baseline=Path(__file__).resolve().parent,
         description=f"DQN ({recipe_name(ns)} recipe, seed {args.seed}, {args.total_steps} steps), "

@@ -1,5 +1,5 @@
 """Train the family DQN (``gs-marl train dqn_family``): the DQN of ``baselines/dqn`` trained with
-each game's variant drawn from the family (``baselines/dqn/dqn_family.py``).
+each game's variant drawn from the family (``dqn_family.py``, beside this file).
 
 Writes to ``--out`` what ``gs-marl train dqn`` writes: ``log.csv`` (one row per evaluation, with
 each variant's validation win rate as ``val_<variant>``), ``best.pt`` (the checkpoint with the
@@ -14,17 +14,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "dqn"))
-import dqn_family  # noqa: E402  (baselines/dqn/dqn_family.py, not a package)
+from gs_marl import training
+from gs_marl.cli.train import add_common_arguments, common_options
 
-from gs_marl import training  # noqa: E402
+dqn_family = training.load_module(Path(__file__).resolve().parent / "dqn_family.py")  # the trainer
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    training.add_common_arguments(parser, default_out="runs/dqn_family")
+    add_common_arguments(parser, default_out="runs/dqn_family")
     parser.add_argument(
         "--set",
         action="append",
@@ -40,9 +39,8 @@ def build_args(ns: argparse.Namespace) -> dqn_family.FamilyArgs:
             "gs-marl train dqn_family: each game plays its variant's rules; --preset has no "
             f"meaning here (got {ns.preset!r}); choose the variants with --set variants=..."
         )
-    overrides = training.common_overrides(dqn_family.FamilyArgs, ns)
     try:
-        args = dqn_family.FamilyArgs(**overrides)
+        args = dqn_family.FamilyArgs(**common_options(ns).overrides(dqn_family.FamilyArgs))
         dqn_family.variant_names(args)
     except ValueError as exc:
         raise SystemExit(f"gs-marl train dqn_family: {exc}") from None
@@ -65,13 +63,15 @@ def main(ns: argparse.Namespace) -> int:
         title=f"DQN trained on the family ({args.variants}), seed {args.seed}",
     )
     training.write_trained_submission(
-        ns,
+        common_options(ns),
         trainer="dqn_family",
         baseline=Path(__file__).resolve().parent,
         description=f"DQN trained with each game's variant drawn from {args.variants} "
         f"(seed {args.seed}, {args.total_steps} steps), chosen on the variants' validation suites",
         preset="reference",
         variant="reference",
+        # the network's one source, baselines/dqn/model.py (this folder ships a copy of it)
+        code=(Path(dqn_family.dqn.model.__file__),),
     )
     training.print_selection(result["best"], out)
     return 0

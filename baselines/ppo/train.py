@@ -12,17 +12,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import ppo  # noqa: E402  (a file beside this one, not a package)
+from gs_marl import training
+from gs_marl.cli.train import add_common_arguments, common_options
 
-from gs_marl import training  # noqa: E402
+ppo = training.load_module(Path(__file__).resolve().parent / "ppo.py")  # the trainer, beside this file
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    training.add_common_arguments(parser, default_out="runs/ppo")
+    add_common_arguments(parser, default_out="runs/ppo")
     parser.add_argument(
         "--set",
         action="append",
@@ -33,7 +32,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def build_args(ns: argparse.Namespace) -> ppo.Args:
-    overrides = training.common_overrides(ppo.Args, ns)
+    try:
+        overrides = common_options(ns).overrides(ppo.Args)
+    except ValueError as exc:  # a --set item
+        raise SystemExit(f"gs-marl train ppo: {exc}") from None
     return ppo.Args(**overrides)
 
 
@@ -50,7 +52,7 @@ def main(ns: argparse.Namespace) -> int:
     frame = training.save_log(result["log"], out / "log.csv")
     training.plot_win_rates(frame, out / "win_rate.png", title=f"PPO, {args.preset} preset, seed {args.seed}")
     training.write_trained_submission(
-        ns,
+        common_options(ns),
         trainer="ppo",
         baseline=Path(__file__).resolve().parent,
         description=f"PPO (seed {args.seed}, {args.total_steps} steps), trained on the {args.preset} "

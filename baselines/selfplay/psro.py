@@ -31,13 +31,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gs_marl import import_file, kernel, rollout, suites
+from gs_marl import import_file, kernel, rollout, suites, training
 from gs_marl.config import EngagementConfig
 from gs_marl.policies import GreedyShooter, LeadPursuitRed
 
 HERE = Path(__file__).resolve().parent
 DQN_DIR = HERE.parent / "dqn"
-dqn = import_file(DQN_DIR / "dqn.py")  # the trainer's pieces: buffer, n-step, loss, mirror
+dqn = training.load_module(DQN_DIR / "dqn.py")  # the trainer's pieces: buffer, n-step, loss, mirror
 model = import_file(DQN_DIR / "model.py")  # the network, shared with every snapshot's policy.py
 SIDES = ("blue", "red")
 #: red's turn count for its oracle where red's action is a continuous turn

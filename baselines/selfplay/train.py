@@ -21,14 +21,15 @@ import shutil
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import psro  # noqa: E402  (a file beside this one, not a package)
+from gs_marl import training
+from gs_marl.cli.selfplay import add_arguments
+from gs_marl.config import parse_assignments
 
-from gs_marl import selfplay, training  # noqa: E402
+psro = training.load_module(Path(__file__).resolve().parent / "psro.py")  # the trainer, beside this file
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    selfplay.add_arguments(parser)
+    add_arguments(parser)
 
 
 def build_args(ns: argparse.Namespace) -> psro.Args:
@@ -36,8 +37,8 @@ def build_args(ns: argparse.Namespace) -> psro.Args:
     for name in ("iterations", "meta", "budget_minutes"):
         if getattr(ns, name, None) is not None:
             overrides[name] = getattr(ns, name)
-    overrides.update(training.parse_overrides(psro.Args, ns.set))
     try:
+        overrides.update(parse_assignments(ns.set, psro.Args))
         args = psro.Args(**overrides)
         psro.check_args(args)
         psro.engagement(args.preset)

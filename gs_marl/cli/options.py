@@ -199,7 +199,7 @@ def existing_dir(text: str) -> str:
 
 def retype(parser: argparse.ArgumentParser, types: dict) -> None:
     """Give the options ``types`` names (``"--iterations": COUNT``) those ``type=`` checks:
-    for options another layer defines (``gs_marl.selfplay``), which cannot import this module."""
+    for options a parser gets from elsewhere (a trainer's ``configure``), which do not import this module."""
     actions = {s: a for a in parser._actions for s in a.option_strings}
     for option, kind in types.items():
         actions[option].type = kind

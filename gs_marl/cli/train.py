@@ -1,11 +1,21 @@
-"""``gs-marl train NAME [OPTIONS]``: run the trainer of a baseline found by path (:mod:`gs_marl.training`)."""
+"""``gs-marl train NAME [OPTIONS]``: run the trainer of a baseline found by path (:mod:`gs_marl.training`).
+
+A trainer's command line is built here too: :func:`add_common_arguments` adds the options
+every trainer takes to its parser and :func:`common_options` reads them back as the plain
+:class:`gs_marl.training.CommonOptions` that the library's functions take. A trainer (outside
+the package) imports them from here.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from gs_marl.cli.options import COUNT, NON_NEGATIVE_FLOAT, POSITIVE_FLOAT, SEED, retype
+
+if TYPE_CHECKING:
+    from gs_marl.training import CommonOptions
 
 HELP = "train a baseline (e.g. `gs-marl train dqn --seed 0`)"
 
@@ -57,8 +67,8 @@ def run(args: argparse.Namespace) -> int:
     return int(trainer.main(ns) or 0)
 
 
-#: the trainers' numeric options (gs_marl.training.add_common_arguments, gs_marl.selfplay),
-#: checked where they are parsed; 0 minutes of budget is no budget
+#: the trainers' numeric options (add_common_arguments, gs_marl.cli.selfplay.add_arguments, and
+#: any trainer's own of these names), checked where they are parsed; 0 minutes of budget is no budget
 TRAINER_NUMBERS = {
     "--seed": SEED,
     "--steps": COUNT,
@@ -69,15 +79,51 @@ TRAINER_NUMBERS = {
 
 
 def trainer_parser(name: str, trainer) -> argparse.ArgumentParser:
-    """The parser of ``gs-marl train NAME``'s options: the trainer's, its numbers checked."""
-    parser = argparse.ArgumentParser(
-        prog=f"gs-marl train {name}",
-        description=(trainer.__doc__ or "").strip().splitlines()[0] if trainer.__doc__ else None,
-    )
-    trainer.configure(parser)
+    """The parser of ``gs-marl train NAME``'s options: the trainer's
+    (:func:`gs_marl.training.trainer_parser`), its numbers checked."""
+    from gs_marl import training
+
+    parser = training.trainer_parser(name, trainer)
     present = {s for a in parser._actions for s in a.option_strings}
     retype(parser, {o: t for o, t in TRAINER_NUMBERS.items() if o in present})
     return parser
+
+
+# --------------------------------------------------------------------- for trainers
+def add_common_arguments(parser: argparse.ArgumentParser, default_out: str = "runs/train") -> None:
+    """The options every trainer takes (read back by :func:`common_options`)."""
+    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--preset", default="reference", help="engagement preset (reference or paper)")
+    parser.add_argument(
+        "--out", default=default_out, help="output folder (log.csv, checkpoint, win_rate.png)"
+    )
+    parser.add_argument(
+        "--budget-seconds", type=float, default=None, help="stop after this many wall-clock seconds"
+    )
+    parser.add_argument("--steps", type=int, default=None, help="stop after this many env transitions")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--name",
+        default=None,
+        help="board name of the submission written to OUT/submission (default: TRAINER-PRESET-seedN)",
+    )
+
+
+def common_options(args: argparse.Namespace) -> CommonOptions:
+    """The options of :func:`add_common_arguments` (and the trainer's ``--set`` items, if it
+    takes ``--set``) from a parsed command line, as the library takes them."""
+    from gs_marl.training import CommonOptions
+
+    return CommonOptions(
+        seed=args.seed,
+        preset=args.preset,
+        out=args.out,
+        budget_seconds=args.budget_seconds,
+        steps=args.steps,
+        no_progress=args.no_progress,
+        name=args.name,
+        sets=tuple(getattr(args, "set", None) or ()),
+    )
 
 
 def _pop_option(argv: list[str], option: str) -> tuple[list[str], str | None]:

@@ -35,7 +35,7 @@ from gs_marl.scoring import evaluate
 from gs_marl.scoring.evaluate import ROW_COLUMNS
 from gs_marl.submissions.loading import MANIFEST, hash_files, import_file, load_submission, split_spec
 from gs_marl.sweep.grid import Cell, build_track, tomllib
-from gs_marl.training import load_trainer
+from gs_marl.training import load_trainer, trainer_parser
 
 SWEEP_COLUMNS = ("entry", "seed", "cell")
 #: Seconds of wall clock and of CPU (this process and the children it waited for) the cell took.
@@ -129,14 +129,11 @@ def train(cell: Cell, sweep_dir: Path) -> Path:
 
 def run_trainer(cell: Cell, out: Path) -> None:
     """The entry's trainer with its options and ``--seed --out``, then ``out/submission``."""
-    import argparse
-
     entry = cell.entry
     trainer = load_trainer(entry.target, entry.baselines_dir or None)
-    parser = argparse.ArgumentParser(prog=f"gs-marl train {entry.target}")
-    trainer.configure(parser)
+    parser = trainer_parser(entry.target, trainer)  # the trainer protocol is argparse-shaped
     out.mkdir(parents=True)
-    # every trainer takes training.add_common_arguments' options
+    # every trainer takes gs_marl.cli.train.add_common_arguments' options
     ns = parser.parse_args([*entry.args, "--seed", str(cell.seed), "--out", str(out), "--no-progress"])
     log = io.StringIO()
     with contextlib.redirect_stdout(log):

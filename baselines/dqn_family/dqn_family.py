@@ -1,4 +1,4 @@
-"""The DQN trained on the family of variants (domain randomisation), in one file beside ``dqn.py``.
+"""The DQN trained on the family of variants (domain randomisation), on ``baselines/dqn/dqn.py``.
 
 Each of the ``num_games`` training games is bound to one variant of the family for the whole
 run (:class:`FamilyGames`: the games are split into contiguous slots, slot v plays
@@ -19,7 +19,7 @@ drawn from the trainer's own seeded generator; the stored transitions hold the t
 observations, so the noise acts on the play, as ``dqn.py``'s pose jitter does, and not on the
 targets.
 
-Run as ``gs-marl train dqn_family --seed 0`` or ``python baselines/dqn/dqn_family.py --seed 0``.
+Run as ``gs-marl train dqn_family --seed 0`` or ``python baselines/dqn_family/dqn_family.py --seed 0``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ import copy
 import dataclasses
 import math
 import random
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,12 +36,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import dqn  # noqa: E402  (a file beside this one, not a package)
+from gs_marl import kernel, suites, training
+from gs_marl.config import EngagementConfig
+from gs_marl.variants import get_variant, list_variants
 
-from gs_marl import kernel, suites  # noqa: E402
-from gs_marl.config import EngagementConfig  # noqa: E402
-from gs_marl.variants import get_variant, list_variants  # noqa: E402
+dqn = training.load_module(Path(__file__).resolve().parents[1] / "dqn" / "dqn.py")  # the DQN trainer
 
 GreedyPolicy, QNetwork, save_checkpoint = dqn.GreedyPolicy, dqn.QNetwork, dqn.save_checkpoint
 
@@ -346,14 +344,10 @@ def train(
     }
 
 
-if __name__ == "__main__":  # python baselines/dqn/dqn_family.py: the options of gs-marl train dqn_family
+if __name__ == "__main__":  # the options of gs-marl train dqn_family
     import argparse
-    import importlib.util
 
-    here = Path(__file__).resolve().parents[1] / "dqn_family" / "train.py"
-    spec = importlib.util.spec_from_file_location("dqn_family_train", here)
-    cli = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cli)
+    cli = training.load_module(Path(__file__).resolve().parent / "train.py")
     parser = argparse.ArgumentParser(prog="dqn_family.py", description=cli.__doc__.strip().splitlines()[0])
     cli.configure(parser)
     raise SystemExit(cli.main(parser.parse_args()))
