@@ -203,3 +203,19 @@ def test_unknown_preset_and_missing_trainer(tmp_path, capsys):
         )
     assert main(["selfplay", "--baselines-dir", str(tmp_path)]) == 2
     assert "no trainer 'selfplay'" in capsys.readouterr().err
+
+
+def test_the_options_moved_to_the_command_line_and_the_old_module_still_imports():
+    import argparse
+    import importlib
+    import sys
+
+    from gs_marl.cli import selfplay as command
+
+    parser = argparse.ArgumentParser()
+    trainer.configure(parser)  # the trainer's options are the command's
+    assert {a.dest for a in parser._actions} >= {"seed", "preset", "iterations", "meta", "set", "out"}
+    sys.modules.pop("gs_marl.selfplay", None)
+    with pytest.warns(DeprecationWarning, match="gs_marl.selfplay moved to gs_marl.cli.selfplay"):
+        old = importlib.import_module("gs_marl.selfplay")
+    assert old.add_arguments is command.add_arguments and old.TRAINER == "selfplay"
