@@ -8,9 +8,9 @@ import pytest
 
 BASELINES = Path(__file__).resolve().parents[1] / "baselines"
 
-#: copy -> its source. A trained run's copy is written from the source: by ``write_submission``
-#: (the trainers' ``write_trained_submission``; tests/test_dqn.py and tests/test_dqn_family.py
-#: check the file it is given) or, for a self-play snapshot, by ``psro.write_snapshot``.
+#: copy -> its source. A trained run's copy is written from the source by ``write_submission``
+#: (the trainers' ``write_trained_submission``: tests/test_dqn.py and tests/test_dqn_family.py
+#: check the file it is given; a self-play snapshot's ``psro.write_snapshot``).
 COPIES = {
     "dqn_family/model.py": "dqn/model.py",
     "dqn_paper/model.py": "dqn/model.py",

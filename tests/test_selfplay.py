@@ -88,6 +88,12 @@ def test_snapshots_are_submissions(tiny_run):
     assert (red.side, blue.side) == ("red", "blue")
     assert (red.name, blue.name) == ("selfplay_red_s5_it1", "selfplay_blue_s5_it1")
     assert red.authors == ["gs-marl user"]
+    for side in ("red", "blue"):  # the network's one source, copied by write_submission
+        snapshot = tiny_run / f"selfplay_{side}_s5_it1"
+        assert (snapshot / "model.py").read_bytes() == (ROOT / "baselines" / "dqn" / "model.py").read_bytes()
+        assert (snapshot / "policy.py").read_bytes() == (
+            ROOT / "baselines" / "selfplay" / "snapshot_policy.py"
+        ).read_bytes()
     turns = red.policy.act(kernel.observe(starts)[1])
     assert turns.dtype == np.float64 and np.all(np.abs(turns) <= config.red_turn_limit)
     assert set(np.round(turns / config.red_turn_limit * 4, 9)) <= set(range(-4, 5))

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import copy
 import math
-import shutil
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -32,8 +32,9 @@ import numpy as np
 import torch
 
 from gs_marl import import_file, kernel, rollout, suites, training
-from gs_marl.config import EngagementConfig
+from gs_marl.config import PRESETS, EngagementConfig
 from gs_marl.policies import GreedyShooter, LeadPursuitRed
+from gs_marl.submissions.writing import write_submission
 
 HERE = Path(__file__).resolve().parent
 DQN_DIR = HERE.parent / "dqn"
@@ -449,39 +450,40 @@ def snapshot_name(args: Args, side: str, iteration: int) -> str:
 
 
 def write_snapshot(directory: Path, member: Member, config_name: str, description: str) -> Path:
-    """A submission directory: submission.toml, policy.py, model.py and weights.pt."""
+    """A submission directory, written by :func:`gs_marl.submissions.writing.write_submission`
+    (not checked: the payoff matrix has just played it): submission.toml, policy.py
+    (``snapshot_policy.py``), model.py (``baselines/dqn/model.py``, the network's one source)
+    and weights.pt."""
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
     net = member.network
     turns = getattr(member.policy, "turns", None)
-    torch.save(
-        {
-            "spec": net.spec(),
-            "n_actions": int(net.head.out_features),
-            "side": member.side,
-            "turns": None if turns is None else [float(x) for x in turns],
-            "state_dict": net.state_dict(),
-        },
-        directory / "weights.pt",
-    )
-    shutil.copyfile(SNAPSHOT_POLICY, directory / "policy.py")
-    shutil.copyfile(DQN_DIR / "model.py", directory / "model.py")
-    from gs_marl.config import PRESETS
-
-    preset, variant = (config_name, "") if config_name in PRESETS else ("reference", config_name)
-    lines = [
-        f'name = "{directory.name}"',
-        'authors = ["gs-marl user"]',  # a run's snapshot is its user's, not the shipped entry's
-        f'side = "{member.side}"',
-        'entry_point = "policy.py:make_policy"',
-        f'description = "{description}"',
-        f'preset = "{preset}"',
-    ]
-    if variant:
-        lines.append(f'variant = "{variant}"')
-    lines.append('files = ["policy.py", "model.py", "weights.pt"]')
-    (directory / "submission.toml").write_text("\n".join(lines) + "\n")
-    return directory
+    preset, variant = (config_name, None) if config_name in PRESETS else ("reference", config_name)
+    with tempfile.TemporaryDirectory() as scratch:
+        weights = Path(scratch) / "weights.pt"  # the name torch records in the archive
+        torch.save(
+            {
+                "spec": net.spec(),
+                "n_actions": int(net.head.out_features),
+                "side": member.side,
+                "turns": None if turns is None else [float(x) for x in turns],
+                "state_dict": net.state_dict(),
+            },
+            weights,
+        )
+        return write_submission(
+            directory,
+            name=directory.name,
+            policy_file=SNAPSHOT_POLICY,
+            side=member.side,
+            weights=weights,
+            files=[Path(model.__file__)],
+            description=description,
+            authors=["gs-marl user"],  # a run's snapshot is its user's, not the shipped entry's
+            preset=preset,
+            variant=variant,
+            overwrite=True,
+            check=False,
+        )
 
 
 # ===================================================================== the loop
