@@ -77,10 +77,10 @@ def board_losses(specs: list[str], run_dir: Path, out: Path) -> dict[str, float]
     cache = out / "board_losses.json"
     if cache.exists():
         return json.loads(cache.read_text())
-    from gs_marl import import_file
+    from gs_marl import training
     from gs_marl.submissions.loading import load_policy
 
-    psro = import_file(ROOT / "baselines" / "selfplay" / "psro.py")
+    psro = training.load_module(ROOT / "baselines" / "selfplay" / "psro.py")  # as its train.py loads it
     args = psro.Args(
         **{
             k: tuple(v) if isinstance(v, list) else v
