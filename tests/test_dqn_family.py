@@ -168,3 +168,17 @@ def test_shipped_policy_loads_is_batched_deterministic_and_wins_canonical():
     np.testing.assert_array_equal(a[3:5], policy.act(obs[3:5]))
     out = rollout.play(suites.to_states(suites.canonical()), policy, get_variant("reference").config())
     assert int((out.outcome == kernel.Outcome.BLUE_WIN).sum()) == 80
+
+
+def test_trainer_runs_as_a_script_with_the_train_commands_options():
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, str(BASELINES / "dqn_family" / "dqn_family.py"), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "--set" in out.stdout and "--steps" in out.stdout and "dqn_family" in out.stdout
