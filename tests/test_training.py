@@ -28,7 +28,7 @@ def test_a_file_loads_once_by_its_path_and_touches_no_sys_path(tmp_path):
     (tmp_path / "a" / "broken.py").write_text("raise RuntimeError('no')\n")
     with pytest.raises(RuntimeError):
         training.load_module(tmp_path / "a" / "broken.py")
-    assert not [m for m in sys.modules if "_broken_" in m]
+    assert not [m for m in sys.modules if m.startswith("_gs_marl_trainer_a_broken_")]
 
 
 def test_the_trainers_load_their_shared_code_as_one_module():
