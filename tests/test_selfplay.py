@@ -9,13 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gs_marl import get_variant, import_file, kernel, make_config, rollout, suites
+from gs_marl import get_variant, kernel, make_config, rollout, suites, training
 from gs_marl.cli import main
 from gs_marl.submissions.loading import load_submission
 
 ROOT = Path(__file__).resolve().parents[1]
-psro = import_file(ROOT / "baselines" / "selfplay" / "psro.py")
-trainer = import_file(ROOT / "baselines" / "selfplay" / "train.py")
+psro = training.load_module(ROOT / "baselines" / "selfplay" / "psro.py")
+trainer = training.load_module(ROOT / "baselines" / "selfplay" / "train.py")
 
 #: A run small enough for a test: one iteration, oracles of two kernel batches' worth of steps.
 TINY = [
@@ -88,6 +88,12 @@ def test_snapshots_are_submissions(tiny_run):
     assert (red.side, blue.side) == ("red", "blue")
     assert (red.name, blue.name) == ("selfplay_red_s5_it1", "selfplay_blue_s5_it1")
     assert red.authors == ["gs-marl user"]
+    for side in ("red", "blue"):  # the network's one source, copied by write_submission
+        snapshot = tiny_run / f"selfplay_{side}_s5_it1"
+        assert (snapshot / "model.py").read_bytes() == (ROOT / "baselines" / "dqn" / "model.py").read_bytes()
+        assert (snapshot / "policy.py").read_bytes() == (
+            ROOT / "baselines" / "selfplay" / "snapshot_policy.py"
+        ).read_bytes()
     turns = red.policy.act(kernel.observe(starts)[1])
     assert turns.dtype == np.float64 and np.all(np.abs(turns) <= config.red_turn_limit)
     assert set(np.round(turns / config.red_turn_limit * 4, 9)) <= set(range(-4, 5))
@@ -203,3 +209,19 @@ def test_unknown_preset_and_missing_trainer(tmp_path, capsys):
         )
     assert main(["selfplay", "--baselines-dir", str(tmp_path)]) == 2
     assert "no trainer 'selfplay'" in capsys.readouterr().err
+
+
+def test_the_options_moved_to_the_command_line_and_the_old_module_still_imports():
+    import argparse
+    import importlib
+    import sys
+
+    from gs_marl.cli import selfplay as command
+
+    parser = argparse.ArgumentParser()
+    trainer.configure(parser)  # the trainer's options are the command's
+    assert {a.dest for a in parser._actions} >= {"seed", "preset", "iterations", "meta", "set", "out"}
+    sys.modules.pop("gs_marl.selfplay", None)
+    with pytest.warns(DeprecationWarning, match="gs_marl.selfplay moved to gs_marl.cli.selfplay"):
+        old = importlib.import_module("gs_marl.selfplay")
+    assert old.add_arguments is command.add_arguments and old.TRAINER == "selfplay"
