@@ -4,8 +4,8 @@
     python benchmarks/certify.py --skip-losses   # reuse leaderboard/unavoidable_losses.csv
     python benchmarks/certify.py --quick         # a 48 x 48 certificate (about a quarter)
 
-Parts, each timed on its own: the loss proofs (``python -m gs_marl.exploit.unavoidable``,
-the AND-OR search with its default settings), the safety certificate
+Parts, each timed on its own: the loss proofs (``gs-marl certify losses``, the AND-OR
+search with its default settings), the safety certificate
 (``gs-marl certify build``), the robust blue's guide (``baselines/robust/nominal.py``), the
 table (``gs-marl certify table``: the independent checker on all 80 starts) and a second
 run of the checker alone on the table's safe rows (``gs-marl certify check-table``).
@@ -57,9 +57,9 @@ def main(argv=None) -> int:
         run(
             "loss proofs",
             [
-                py,
-                "-m",
-                "gs_marl.exploit.unavoidable",
+                *cli,
+                "certify",
+                "losses",
                 "--out",
                 str(losses),
                 "--proofs",

@@ -47,6 +47,9 @@ NUMERIC = {
     ("certify build", "--leaf"): False,
     ("certify build", "--depth"): False,
     ("certify build", "--red-split"): False,
+    ("certify losses", "--max-depth"): False,
+    ("certify losses", "--node-limit"): False,
+    ("certify losses", "--red-turns"): False,
 }
 #: options holding a list of integers, checked the same way
 LISTS = {
@@ -54,6 +57,8 @@ LISTS = {
     ("exploit", "--cases"): False,
     ("certify check", "--cases"): False,
     ("certify check-table", "--cases"): False,
+    ("certify losses", "--cases"): False,
+    ("certify losses", "--check"): False,
 }
 
 

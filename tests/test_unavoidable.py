@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gs_marl import kernel, make_config, suites
+from gs_marl import cli, kernel, make_config, suites
 from gs_marl.exploit import unavoidable
 from gs_marl.kernel import Outcome
 
@@ -64,7 +64,7 @@ def test_the_checker_accepts_real_proofs(tmp_path):
     for v in verdicts:
         r = unavoidable.check_loss(v.case, path, CONFIG)
         assert r["replayed"] and r["depth"] == v.depth and r["entries"] == v.proof_length
-    assert unavoidable.main(["--check", "all", "--proofs", str(path)]) == 0
+    assert cli.main(["certify", "losses", "--check", "all", "--proofs", str(path)]) == 0
 
 
 def test_a_proof_replayed_with_the_batched_kernel_step_holds_too():
@@ -131,7 +131,7 @@ def test_the_checker_refuses_truncated_proofs(tmp_path):
     cut.write_bytes(raw[: len(raw) // 2])
     with pytest.raises(unavoidable.ProofError, match="case 16: cannot read"):
         unavoidable.check_loss(16, cut, CONFIG)
-    assert unavoidable.main(["--check", "16", "--proofs", str(cut)]) == 1
+    assert cli.main(["certify", "losses", "--check", "16", "--proofs", str(cut)]) == 1
 
 
 def test_the_checker_refuses_a_proof_for_another_case_or_config(tmp_path):
@@ -163,3 +163,19 @@ def test_the_shipped_table_and_proofs_agree():
         )
     for row in lost[lost["depth"] <= 6].itertuples():  # the small ones: fast to replay
         assert unavoidable.check_loss(row.case, path, CONFIG)["depth"] == row.depth
+
+
+def test_the_old_command_still_runs_the_new_one_deprecated():
+    """``python -m gs_marl.exploit.unavoidable`` is ``gs-marl certify losses`` for one release."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "gs_marl.exploit.unavoidable", "--check", "21"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "deprecated: run gs-marl certify losses" in done.stderr
+    assert "1 of 1 proofs hold" in done.stdout

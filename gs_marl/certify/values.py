@@ -30,6 +30,10 @@ LOSSES = Path("leaderboard") / "unavoidable_losses.csv"
 COLUMNS = ("case", "value", "depth", "nodes", "level", "certificate", "made_by", "check")
 LOST, SAFE, OPEN = "lost", "safe", "open"
 
+# The lost rows name the loss proofs' command in its old form, deprecated (it runs
+# `gs-marl certify losses`): leaderboard/game_values.csv holds these words; they change to
+# "gs-marl certify losses" and "gs-marl certify losses --check {case}" when the table is next
+# written after the old form is gone.
 MADE_LOST = "python -m gs_marl.exploit.unavoidable"
 CHECK_LOST = "python -m gs_marl.exploit.unavoidable --check {case}"
 MADE_SAFE = "gs-marl certify build && gs-marl certify table"

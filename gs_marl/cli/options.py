@@ -167,6 +167,21 @@ def preset_text(text: str) -> str:
     return text
 
 
+def case_list(text: str) -> list[int]:
+    """A ``type=`` for ``--cases``: canonical case numbers and ranges (1-80, 1,5,41-45)."""
+    from gs_marl.suites import parse_cases
+
+    try:
+        return parse_cases(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--cases: ")) from None
+
+
+def case_list_or_all(text: str) -> list[int] | str:
+    """:func:`case_list`, or ``all``."""
+    return text if text == "all" else case_list(text)
+
+
 def existing_spec(text: str) -> str:
     """A ``type=`` for a submission SPEC: a path that exists, or package.module[:attr]."""
     from gs_marl.submissions.loading import spec_problem
