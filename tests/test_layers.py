@@ -267,3 +267,29 @@ def test_import_gs_marl_is_light_and_registers_in_either_order():
     assert out["gs_marl first"] == out["gymnasium first"] == out["pettingzoo first"]
     gym_ids, parallel_ids, aec_ids = map(int, out["gs_marl first"])
     assert gym_ids >= 20 and parallel_ids == aec_ids >= 10
+
+
+#: Library modules outside gs_marl.cli that may import argparse, each with its reason.
+ARGPARSE_OUTSIDE_CLI = {
+    "gs_marl.training": "the trainer protocol is argparse-shaped (configure(parser), main(args)), "
+    "and the sweep, below the cli, runs trainers: trainer_parser is the one parser there",
+}
+
+
+def test_argparse_only_in_the_cli():
+    """The command line (argparse, parsing options) lives in gs_marl.cli; the library takes
+    plain values or requests."""
+    offenders = []
+    for module in MODULES:
+        if module.startswith("gs_marl.cli") or module in ARGPARSE_OUTSIDE_CLI:
+            continue
+        tree = ast.parse(MODULES[module].read_text())
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            if any(n.split(".")[0] == "argparse" for n in names):
+                offenders.append(f"{module}:{node.lineno} imports argparse")
+    assert not offenders, "\n".join(offenders)
