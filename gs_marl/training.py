@@ -26,16 +26,14 @@ from __future__ import annotations
 
 import argparse
 import difflib
-import hashlib
-import importlib.util
 import os
-import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
 from gs_marl.config import parse_assignments
+from gs_marl.submissions.loading import import_file
 from gs_marl.submissions.writing import write_submission
 
 ENV_VAR = "GS_MARL_BASELINES"
@@ -64,21 +62,7 @@ def load_module(path: str | os.PathLike) -> ModuleType:
     :func:`gs_marl.submissions.loading.import_file`.
     """
     path = Path(path).resolve()
-    digest = hashlib.sha256(str(path).encode()).hexdigest()[:12]
-    name = f"_gs_marl_trainer_{path.parent.name}_{path.stem}_{digest}"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
-    if spec is None or spec.loader is None:
-        raise ImportError(f"{path}: cannot be imported", path=str(path))
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    try:
-        spec.loader.exec_module(module)
-    except BaseException:
-        sys.modules.pop(name, None)
-        raise
-    return module
+    return import_file(path, prefix=f"_gs_marl_trainer_{path.parent.name}_", importable_directory=False)
 
 
 def load_trainer(name: str, directory: str | os.PathLike | None = None) -> ModuleType:

@@ -435,18 +435,27 @@ def _looks_like_module(name: str) -> bool:
     return bool(name) and all(part.isidentifier() for part in name.split("."))
 
 
-def import_file(path: str | Path, extra_path: str | Path | None = None):
+def import_file(
+    path: str | Path,
+    extra_path: str | Path | None = None,
+    *,
+    prefix: str = "_gs_marl_submission_",
+    importable_directory: bool = True,
+):
     """Import a .py file by path, once per process, under a module name of its own.
 
-    The name is derived from the file's resolved path, so two files called ``model.py`` in two
-    submissions never collide, and a file imported twice is the same module. Its directory
-    (or ``extra_path``) is importable while it runs. How a submission's ``policy.py`` loads a
-    file beside it, e.g. ``model = import_file(Path(__file__).parent / "model.py")``.
+    The name, ``PREFIX STEM_DIGEST``, is derived from the file's resolved path, so two files
+    called ``model.py`` in two submissions never collide, and a file imported twice is the same
+    module. Its directory (or ``extra_path``) is importable while it runs, unless
+    ``importable_directory`` is false (a trainer's files, :func:`gs_marl.training.load_module`).
+    How a submission's ``policy.py`` loads a file beside it, e.g.
+    ``model = import_file(Path(__file__).parent / "model.py")``. A file that raises leaves no
+    module behind.
     """
     path = Path(path)
     path = path.resolve()
     digest = hashlib.sha256(str(path).encode()).hexdigest()[:12]
-    name = f"_gs_marl_submission_{path.stem}_{digest}"
+    name = f"{prefix}{path.stem}_{digest}"
     if name in sys.modules:
         return sys.modules[name]
     spec = importlib.util.spec_from_file_location(name, path)
@@ -454,15 +463,17 @@ def import_file(path: str | Path, extra_path: str | Path | None = None):
         raise SubmissionError(f"{path}: cannot be imported")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
-    directory = (extra_path or path.parent).resolve()
-    sys.path.insert(0, str(directory))
+    directory = (extra_path or path.parent).resolve() if importable_directory else None
+    if directory is not None:
+        sys.path.insert(0, str(directory))
     try:
         spec.loader.exec_module(module)
     except BaseException:
         sys.modules.pop(name, None)
         raise
     finally:
-        _remove_path(directory)
+        if directory is not None:
+            _remove_path(directory)
     return module
 
 
