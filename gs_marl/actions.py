@@ -50,40 +50,55 @@ def discrete_action(value: Any, count: int, who: str = "blue", game: int | None 
     The message names ``who`` and the value. With ``game`` (the row of a batch whose
     ``act()`` returned the value) it says what the policy returned, as the sandbox's verdicts
     do: ``returned 2.7 (float); blue's actions must be integers in 0..9``."""
-    if type(value) in _INT_TYPES and 0 <= value < count:  # the per-step fast path
-        return int(value)
-    span = f"0..{count - 1}"
-
-    def problem(cls: type, given: str | None = None, returned: str | None = None) -> ActionError:
-        kind = f"{value!r} ({type(value).__name__})"
-        if game is None:
-            return cls(f"{who}: {given or f'actions must be integers in {span}, got {kind}'}", game, value)
-        return cls(returned or f"returned {kind}; {who}'s actions must be integers in {span}", game, value)
-
     if type(value) in _INT_TYPES:
         a = int(value)
     else:
         if isinstance(value, (bool, np.bool_)):
-            raise problem(ActionTypeError)
+            raise _index_error(ActionTypeError, value, count, who, game)
         try:
             arr = np.asarray(value)
         except Exception:  # noqa: BLE001 - any unconvertible object is a type error here
-            raise problem(ActionTypeError) from None
+            raise _index_error(ActionTypeError, value, count, who, game) from None
         if arr.size != 1:
-            raise problem(
-                ActionError, f"action must be one integer in {span}, got shape {arr.shape}: {value!r}"
+            raise _index_error(
+                ActionError,
+                value,
+                count,
+                who,
+                game,
+                f"action must be one integer in 0..{count - 1}, got shape {arr.shape}: {value!r}",
             )
         if arr.dtype.kind not in "iu":
-            raise problem(
+            raise _index_error(
                 ActionTypeError,
-                f"actions must be integers in {span}, got {value!r} ({type(value).__name__}, dtype {arr.dtype})",
+                value,
+                count,
+                who,
+                game,
+                f"actions must be integers in 0..{count - 1}, got {value!r} ({type(value).__name__}, dtype {arr.dtype})",
             )
         a = int(arr.reshape(()))
     if not 0 <= a < count:
-        raise problem(
-            ActionError, f"action out of range {span}: {value!r}", f"returned action {a!r}, outside {span}"
+        span = f"0..{count - 1}"
+        raise _index_error(
+            ActionError,
+            value,
+            count,
+            who,
+            game,
+            f"action out of range {span}: {value!r}",
+            f"returned action {a!r}, outside {span}",
         )
     return a
+
+
+def _index_error(cls, value, count, who, game, given=None, returned=None) -> ActionError:
+    """:func:`discrete_action`'s error: ``"WHO: GIVEN"`` for an action given to an env, or
+    what the policy returned when ``game`` names its row (default texts: the wrong type)."""
+    span, kind = f"0..{count - 1}", f"{value!r} ({type(value).__name__})"
+    if game is None:
+        return cls(f"{who}: {given or f'actions must be integers in {span}, got {kind}'}", game, value)
+    return cls(returned or f"returned {kind}; {who}'s actions must be integers in {span}", game, value)
 
 
 def blue_action(value: Any, who: str = "blue", game: int | None = None) -> int:
