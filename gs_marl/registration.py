@@ -131,10 +131,10 @@ def register_pettingzoo() -> None:
     """The base id and every variant's, in PettingZoo's registries (idempotent)."""
     import pettingzoo
 
-    if pettingzoo_registries() is not None:
-        for kind in ("parallel", "aec"):
-            if PETTINGZOO_ID not in pettingzoo_registries()[kind]:
-                pettingzoo.register(kind, PETTINGZOO_ID, entry_point=PETTINGZOO_ENTRIES[kind])
+    registries = pettingzoo_registries()
+    for kind, entry in PETTINGZOO_ENTRIES.items():
+        if registries is not None and PETTINGZOO_ID not in registries[kind]:
+            pettingzoo.register(kind, PETTINGZOO_ID, entry_point=entry)
     variants.add_registrar(PettingZooRegistrar)
 
 

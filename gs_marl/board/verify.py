@@ -114,16 +114,18 @@ def _replay(rows: pd.DataFrame, track: Track) -> str:
     return ""
 
 
+def _rows_problem(rows: pd.DataFrame, ident: Identity, track: Track) -> str:
+    """ "" if one submission's rows on a track carry current stamps and replay, else why not
+    (the stamps first: a stale row is not replayed)."""
+    return _stamp_problem(rows, ident, track) or _replay(rows, track)
+
+
 def blue_problems(results: pd.DataFrame, ident: Identity, tracks: list[Track]) -> dict[str, str]:
     """Per track: "" if the blue's stored rows there are current and verify, else why not."""
     mine = results[results["submission"] == ident.name]
     out = {}
     for track in tracks:
-        rows = mine[mine["track"] == track.name]
-        problem = _stamp_problem(rows, ident, track)
-        if not problem:
-            problem = _replay(rows, track)
-        out[track.name] = problem
+        out[track.name] = _rows_problem(mine[mine["track"] == track.name], ident, track)
     return out
 
 
@@ -140,9 +142,7 @@ def red_problem(results: pd.DataFrame, ident: Identity, field: list[str]) -> str
         track = red_field_track(blue, "")
         if set(rows["blue_hash"]) != {hashes.get(blue)}:
             return f"blue {blue} has new content {hashes.get(blue)}"
-        problem = _stamp_problem(rows, ident, track)
-        if not problem:
-            problem = _replay(rows, track)
+        problem = _rows_problem(rows, ident, track)
         if problem:
             return f"against {blue}: {problem}"
     return ""
