@@ -49,6 +49,7 @@ import pandas as pd
 import torch
 
 from gs_marl import suites, training
+from gs_marl.cli.train import add_set_argument
 from gs_marl.config import make_config, parse_assignments
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -251,13 +252,7 @@ def main(argv=None) -> int:
     p.add_argument(
         "--fair-seed", type=int, default=7, help="seed of the fair(1000) suite (not the validation seed)"
     )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="override one dqn.Args field (repeatable), e.g. --set hard_starts=0.2",
-    )
+    add_set_argument(p, "dqn.Args", "hard_starts=0.2")
     p.add_argument("--out", default="runs/bench_dqn", help="folder for summary.csv and evals.csv")
     p.add_argument(
         "--logs", nargs="+", metavar="DIR", help="train nothing: summarise finished gs-marl train dqn runs"

@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 
 from gs_marl import training
-from gs_marl.cli.train import add_common_arguments, common_options
+from gs_marl.cli.train import add_common_arguments, add_set_argument, common_options
 
 dqn = training.load_module(Path(__file__).resolve().parent / "dqn.py")  # the trainer, beside this file
 
@@ -35,13 +35,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "(baselines/dqn_paper/weights.pt, needs --preset paper)",
     )
     parser.add_argument("--paper", action="store_true", help="the same as --recipe paper")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="override a field of dqn.Args (repeatable), e.g. --set gamma=0.9",
-    )
+    add_set_argument(parser, "dqn.Args", "gamma=0.9")
     parser.add_argument(
         "--snapshots",
         action="store_true",

@@ -17,20 +17,14 @@ import json
 from pathlib import Path
 
 from gs_marl import training
-from gs_marl.cli.train import add_common_arguments, common_options
+from gs_marl.cli.train import add_common_arguments, add_set_argument, common_options
 
 dqn_family = training.load_module(Path(__file__).resolve().parent / "dqn_family.py")  # the trainer
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, default_out="runs/dqn_family")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="override a field of dqn_family.FamilyArgs (repeatable), e.g. --set variants=reference,noisy",
-    )
+    add_set_argument(parser, "dqn_family.FamilyArgs", "variants=reference,noisy")
 
 
 def build_args(ns: argparse.Namespace) -> dqn_family.FamilyArgs:

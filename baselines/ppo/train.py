@@ -15,20 +15,14 @@ import json
 from pathlib import Path
 
 from gs_marl import training
-from gs_marl.cli.train import add_common_arguments, common_options
+from gs_marl.cli.train import add_common_arguments, add_set_argument, common_options
 
 ppo = training.load_module(Path(__file__).resolve().parent / "ppo.py")  # the trainer, beside this file
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, default_out="runs/ppo")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="override a field of ppo.Args (repeatable), e.g. --set gamma=0.95",
-    )
+    add_set_argument(parser, "ppo.Args", "gamma=0.95")
 
 
 def build_args(ns: argparse.Namespace) -> ppo.Args:

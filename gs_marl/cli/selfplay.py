@@ -12,6 +12,7 @@ import argparse
 import sys
 
 from gs_marl.cli.options import COUNT, NON_NEGATIVE_FLOAT, SEED, retype
+from gs_marl.cli.train import add_set_argument
 
 HELP = "PSRO self-play: blue and red pools grown by DQN best responses"
 
@@ -69,11 +70,5 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="start no iteration that would end after this many minutes (at the pace so far)",
     )
     parser.add_argument("--out", default="runs/selfplay", help="output folder")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="override a field of psro.Args (repeatable), e.g. --set oracle_steps=60000",
-    )
+    add_set_argument(parser, "psro.Args", "oracle_steps=60000")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -109,6 +109,18 @@ def add_common_arguments(parser: argparse.ArgumentParser, default_out: str = "ru
     )
 
 
+def add_set_argument(parser: argparse.ArgumentParser, owner: str, example: str) -> None:
+    """``--set FIELD=VALUE`` (repeatable) overriding a field of the dataclass ``owner`` names,
+    read by :func:`gs_marl.config.parse_assignments` (a trainer's, self-play's)."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help=f"override a field of {owner} (repeatable), e.g. --set {example}",
+    )
+
+
 def common_options(args: argparse.Namespace) -> CommonOptions:
     """The options of :func:`add_common_arguments` (and the trainer's ``--set`` items, if it
     takes ``--set``) from a parsed command line, as the library takes them."""
