@@ -25,12 +25,15 @@ checkpoint, ``win_rate.png`` (:func:`plot_win_rates`, like the paper's Figure 1)
 from __future__ import annotations
 
 import argparse
+import copy
 import difflib
 import os
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 from gs_marl.config import parse_assignments
 from gs_marl.submissions.loading import import_file
@@ -63,6 +66,31 @@ def load_module(path: str | os.PathLike) -> ModuleType:
     """
     path = Path(path).resolve()
     return import_file(path, prefix=f"_gs_marl_trainer_{path.parent.name}_", importable_directory=False)
+
+
+class Selection:
+    """The evaluation a trainer keeps: the first with the best validation key so far (a tie
+    keeps the earlier one), with a copy of its network, saved by ``save(network, row)`` when
+    given (the trainer's checkpoint)."""
+
+    def __init__(self, network: Any, save: Callable[[Any, dict], None] | None = None) -> None:
+        self.row: dict | None = None
+        self.key: Any = None
+        self.network = copy.deepcopy(network)
+        self._save = save
+
+    def consider(self, row: dict, key: Any, network: Any) -> None:
+        """Mark ``row["selected"]``; keep ``row`` and a copy of ``network`` if ``key`` is better."""
+        row["selected"] = self.row is None or key > self.key
+        if row["selected"]:
+            self.row, self.key, self.network = dict(row), key, copy.deepcopy(network)
+            if self._save is not None:
+                self._save(self.network, row)
+
+    @property
+    def best(self) -> dict:
+        """The kept row ({} before any evaluation)."""
+        return dict(self.row or {})
 
 
 def load_trainer(name: str, directory: str | os.PathLike | None = None) -> ModuleType:

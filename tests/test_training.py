@@ -62,3 +62,17 @@ def test_common_options_are_a_plain_dataclass_and_give_the_overrides():
         training.CommonOptions(sets=("gama=1",)).overrides(dqn.Args)
     with pytest.raises(AttributeError):
         options.seed = 4  # frozen
+
+
+def test_selection_keeps_the_first_best_and_saves_its_copy():
+    saved = []
+    network = {"w": 0}
+    selection = training.Selection(network, save=lambda kept, row: saved.append((dict(kept), row["steps"])))
+    assert selection.best == {} and selection.network == network and selection.network is not network
+    rows = [{"steps": s} for s in (1, 2, 3, 4)]
+    for row, key, w in zip(rows, [(0.5,), (0.7,), (0.7,), (0.6,)], [1, 2, 3, 4]):
+        network["w"] = w
+        selection.consider(row, key, network)
+    assert [r["selected"] for r in rows] == [True, True, False, False]
+    assert selection.best == {"steps": 2, "selected": True} and selection.network == {"w": 2}
+    assert saved == [({"w": 1}, 1), ({"w": 2}, 2)]

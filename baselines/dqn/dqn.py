@@ -32,7 +32,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from gs_marl import import_file, kernel, rollout, suites
+from gs_marl import import_file, kernel, rollout, suites, training
 from gs_marl.config import EngagementConfig, make_config
 from gs_marl.policies import as_policy
 
@@ -604,7 +604,13 @@ def train(
         snapshot_dir.mkdir(parents=True, exist_ok=True)
     warm_up_seconds = warm_up(args, cfg)
 
-    log, best, best_network = [], None, copy.deepcopy(eval_network)
+    save = None
+    if checkpoint_path is not None:
+
+        def save(kept, row):
+            save_checkpoint(checkpoint_path, kept, args=dataclasses.asdict(args), eval=row)
+
+    log, selection = [], training.Selection(eval_network, save)
     steps = updates = episodes = 0
     recent = []  # outcomes of recent training episodes (1 = blue win)
     update_debt = 0.0
@@ -716,23 +722,16 @@ def train(
                 )
             if snapshot_dir is not None:
                 save_checkpoint(snapshot_dir / f"step_{steps:07d}.pt", eval_network, eval=row)
-            val_key = selection_key(val)
-            row["selected"] = best is None or val_key > best["_key"]
-            if row["selected"]:
-                best = dict(row, _key=val_key)
-                best_network = copy.deepcopy(eval_network)
-                if checkpoint_path is not None:
-                    save_checkpoint(checkpoint_path, best_network, args=dataclasses.asdict(args), eval=row)
+            selection.consider(row, selection_key(val), eval_network)
             log.append(row)
         if on_progress is not None:
             on_progress(steps, row)
         if out_of_time or (args.stop_at_test and row is not None and row["test_win_rate"] == 1.0):
             break
-    best = {k: v for k, v in (best or {}).items() if k != "_key"}
     return {
         "log": log,
-        "best": best,
-        "best_network": best_network,
+        "best": selection.best,
+        "best_network": selection.network,
         "final_network": eval_network,
         "warm_up_seconds": warm_up_seconds,
     }

@@ -214,7 +214,13 @@ def train(
     hard_k = int(round(args.hard_batch * args.batch_size))
     warm_up_seconds = dqn.warm_up(args, reference)
 
-    log, best, best_network = [], None, copy.deepcopy(eval_network)
+    save = None
+    if checkpoint_path is not None:
+
+        def save(kept, row):
+            save_checkpoint(checkpoint_path, kept, args=dataclasses.asdict(args), eval=row)
+
+    log, selection = [], training.Selection(eval_network, save)
     steps = updates = episodes = 0
     recent = []
     update_debt = 0.0
@@ -322,23 +328,16 @@ def train(
                     probe = probe[~np.logical_or(*kernel.can_fire(probe, cfg))]
                     lost += pool.refresh(GreedyPolicy(eval_network), probe, cfg, args.hard_pool)
                 row.update(probe_lost=lost, hard_pool=sum(len(pool) for pool in hard))
-            val_key = dqn.selection_key(val)
-            row["selected"] = best is None or val_key > best["_key"]
-            if row["selected"]:
-                best = dict(row, _key=val_key)
-                best_network = copy.deepcopy(eval_network)
-                if checkpoint_path is not None:
-                    save_checkpoint(checkpoint_path, best_network, args=dataclasses.asdict(args), eval=row)
+            selection.consider(row, dqn.selection_key(val), eval_network)
             log.append(row)
         if on_progress is not None:
             on_progress(steps, row)
         if out_of_time:
             break
-    best = {k: v for k, v in (best or {}).items() if k != "_key"}
     return {
         "log": log,
-        "best": best,
-        "best_network": best_network,
+        "best": selection.best,
+        "best_network": selection.network,
         "final_network": eval_network,
         "warm_up_seconds": warm_up_seconds,
     }

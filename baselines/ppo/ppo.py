@@ -37,7 +37,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from gs_marl import import_file, kernel, rollout, suites
+from gs_marl import import_file, kernel, rollout, suites, training
 from gs_marl.config import EngagementConfig, make_config
 
 
@@ -223,7 +223,13 @@ def train(
     buf_dones = torch.zeros((T, n))
     buf_values = torch.zeros((T, n))
 
-    log, best, best_model = [], None, copy.deepcopy(model)
+    save = None
+    if checkpoint_path is not None:
+
+        def save(kept, row):
+            save_checkpoint(checkpoint_path, kept, args=dataclasses.asdict(args), eval=row)
+
+    log, selection = [], training.Selection(model, save)
     steps = updates = episodes = 0
     recent, recent_steps = [], []  # outcomes (1 = blue win) and lengths of recent episodes
     stats: dict = {}
@@ -328,17 +334,10 @@ def train(
                 "test_win_rate": test["win_rate"],
                 "test_mean_steps": test["mean_steps"],
             }
-            val_key = selection_key(val)
-            row["selected"] = best is None or val_key > best["_key"]
-            if row["selected"]:
-                best = dict(row, _key=val_key)
-                best_model = copy.deepcopy(model)
-                if checkpoint_path is not None:
-                    save_checkpoint(checkpoint_path, best_model, args=dataclasses.asdict(args), eval=row)
+            selection.consider(row, selection_key(val), model)
             log.append(row)
         if on_progress is not None:
             on_progress(steps, row)
         if out_of_time:
             break
-    best = {k: v for k, v in (best or {}).items() if k != "_key"}
-    return {"log": log, "best": best, "best_model": best_model, "final_model": model}
+    return {"log": log, "best": selection.best, "best_model": selection.network, "final_model": model}
